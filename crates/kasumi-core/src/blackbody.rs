@@ -1,0 +1,59 @@
+//! Blackbody colour: Planck's law integrated against the CIE 1931 colour-matching functions
+//! (Wyman, Sloan and Shirley 2013 multi-lobe fits), to linear Rec.709 RGB.
+
+use glam::Vec3;
+
+fn cie_xyz(lambda_nm: f32) -> Vec3 {
+    let g = |x: f32, mu: f32, s1: f32, s2: f32| {
+        let t = (x - mu) / if x < mu { s1 } else { s2 };
+        (-0.5 * t * t).exp()
+    };
+    let l = lambda_nm;
+    Vec3::new(
+        1.056 * g(l, 599.8, 37.9, 31.0) + 0.362 * g(l, 442.0, 16.0, 26.7) - 0.065 * g(l, 501.1, 20.4, 26.2),
+        0.821 * g(l, 568.8, 46.9, 40.5) + 0.286 * g(l, 530.9, 16.3, 31.1),
+        1.217 * g(l, 437.0, 11.8, 36.0) + 0.681 * g(l, 459.0, 26.0, 13.8),
+    )
+}
+
+fn planck(lambda_nm: f32, kelvin: f32) -> f32 {
+    const C2: f32 = 1.438_777e7; // h·c/k in nm·K
+    let l = lambda_nm;
+    1.0 / (l.powi(5) * ((C2 / (l * kelvin)).exp() - 1.0))
+}
+
+/// Linear Rec.709 colour of a blackbody at `kelvin`, scaled to unit luminance (Y = 1).
+#[must_use]
+pub fn chromaticity_rgb(kelvin: f32) -> Vec3 {
+    let kelvin = kelvin.max(100.0);
+    let mut xyz = Vec3::ZERO;
+    let mut l = 380.0;
+    while l <= 780.0 {
+        xyz += cie_xyz(l) * planck(l, kelvin);
+        l += 5.0;
+    }
+    let xyz = xyz / xyz.y.max(f32::MIN_POSITIVE);
+    let rgb = Vec3::new(
+        3.240_97 * xyz.x - 1.537_383 * xyz.y - 0.498_611 * xyz.z,
+        -0.969_244 * xyz.x + 1.875_968 * xyz.y + 0.041_555 * xyz.z,
+        0.055_63 * xyz.x - 0.203_977 * xyz.y + 1.056_972 * xyz.z,
+    );
+    // Out-of-gamut reds at low temperature: clip negatives, keep luminance 1.
+    let rgb = rgb.max(Vec3::ZERO);
+    rgb / (0.2126 * rgb.x + 0.7152 * rgb.y + 0.0722 * rgb.z).max(f32::MIN_POSITIVE)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn low_temperatures_are_red_high_are_blue() {
+        let warm = chromaticity_rgb(1500.0);
+        let cool = chromaticity_rgb(12000.0);
+        assert!(warm.x > warm.z * 5.0, "{warm}");
+        assert!(cool.z > cool.x, "{cool}");
+        let d65ish = chromaticity_rgb(6504.0);
+        assert!((d65ish.x / d65ish.z - 1.0).abs() < 0.15, "{d65ish}");
+    }
+}

@@ -1,0 +1,3 @@
+//! File formats of the core: `.vol` grids.
+
+pub mod vol;

@@ -1,0 +1,48 @@
+//! # kasumi-core
+//!
+//! The pure-Rust core of kasumi, a renderer for clouds, lightning, fire and other gaseous
+//! phenomena made of many small 3D textures, with first-order scattering and self-shadowing.
+//! It implements the method of Ota et al. 2002 ("OpenGL-based rendering of three-dimensional
+//! textures taking into account first order light scattering"): voxels sorted along each light
+//! and shaded through 2D shadow buffers, then sorted back to front from the camera and
+//! composited as splats — made to converge to one physical model, which a reference ray
+//! marcher here computes independently.
+//!
+//! Data flows one way, one module per stage:
+//! scene → light pass → lit voxels → view sort → compositor → image.
+//!
+//! ## Conventions
+//!
+//! | thing | convention |
+//! |---|---|
+//! | space | right-handed, y up; world units arbitrary (scenes say what a unit is) |
+//! | colour | linear Rec.709 RGB everywhere; sRGB only when writing 8-bit images |
+//! | placement | a volume's grid fills the unit cube `[0,1]³`, mapped to the world by scale, then rotation (unit quaternion; scene files also take Euler degrees applied about X, then Y, then Z), then translation ([`scene::Transform`]) |
+//! | grid values | at cell centres `((i+0.5)/nx, …)`; the density is the trilinear interpolation of the grid padded with one cell of zeros on every side, so it fades to zero over the half cell around the box (exactly what a tent³ splat kernel reproduces) |
+//! | camera | perspective with a *full vertical* field of view, or orthographic; pixel `(i, j)`, `i` the column and `j` the row, covers `[i, i+1)×[j, j+1)`, row 0 at the top |
+//! | pixel value | the *average* radiance over the pixel's area (a box filter), not a point sample |
+//! | lights | directional: the direction its light *travels*, and irradiance E (RGB); point: position, intensity I (RGB), `Li = I/r²` |
+//! | output | EXR and engine targets hold premultiplied radiance without the background, `alpha = 1 − T` (T the transmittance of the whole ray); the background is composited only into PNG output |
+//! | ambient | `Ia` is a uniform ambient radiance (RGB), unshadowed |
+//!
+//! ## The model
+//!
+//! Extinction `σt(x) = Σk γk·ρk(x)` over absorbing volumes. The source per unit extinction of
+//! volume k seen along ωv is `Jk = Iek + Ambk + Σi Li·Ti·fk(ωl,i, ωv)` ([`shading`]). Shadows
+//! `Ti = exp(−∫ σ't)` towards each light use `ρ' = trilinear(c(values))`, `c` the material's
+//! attenuation curve. Along an eye ray
+//! `B = ∫ T(0,t)·[Σk γk·ρk·Jk + Σe εe] dt + T(0,∞)·Bbg`, where non-absorbing emissive volumes
+//! add `εe = γe·ρe·Iee` per unit length and are in neither `σt` nor the shadows.
+
+pub mod blackbody;
+pub mod error;
+pub mod image;
+pub mod io;
+pub mod kernel;
+pub mod scene;
+pub mod shading;
+pub mod splat;
+
+pub use error::ModelError;
+pub use image::Image;
+pub use scene::Scene;

@@ -1,0 +1,177 @@
+//! The shaded, view-sorted voxel stream that both compositors (CPU here, wgpu in
+//! `kasumi-gpu`) consume, and the per-pixel evaluation of one splat that both must match.
+//!
+//! Every splat lays down optical depth `σ·F` and colour with premultiplied alpha, where `F` is
+//! the exact line integral of the voxel's tent³ kernel along the pixel's ray
+//! ([`crate::kernel`]): `α = 1 − exp(−σF)`, `rgb = α·J`. A non-absorbing emissive voxel has
+//! `σ = 0` and adds `F·ε` with `α = 0`: one blend state (ONE, ONE_MINUS_SRC_ALPHA), one sorted
+//! stream. Integration starts at the eye (`t ≥ 0`), which clips splats exactly at the camera
+//! and keeps a camera inside a volume free of holes.
+//!
+//! Splats whose cells project smaller than [`MIN_FOOTPRINT_PX`] are dilated in the image plane
+//! to that size with their amplitude divided by the area factor, so they keep their mass
+//! instead of being point-sampled away.
+
+use bytemuck::{Pod, Zeroable};
+use glam::{Mat3, Vec2, Vec3};
+
+use crate::kernel::tent3_line_integral;
+use crate::scene::View;
+
+/// Smallest on-screen cell size, in pixels, before a splat is dilated.
+pub const MIN_FOOTPRINT_PX: f32 = 1.0;
+
+/// One shaded voxel. 32 bytes, laid out for a GPU storage buffer.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Splat {
+    /// World position of the cell centre.
+    pub centre: [f32; 3],
+    /// Index into [`SplatStream::frames`].
+    pub frame: u32,
+    /// Extinction at the kernel's peak, `γ·ρ` (world⁻¹); 0 for non-absorbing emission.
+    pub sigma: f32,
+    /// Absorbing: `J`, radiance per unit extinction. Non-absorbing: emission per unit length
+    /// at the kernel's peak, `γ·ρ·Ie`.
+    pub colour: [f32; 3],
+}
+
+/// The cell frame shared by all splats of one volume instance at one level.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct SplatFrame {
+    /// Rows of the world → kernel-coordinate linear map (`w` unused).
+    pub to_kernel: [[f32; 4]; 3],
+    /// World edge vectors of one cell (columns of the inverse map; `w` = edge length).
+    pub axes: [[f32; 4]; 3],
+}
+
+impl SplatFrame {
+    /// The frame of cells whose world edge vectors are the columns of `cell`.
+    #[must_use]
+    pub fn from_cell_axes(cell: Mat3) -> Self {
+        let inv = cell.inverse();
+        let row = |i: usize| {
+            let r = inv.row(i);
+            [r.x, r.y, r.z, 0.0]
+        };
+        let col = |i: usize| {
+            let c = cell.col(i);
+            [c.x, c.y, c.z, c.length()]
+        };
+        Self { to_kernel: [row(0), row(1), row(2)], axes: [col(0), col(1), col(2)] }
+    }
+
+    /// World → kernel linear map.
+    #[must_use]
+    pub fn to_kernel_mat(&self) -> Mat3 {
+        let r = |i: usize| Vec3::new(self.to_kernel[i][0], self.to_kernel[i][1], self.to_kernel[i][2]);
+        Mat3::from_cols(r(0), r(1), r(2)).transpose()
+    }
+
+    /// Shortest cell edge, world units.
+    #[must_use]
+    pub fn min_edge(&self) -> f32 {
+        self.axes[0][3].min(self.axes[1][3]).min(self.axes[2][3])
+    }
+
+    /// World half-extent of the kernel's support (a cell on every side) along each world axis.
+    #[must_use]
+    pub fn support_half_extent(&self) -> Vec3 {
+        let a = |i: usize| Vec3::new(self.axes[i][0], self.axes[i][1], self.axes[i][2]).abs();
+        a(0) + a(1) + a(2)
+    }
+}
+
+/// Shaded splats in back-to-front order plus their frames.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SplatStream {
+    /// Per-instance cell frames.
+    pub frames: Vec<SplatFrame>,
+    /// Splats, farthest first.
+    pub splats: Vec<Splat>,
+}
+
+/// What one splat contributes to the pixel whose centre is `pixel`: premultiplied colour and
+/// alpha (`rgb`, `α`), before blending.
+#[must_use]
+pub fn splat_fragment(view: &View, frame: &SplatFrame, splat: &Splat, pixel: Vec2) -> (Vec3, f32) {
+    let centre = Vec3::from(splat.centre);
+    let (pixel, area) = dilate(view, frame, centre, pixel);
+    let ray = view.ray(pixel);
+    let m = frame.to_kernel_mat();
+    let f = tent3_line_integral(m * (ray.origin - centre), m * ray.dir, 0.0) * area;
+    let colour = Vec3::from(splat.colour);
+    if splat.sigma > 0.0 {
+        let a = 1.0 - (-splat.sigma * f).exp();
+        (a * colour, a)
+    } else {
+        (f * colour, 0.0)
+    }
+}
+
+/// The pixel position at which to evaluate the (possibly dilated) kernel, and the amplitude
+/// factor that keeps its image-plane integral.
+fn dilate(view: &View, frame: &SplatFrame, centre: Vec3, pixel: Vec2) -> (Vec2, f32) {
+    let Some((c, z)) = view.project(centre) else { return (pixel, 1.0) };
+    let px = frame.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
+    if px >= MIN_FOOTPRINT_PX {
+        return (pixel, 1.0);
+    }
+    let s = px / MIN_FOOTPRINT_PX;
+    (c + (pixel - c) * s, s * s)
+}
+
+/// Conservative pixel rectangle `[x0, x1) × [y0, y1)` a splat can touch (after dilation),
+/// clipped to the image; `None` when it is off screen. Splats straddling the eye plane of a
+/// perspective camera get the whole image.
+#[must_use]
+pub fn splat_pixel_bounds(view: &View, frame: &SplatFrame, splat: &Splat) -> Option<[u32; 4]> {
+    let centre = Vec3::from(splat.centre);
+    let ext = frame.support_half_extent();
+    let mut lo = Vec2::splat(f32::INFINITY);
+    let mut hi = Vec2::splat(f32::NEG_INFINITY);
+    for i in 0..8 {
+        let s = Vec3::new(
+            if i & 1 == 0 { -1.0 } else { 1.0 },
+            if i & 2 == 0 { -1.0 } else { 1.0 },
+            if i & 4 == 0 { -1.0 } else { 1.0 },
+        );
+        match view.project(centre + s * ext) {
+            Some((p, _)) => {
+                lo = lo.min(p);
+                hi = hi.max(p);
+            }
+            None => {
+                lo = Vec2::ZERO;
+                hi = Vec2::new(view.width as f32, view.height as f32);
+                break;
+            }
+        }
+    }
+    if let Some((c, _)) = view.project(centre) {
+        // Dilated splats reach MIN_FOOTPRINT_PX cells around their centre.
+        let r = Vec2::splat(2.0 * MIN_FOOTPRINT_PX);
+        lo = lo.min(c - r);
+        hi = hi.max(c + r);
+    }
+    let x0 = lo.x.floor().max(0.0);
+    let y0 = lo.y.floor().max(0.0);
+    let x1 = (hi.x.ceil() + 1.0).min(view.width as f32);
+    let y1 = (hi.y.ceil() + 1.0).min(view.height as f32);
+    (x0 < x1 && y0 < y1).then_some([x0 as u32, y0 as u32, x1 as u32, y1 as u32])
+}
+
+/// How splats are blended into the image.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub enum Compositing {
+    /// The physical model: premultiplied over `(ONE, ONE_MINUS_SRC_ALPHA)` in fp32, emissive
+    /// splats as `α = 0` in the same stream.
+    #[default]
+    Physical,
+    /// The paper's look on an 8-bit framebuffer: straight-alpha over (Eq. 11,
+    /// `F = α·J + (1 − α)·Cd`) for absorbing splats, additive (Eq. 12, `F = F·ε + Cd`) for
+    /// emissive ones, every channel clamped to `[0, 1]` after each blend. Outside the accuracy
+    /// goals.
+    Paper,
+}
