@@ -1,1 +1,22 @@
-//! kasumi
+//! # kasumi
+//!
+//! A volume renderer for gaseous phenomena (clouds, lightning, fire) made of many small 3D
+//! textures, after Ota et al. 2002: voxels sorted along each light and shaded through 2D shadow
+//! buffers, then sorted back to front from the camera and composited as splats, converging to
+//! one physical model that a reference ray marcher computes independently.
+//!
+//! This crate is the facade: it re-exports the workspace's crates and owns the `kasumi`
+//! binary (`kasumi render`, `kasumi compare`, `kasumi view`; see the README).
+//!
+//! - [`core`]: the scene model, the splat method's stages, the CPU compositor, the reference
+//!   ray marcher, metrics and image I/O (pure Rust).
+//! - [`gpu`]: the wgpu splat renderer, headless or inside an engine's device.
+//! - [`scenes`]: scene files and the cloud, lightning and explosion generators.
+//! - [`viewer`]: the eframe/egui viewer.
+
+pub use kasumi_core as core;
+pub use kasumi_gpu as gpu;
+pub use kasumi_scenes as scenes;
+pub use kasumi_viewer as viewer;
+
+pub use kasumi_core::{Image, ModelError, Scene};

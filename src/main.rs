@@ -1,1 +1,24 @@
-fn main() {}
+//! The `kasumi` command line: `render`, `compare` and `view`; without a subcommand it opens
+//! the viewer on the embedded default scene.
+
+mod cli;
+
+use std::process::ExitCode;
+
+/// Every subcommand, in the order `kasumi --help` lists them. To add one (`kasumi table`,
+/// `kasumi export`, …): write `src/cli/NAME.rs` with a `#[derive(clap::Args)]` struct and a
+/// `run(Args) -> anyhow::Result<()>`, declare the module in `src/cli/mod.rs`, end the module
+/// with `pub const SUBCOMMAND: Subcommand = subcommand!("NAME", Args, run);` and add one
+/// line here.
+const SUBCOMMANDS: &[cli::Subcommand] =
+    &[cli::render::SUBCOMMAND, cli::compare::SUBCOMMAND, cli::export::SUBCOMMAND, cli::table::SUBCOMMAND, cli::view::SUBCOMMAND];
+
+fn main() -> ExitCode {
+    match cli::dispatch(SUBCOMMANDS, std::env::args_os()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("kasumi: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -35,13 +35,23 @@
 //! add `εe = γe·ρe·Iee` per unit length and are in neither `σt` nor the shadows.
 
 pub mod blackbody;
+pub mod compositor;
 pub mod error;
 pub mod image;
 pub mod io;
 pub mod kernel;
+pub mod light_pass;
+pub mod lit;
+pub mod metrics;
+pub mod pipeline;
+pub mod procedural;
+pub mod progress;
+pub mod reference;
 pub mod scene;
 pub mod shading;
 pub mod splat;
+pub mod view_pass;
+pub mod test_scenes;
 
 pub use error::ModelError;
 pub use image::Image;

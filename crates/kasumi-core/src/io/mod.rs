@@ -1,3 +1,4 @@
-//! File formats of the core: `.vol` grids.
+//! File formats of the core: `.vol` grids and rendered images (PNG, EXR).
 
+pub mod image_io;
 pub mod vol;

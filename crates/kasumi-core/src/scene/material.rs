@@ -7,6 +7,7 @@ use crate::error::ModelError;
 
 /// How a volume's density interacts with light.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Material {
     /// Name for messages and the viewer.
     pub name: String,

@@ -22,6 +22,7 @@ use material::{finite_nonneg, finite_nonneg_rgb};
 
 /// Image size and the exposure used when writing 8-bit images.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Film {
     /// Width in pixels.
     pub width: u32,

@@ -1,0 +1,110 @@
+//! The CPU splat compositor: the reference for the wgpu compositor and the renderer when no
+//! GPU adapter exists.
+//!
+//! The image is cut into square tiles. Splats are binned per tile *in stream order* (the
+//! stream is split into chunks binned in parallel; a tile then walks the chunks in order), and
+//! each row of tiles is composited by one task. Every pixel evaluates each splat exactly with
+//! [`splat_fragment`] at its centre — the projected tent³ kernel from the eye, including the
+//! sub-pixel dilation that keeps small splats' mass — and blends in fp32:
+//!
+//! - [`Compositing::Physical`]: premultiplied over, `C ← c + (1 − α)·C` and `A ← α + (1 − α)·A`
+//!   (blend factors ONE, ONE_MINUS_SRC_ALPHA); emissive splats have `α = 0` and add.
+//! - [`Compositing::Paper`]: the same blend equation (Eq. 11 with `c = α·J`; Eq. 12 for
+//!   emissive splats) with every channel clamped to `[0, 1]` after each blend, as on the
+//!   paper's 8-bit framebuffer.
+
+use glam::{Vec2, Vec4};
+use rayon::prelude::*;
+
+use crate::image::Image;
+use crate::scene::View;
+use crate::splat::{Compositing, SplatStream, splat_fragment, splat_pixel_bounds};
+
+/// Default tile edge in pixels.
+pub const DEFAULT_TILE: u32 = 16;
+
+/// Splats binned per parallel task.
+const BIN_CHUNK: usize = 1 << 15;
+
+/// Reusable state of the CPU compositor (bins keep their capacity between frames).
+#[derive(Clone, Debug)]
+pub struct CpuCompositor {
+    tile: u32,
+    /// Pixel bounds of every splat (`None` off screen).
+    bounds: Vec<Option<[u32; 4]>>,
+    /// Per stream chunk, per tile: splat indices in stream order.
+    bins: Vec<Vec<Vec<u32>>>,
+}
+
+impl Default for CpuCompositor {
+    fn default() -> Self {
+        Self::new(DEFAULT_TILE)
+    }
+}
+
+impl CpuCompositor {
+    /// A compositor with `tile`-pixel square tiles (at least 1).
+    #[must_use]
+    pub fn new(tile: u32) -> Self {
+        Self { tile: tile.max(1), bounds: Vec::new(), bins: Vec::new() }
+    }
+
+    /// Composites `stream` (back to front) for `view` into `image`, which is resized to the
+    /// view and overwritten: premultiplied radiance, `alpha = 1 − T`, no background.
+    pub fn composite(&mut self, view: &View, stream: &SplatStream, mode: Compositing, image: &mut Image) {
+        let (w, h) = (view.width, view.height);
+        if image.width() != w || image.height() != h {
+            *image = Image::new(w, h);
+        }
+        let ts = self.tile;
+        let (tx, ty) = (w.div_ceil(ts) as usize, h.div_ceil(ts) as usize);
+        self.bounds.clear();
+        self.bounds.par_extend(
+            stream.splats.par_iter().map(|s| splat_pixel_bounds(view, &stream.frames[s.frame as usize], s)),
+        );
+        let chunks = stream.splats.len().div_ceil(BIN_CHUNK);
+        self.bins.resize_with(chunks, Vec::new);
+        let bounds = &self.bounds;
+        self.bins.par_iter_mut().enumerate().for_each(|(c, bins)| {
+            bins.resize_with(tx * ty, Vec::new);
+            bins.iter_mut().for_each(Vec::clear);
+            let start = c * BIN_CHUNK;
+            for (k, b) in bounds[start..(start + BIN_CHUNK).min(bounds.len())].iter().enumerate() {
+                let Some([x0, y0, x1, y1]) = *b else { continue };
+                for j in y0 / ts..y1.div_ceil(ts) {
+                    for i in x0 / ts..x1.div_ceil(ts) {
+                        bins[j as usize * tx + i as usize].push((start + k) as u32);
+                    }
+                }
+            }
+        });
+        let bins = &self.bins[..chunks];
+        let row_len = (w * ts) as usize;
+        image.pixels_mut().par_chunks_mut(row_len).enumerate().for_each(|(j, rows)| {
+            let y0 = j as u32 * ts;
+            let rows_here = (rows.len() / w as usize) as u32;
+            rows.fill(Vec4::ZERO);
+            for i in 0..tx {
+                let x0 = i as u32 * ts;
+                let x1 = (x0 + ts).min(w);
+                for s in bins.iter().flat_map(|b| &b[j * tx + i]) {
+                    let splat = &stream.splats[*s as usize];
+                    let frame = &stream.frames[splat.frame as usize];
+                    let Some([bx0, by0, bx1, by1]) = bounds[*s as usize] else { continue };
+                    for y in by0.max(y0)..by1.min(y0 + rows_here) {
+                        for x in bx0.max(x0)..bx1.min(x1) {
+                            let (rgb, a) =
+                                splat_fragment(view, frame, splat, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+                            let dst = &mut rows[((y - y0) * w + x) as usize];
+                            let blended = rgb.extend(a) + (1.0 - a) * *dst;
+                            *dst = match mode {
+                                Compositing::Physical => blended,
+                                Compositing::Paper => blended.clamp(Vec4::ZERO, Vec4::ONE),
+                            };
+                        }
+                    }
+                }
+            }
+        });
+    }
+}

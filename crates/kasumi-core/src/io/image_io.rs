@@ -1,0 +1,247 @@
+//! Writing and reading rendered images: PNG and OpenEXR, chosen by the file extension.
+//!
+//! - **EXR** (`.exr`): what the renderers computed, untouched: premultiplied linear radiance
+//!   *without* the background, 32-bit float RGBA, `alpha = 1 − T` (T the transmittance of the
+//!   whole ray), row 0 at the top. [`read_image`] reads it back exactly.
+//! - **PNG** (`.png`): 8-bit sRGB RGB of the image composited over the scene's background at the
+//!   film's exposure, through the one documented tone map ([`crate::image::tone_map`]:
+//!   `c · 2^exposure`, clamped to `[0, 1]`, sRGB transfer function, rounded). Reading a PNG back
+//!   inverts the sRGB encode and gives an opaque image (`alpha = 1`) whose radiance *includes*
+//!   the background and is clamped: good for comparing screenshots, not for accuracy numbers.
+//!
+//! Every file is written atomically: the bytes go to a temporary file in the same folder
+//! (`.NAME.PID-N.tmp`), which is renamed over the destination only once complete. A failed
+//! write removes the temporary file and leaves any existing file at the destination untouched;
+//! a reader never sees half a file.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use glam::{Vec3, Vec4};
+use thiserror::Error;
+
+use crate::image::Image;
+
+/// An image file that could not be written or read.
+#[derive(Debug, Error)]
+pub enum ImageIoError {
+    /// The extension names no format kasumi writes.
+    #[error("{path}: unknown image format {extension:?}; use a .png or .exr file name")]
+    UnknownFormat {
+        /// The file.
+        path: PathBuf,
+        /// Its extension (empty when it has none).
+        extension: String,
+    },
+    /// Creating, writing, renaming or reading the file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The encoder or decoder failed or the file's contents are invalid.
+    #[error("{path}: {reason}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+}
+
+/// The image formats, chosen by extension (case-insensitive).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ImageFormat {
+    /// 8-bit sRGB PNG over the background.
+    Png,
+    /// 32-bit float RGBA OpenEXR, premultiplied, without the background.
+    Exr,
+}
+
+impl ImageFormat {
+    /// The format of `path` from its extension.
+    pub fn from_path(path: &Path) -> Result<Self, ImageIoError> {
+        let extension = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+        match extension.as_str() {
+            "png" => Ok(Self::Png),
+            "exr" => Ok(Self::Exr),
+            _ => Err(ImageIoError::UnknownFormat { path: path.to_owned(), extension }),
+        }
+    }
+}
+
+/// How 8-bit output composites and exposes the image (the scene's background and film exposure).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ToneMap {
+    /// Linear RGB radiance behind the image.
+    pub background: Vec3,
+    /// Stops: radiance × `2^exposure` before the sRGB encode.
+    pub exposure: f32,
+}
+
+/// Writes `image` to `path` as PNG or EXR by its extension, atomically.
+pub fn write_image(path: &Path, image: &Image, tone: ToneMap) -> Result<(), ImageIoError> {
+    match ImageFormat::from_path(path)? {
+        ImageFormat::Png => write_png(path, image, tone),
+        ImageFormat::Exr => write_exr(path, image),
+    }
+}
+
+/// Writes the tone-mapped 8-bit sRGB image over `tone.background` as a PNG, atomically.
+pub fn write_png(path: &Path, image: &Image, tone: ToneMap) -> Result<(), ImageIoError> {
+    use ::image::ImageEncoder;
+    let rgb = image.to_srgb8(tone.background, tone.exposure);
+    write_atomic(path, |w| {
+        ::image::codecs::png::PngEncoder::new(w)
+            .write_image(&rgb, image.width(), image.height(), ::image::ExtendedColorType::Rgb8)
+            .map_err(|e| e.to_string())
+    })
+}
+
+/// Writes the premultiplied linear RGBA as a 32-bit float EXR, atomically.
+pub fn write_exr(path: &Path, image: &Image) -> Result<(), ImageIoError> {
+    use exr::prelude::{SpecificChannels, Vec2, WritableImage};
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let channels = SpecificChannels::rgba(|Vec2(x, y): Vec2<usize>| {
+        let p = image.pixels()[y * w + x];
+        (p.x, p.y, p.z, p.w)
+    });
+    let exr_image = exr::prelude::Image::from_channels((w, h), channels);
+    write_atomic(path, |out| exr_image.write().to_buffered(out).map_err(|e| e.to_string()))
+}
+
+/// Reads an EXR (exactly what [`write_exr`] wrote; a missing alpha channel reads as 1) or a PNG
+/// (sRGB decoded to linear, opaque), by extension.
+pub fn read_image(path: &Path) -> Result<Image, ImageIoError> {
+    let format_err = |reason: String| ImageIoError::Format { path: path.to_owned(), reason };
+    match ImageFormat::from_path(path)? {
+        ImageFormat::Exr => {
+            let exr_image = exr::prelude::read_first_rgba_layer_from_file(
+                path,
+                |size, _| (size.width(), vec![Vec4::ZERO; size.width() * size.height()]),
+                |(w, px): &mut (usize, Vec<Vec4>), pos, (r, g, b, a): (f32, f32, f32, f32)| {
+                    px[pos.y() * *w + pos.x()] = Vec4::new(r, g, b, a);
+                },
+            )
+            .map_err(|e| match e {
+                exr::error::Error::Io(source) => ImageIoError::Io { path: path.to_owned(), source },
+                e => format_err(e.to_string()),
+            })?;
+            let size = exr_image.layer_data.size;
+            let (_, pixels) = exr_image.layer_data.channel_data.pixels;
+            Image::from_pixels(size.width() as u32, size.height() as u32, pixels)
+                .ok_or_else(|| format_err("pixel count does not match the image size".into()))
+        }
+        ImageFormat::Png => {
+            let bytes = std::fs::read(path).map_err(|source| ImageIoError::Io { path: path.to_owned(), source })?;
+            let rgb = ::image::load_from_memory_with_format(&bytes, ::image::ImageFormat::Png)
+                .map_err(|e| format_err(e.to_string()))?
+                .into_rgb8();
+            let pixels = rgb.pixels().map(|p| Vec3::from_array(p.0.map(srgb8_to_linear)).extend(1.0)).collect();
+            Image::from_pixels(rgb.width(), rgb.height(), pixels)
+                .ok_or_else(|| format_err("pixel count does not match the image size".into()))
+        }
+    }
+}
+
+/// The inverse of the sRGB encode of [`crate::image::tone_map`] for one 8-bit value.
+#[must_use]
+pub fn srgb8_to_linear(v: u8) -> f32 {
+    let e = v as f32 / 255.0;
+    if e <= 0.040_45 { e / 12.92 } else { ((e + 0.055) / 1.055).powf(2.4) }
+}
+
+/// Writes a file atomically: `write` fills a buffered temporary file in the destination's
+/// folder, which is then flushed, synced and renamed over `path`. When `write` or any step
+/// fails, the temporary file is removed and `path` is left as it was.
+///
+/// Use it for every output file (images, statistics, exported scenes) so a failed or
+/// interrupted run never leaves a truncated file behind.
+pub fn write_atomic<E: ToString>(
+    path: &Path,
+    write: impl FnOnce(&mut BufWriter<File>) -> Result<(), E>,
+) -> Result<(), ImageIoError> {
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let io_err = |source| ImageIoError::Io { path: path.to_owned(), source };
+    let name = path.file_name().ok_or_else(|| ImageIoError::Format {
+        path: path.to_owned(),
+        reason: "the output path names no file".into(),
+    })?;
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let temp = path.with_file_name(format!(".{}.{}-{n}.tmp", name.to_string_lossy(), std::process::id()));
+    let result = (|| {
+        let mut out = BufWriter::new(File::create(&temp).map_err(io_err)?);
+        write(&mut out).map_err(|e| ImageIoError::Format { path: path.to_owned(), reason: e.to_string() })?;
+        let file = out.into_inner().map_err(|e| io_err(e.into_error()))?;
+        file.sync_all().map_err(io_err)?;
+        std::fs::rename(&temp, path).map_err(io_err)
+    })();
+    if result.is_err() {
+        // The temporary file may not exist (creation failed); nothing else to clean up then.
+        let _ = std::fs::remove_file(&temp);
+    }
+    result
+}
+
+#[cfg(test)]
+mod tests {
+    use std::io::Write;
+
+    use super::*;
+
+    fn gradient(w: u32, h: u32) -> Image {
+        let px = (0..h)
+            .flat_map(|y| (0..w).map(move |x| Vec4::new(x as f32 * 0.25, y as f32 * 3.0, 0.125, 0.5 + 0.1 * x as f32)))
+            .collect();
+        Image::from_pixels(w, h, px).unwrap()
+    }
+
+    #[test]
+    fn exr_round_trips_exactly() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.EXR");
+        let img = gradient(5, 3);
+        write_image(&p, &img, ToneMap::default()).unwrap();
+        assert_eq!(read_image(&p).unwrap(), img);
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary file is left");
+    }
+
+    #[test]
+    fn png_is_the_tone_map_over_the_background() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.png");
+        let img = Image::from_pixels(2, 1, vec![Vec4::new(0.0, 0.0, 0.0, 0.0), Vec4::new(0.2, 0.0, 0.0, 1.0)]).unwrap();
+        let tone = ToneMap { background: Vec3::new(0.0, 0.0, 0.5), exposure: 1.0 };
+        write_image(&p, &img, tone).unwrap();
+        let back = read_image(&p).unwrap();
+        // Pixel 0: the background × 2 = 1.0 in blue; pixel 1: 0.4 in red, no background.
+        assert!((back.get(0, 0) - Vec4::new(0.0, 0.0, 1.0, 1.0)).abs().max_element() < 1e-6);
+        assert!((back.get(1, 0).x - 0.4).abs() < 0.005 && back.get(1, 0).z == 0.0);
+    }
+
+    #[test]
+    fn a_failed_write_keeps_the_old_file_and_leaves_no_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("out.exr");
+        std::fs::write(&p, b"old").unwrap();
+        let e = write_atomic(&p, |w| {
+            w.write_all(b"partial").map_err(|e| e.to_string())?;
+            Err("encoder failed".to_string())
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("out.exr") && e.to_string().contains("encoder failed"), "{e}");
+        assert_eq!(std::fs::read(&p).unwrap(), b"old");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn unknown_extensions_are_refused() {
+        let e = write_image(Path::new("x.jpg"), &gradient(1, 1), ToneMap::default()).unwrap_err();
+        assert!(e.to_string().contains("use a .png or .exr"), "{e}");
+        assert!(read_image(Path::new("missing.exr")).unwrap_err().to_string().contains("missing.exr"));
+    }
+}

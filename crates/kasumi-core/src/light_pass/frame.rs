@@ -1,0 +1,295 @@
+//! Light-space frames: where a point lands in a light's shadow buffer, and the ray through a
+//! texel.
+//!
+//! A directional light gets one orthographic face perpendicular to its travel direction,
+//! covering exactly the light-space footprint of the volumes it sees. A point light gets one
+//! perspective face aimed at the scene when every volume lies well in front of it (half-angle
+//! ≤ 60° from the axis), else a cube of six 90° faces. Texel `(i, j)` of a face has its centre
+//! at `origin + (i + ½, j + ½)·texel` in the face's plane coordinates (world units for
+//! orthographic faces, tangents of the angle off the axis for perspective ones).
+
+use glam::{IVec2, Vec2, Vec3};
+
+/// Plane coordinates beyond the face edge that a cube face still stores, in texels, so that
+/// bilinear reads at the edge of a face have all four taps.
+const CUBE_MARGIN_TEXELS: f32 = 2.0;
+
+/// Largest angle off the axis a single perspective face covers before a cube is used.
+const MAX_HALF_ANGLE_TAN: f32 = 1.732_050_8; // tan 60°
+
+/// How a face projects.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Projection {
+    /// Parallel rays along `w`.
+    Orthographic,
+    /// Rays from `position` through the plane `w = 1`.
+    Perspective {
+        /// The light's position.
+        position: Vec3,
+    },
+}
+
+/// One 2D shadow buffer's geometry.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Face {
+    pub projection: Projection,
+    /// Plane axes and the axis along which light travels (orthonormal).
+    pub u: Vec3,
+    pub v: Vec3,
+    pub w: Vec3,
+    /// Plane coordinates of the corner of texel (0, 0).
+    pub origin: Vec2,
+    /// Texel edge in plane units.
+    pub texel: f32,
+    /// Texels along u and v.
+    pub size: IVec2,
+}
+
+impl Face {
+    /// Plane coordinates of world point `x`; `None` behind a perspective face.
+    #[must_use]
+    pub fn plane(&self, x: Vec3) -> Option<Vec2> {
+        match self.projection {
+            Projection::Orthographic => Some(Vec2::new(x.dot(self.u), x.dot(self.v))),
+            Projection::Perspective { position } => {
+                let d = x - position;
+                let z = d.dot(self.w);
+                (z > 1e-6 * d.length()).then(|| Vec2::new(d.dot(self.u), d.dot(self.v)) / z)
+            }
+        }
+    }
+
+    /// Continuous texel coordinates (texel centres at `i + ½`) of plane coordinates `p`.
+    #[must_use]
+    pub fn texel_coords(&self, p: Vec2) -> Vec2 {
+        (p - self.origin) / self.texel
+    }
+
+    /// The ray through the centre of texel `t` that reaches the point `near`: its origin and
+    /// unit direction, and where integration starts (`-∞` for parallel light, the light itself
+    /// for a point light).
+    #[must_use]
+    pub fn texel_ray(&self, t: IVec2, near: Vec3) -> (Vec3, Vec3, f32) {
+        let p = self.origin + (t.as_vec2() + 0.5) * self.texel;
+        match self.projection {
+            Projection::Orthographic => {
+                // The point of the ray at `near`'s depth, so offsets stay small.
+                let o = p.x * self.u + p.y * self.v + near.dot(self.w) * self.w;
+                (o, self.w, f32::NEG_INFINITY)
+            }
+            Projection::Perspective { position } => (position, (self.w + p.x * self.u + p.y * self.v).normalize(), 0.0),
+        }
+    }
+
+    /// Texel rectangle `[x0, x1) × [y0, y1)` (clipped to the face) that the parallelepiped
+    /// `centre ± a0 ± a1 ± a2` can touch; `None` when it misses the face.
+    #[must_use]
+    pub fn footprint(&self, centre: Vec3, axes: [Vec3; 3]) -> Option<[i32; 4]> {
+        let (lo, hi) = match self.projection {
+            Projection::Orthographic => {
+                let c = Vec2::new(centre.dot(self.u), centre.dot(self.v));
+                let e = axes.iter().fold(Vec2::ZERO, |e, a| e + Vec2::new(a.dot(self.u).abs(), a.dot(self.v).abs()));
+                (c - e, c + e)
+            }
+            Projection::Perspective { position } => {
+                // Light coordinates (u, v, depth) of the corners.
+                let to_light = |x: Vec3| {
+                    let d = x - position;
+                    Vec3::new(d.dot(self.u), d.dot(self.v), d.dot(self.w))
+                };
+                let corners: [Vec3; 8] = core::array::from_fn(|k| {
+                    let s = |b: usize| if k & b == 0 { -1.0 } else { 1.0 };
+                    to_light(centre + s(1) * axes[0] + s(2) * axes[1] + s(4) * axes[2])
+                });
+                // Points of the parallelepiped nearer than `z_clip` lie laterally too far out
+                // to project inside the face, so clip there: a voxel straddling the light's
+                // plane then gets its true footprint instead of the whole face.
+                let reach = self.origin.abs().max((self.origin + self.size.as_vec2() * self.texel).abs()).max_element();
+                let radius = axes.iter().map(|a| a.length()).sum::<f32>();
+                let c = to_light(centre);
+                let z_clip = ((c.x.abs().max(c.y.abs()) - radius) / reach).max(1e-6 * radius);
+                let mut lo = Vec2::splat(f32::INFINITY);
+                let mut hi = Vec2::splat(f32::NEG_INFINITY);
+                let mut add = |p: Vec3| {
+                    let t = Vec2::new(p.x, p.y) / p.z;
+                    lo = lo.min(t);
+                    hi = hi.max(t);
+                };
+                for (k, &p) in corners.iter().enumerate() {
+                    if p.z >= z_clip {
+                        add(p);
+                    }
+                    for bit in [1, 2, 4] {
+                        let q = corners[k | bit];
+                        if k & bit == 0 && (p.z - z_clip) * (q.z - z_clip) < 0.0 {
+                            add(p + (q - p) * ((z_clip - p.z) / (q.z - p.z)));
+                        }
+                    }
+                }
+                if lo.x > hi.x {
+                    return None;
+                }
+                (lo, hi)
+            }
+        };
+        let a = self.texel_coords(lo).floor().as_ivec2().max(IVec2::ZERO);
+        let b = (self.texel_coords(hi).floor().as_ivec2() + 1).min(self.size);
+        (a.x < b.x && a.y < b.y).then_some([a.x, a.y, b.x, b.y])
+    }
+}
+
+/// All faces of one light, and the coordinate along which its slabs are ordered.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct LightFrame {
+    pub faces: Vec<Face>,
+    /// Point light position (`None` for directional): depth is the distance to it.
+    point: Option<Vec3>,
+}
+
+/// A texel count per side from a plane extent, growing the texel when `max_side` is exceeded.
+fn fit(extent: Vec2, texel: f32, max_side: u32) -> (f32, IVec2) {
+    let longest = extent.max_element().max(texel);
+    let texel = texel.max(longest / max_side as f32);
+    let size = (extent / texel).ceil().as_ivec2().max(IVec2::ONE);
+    (texel, size)
+}
+
+impl LightFrame {
+    /// A frame for a directional light travelling along `direction` that covers the
+    /// parallelepipeds `boxes` (centre, half-edge vectors), with texels of `texel` world units
+    /// (or `resolution` texels along the longer side), at most `max_side` per side.
+    #[must_use]
+    pub fn directional(
+        direction: Vec3,
+        boxes: &[(Vec3, [Vec3; 3])],
+        texel: f32,
+        resolution: Option<u32>,
+        max_side: u32,
+    ) -> Self {
+        let w = direction.normalize();
+        let (u, v) = w.any_orthonormal_pair();
+        let mut lo = Vec2::splat(f32::INFINITY);
+        let mut hi = Vec2::splat(f32::NEG_INFINITY);
+        for (c, axes) in boxes {
+            let p = Vec2::new(c.dot(u), c.dot(v));
+            let e = axes.iter().fold(Vec2::ZERO, |e, a| e + Vec2::new(a.dot(u).abs(), a.dot(v).abs()));
+            lo = lo.min(p - e);
+            hi = hi.max(p + e);
+        }
+        let extent = (hi - lo).max(Vec2::splat(1e-6));
+        let texel = resolution.map_or(texel, |n| extent.max_element() / n as f32);
+        let (texel, size) = fit(extent, texel, max_side);
+        let face = Face { projection: Projection::Orthographic, u, v, w, origin: lo, texel, size };
+        Self { faces: vec![face], point: None }
+    }
+
+    /// A frame for a point light at `position` that covers `boxes`: one perspective face when
+    /// they all lie within 60° of the axis towards their centre, else a cube. Texels subtend
+    /// `texel` world units at the distance of the nearest box (or `resolution` per side).
+    #[must_use]
+    pub fn point(
+        position: Vec3,
+        boxes: &[(Vec3, [Vec3; 3])],
+        texel: f32,
+        resolution: Option<u32>,
+        max_side: u32,
+    ) -> Self {
+        let corners = || {
+            boxes.iter().flat_map(|(c, a)| {
+                (0..8).map(move |k| {
+                    let s = |b: i32| if k & b == 0 { -1.0 } else { 1.0 };
+                    *c + s(1) * a[0] + s(2) * a[1] + s(4) * a[2]
+                })
+            })
+        };
+        // Distance to the nearest box (its world bounding box, 0 when the light is inside).
+        let near = boxes
+            .iter()
+            .map(|(c, a)| {
+                let half = a[0].abs() + a[1].abs() + a[2].abs();
+                ((position - *c).abs() - half).max(Vec3::ZERO).length()
+            })
+            .fold(f32::INFINITY, f32::min)
+            .max(texel);
+        let angular = texel / near;
+        let centre = corners().fold(Vec3::ZERO, |s, x| s + x) / (8 * boxes.len()).max(1) as f32;
+        let axis = (centre - position).normalize_or(Vec3::Z);
+        let (u, v) = axis.any_orthonormal_pair();
+        let probe = Face {
+            projection: Projection::Perspective { position },
+            u,
+            v,
+            w: axis,
+            origin: Vec2::ZERO,
+            texel: 1.0,
+            size: IVec2::ONE,
+        };
+        let mut lo = Vec2::splat(f32::INFINITY);
+        let mut hi = Vec2::splat(f32::NEG_INFINITY);
+        let single = corners().all(|x| match probe.plane(x) {
+            Some(p) if p.abs().max_element() <= MAX_HALF_ANGLE_TAN => {
+                lo = lo.min(p);
+                hi = hi.max(p);
+                true
+            }
+            _ => false,
+        });
+        let faces = if single && lo.x <= hi.x {
+            let extent = (hi - lo).max(Vec2::splat(1e-6));
+            let t = resolution.map_or(angular, |n| extent.max_element() / n as f32);
+            let (t, size) = fit(extent, t, max_side);
+            vec![Face { origin: lo, texel: t, size, ..probe }]
+        } else {
+            let t = resolution.map_or(angular, |n| 2.0 / n as f32);
+            let (t, _) = fit(Vec2::splat(2.0), t, max_side);
+            let margin = CUBE_MARGIN_TEXELS * t;
+            let (t, size) = fit(Vec2::splat(2.0 + 2.0 * margin), t, max_side);
+            [Vec3::X, Vec3::NEG_X, Vec3::Y, Vec3::NEG_Y, Vec3::Z, Vec3::NEG_Z]
+                .into_iter()
+                .map(|w| {
+                    let (u, v) = w.any_orthonormal_pair();
+                    Face {
+                        projection: Projection::Perspective { position },
+                        u,
+                        v,
+                        w,
+                        origin: Vec2::splat(-1.0 - margin),
+                        texel: t,
+                        size,
+                    }
+                })
+                .collect()
+        };
+        Self { faces, point: Some(position) }
+    }
+
+    /// The coordinate slabs are ordered by: depth along the light's travel, or the distance
+    /// from a point light.
+    #[must_use]
+    pub fn depth(&self, x: Vec3) -> f32 {
+        match self.point {
+            None => x.dot(self.faces[0].w),
+            Some(p) => (x - p).length(),
+        }
+    }
+
+    /// The face whose buffer holds the shadow at `x`: the only one, or the cube face of the
+    /// dominant axis of `x − position`.
+    #[must_use]
+    pub fn face_of(&self, x: Vec3) -> usize {
+        match self.point {
+            Some(p) if self.faces.len() == 6 => {
+                let d = x - p;
+                let a = d.abs();
+                if a.x >= a.y && a.x >= a.z {
+                    usize::from(d.x < 0.0)
+                } else if a.y >= a.z {
+                    2 + usize::from(d.y < 0.0)
+                } else {
+                    4 + usize::from(d.z < 0.0)
+                }
+            }
+            _ => 0,
+        }
+    }
+}

@@ -1,0 +1,372 @@
+//! The light pass: for every light, the shadow transmittance `Ti` at every non-empty voxel of
+//! every lit volume, through 2D shadow buffers (Ota et al. 2002, §2.1–2.3), made to converge
+//! to the model's `Ti = exp(−∫ σ't)` (DESIGN.md §3).
+//!
+//! ## Default mode: light-space slabs over all boxes
+//!
+//! All non-empty voxels of all volumes that absorb or are lit are sorted along the light (by
+//! depth along its travel direction, or by distance from a point light) and processed in slabs
+//! one cell thick ([`LightPassSettings::slab_cells`]). One global buffer per light face holds
+//! the optical depth of everything in front. For each slab:
+//!
+//! 1. every absorbing voxel deposits `γ·ρ'·F` into the slab layer of the buffer, where
+//!    `ρ' = c(ρ)` is its density after the material's attenuation curve and `F` is the exact
+//!    line integral of its tent³ kernel along the light through each texel centre
+//!    ([`crate::kernel`]) — the same kernel the splats use, so the buffer holds the trilinear
+//!    field's optical depth;
+//! 2. every lit voxel reads `τ = B + S/2` bilinearly at its centre's projection, `B` the depth
+//!    of all earlier slabs and `S` the current slab's own deposit, and stores `T = exp(−τ)`;
+//! 3. `S` is added to `B`.
+//!
+//! **Self-shadow (the `S/2` choice).** Reading before one's own layer misses all of its own
+//! extinction, reading after counts all of it; the model needs the part in front of the centre.
+//! For a grid aligned with a parallel light, the tent kernels of a layer are symmetric about it,
+//! so `B + S/2` is *exact* at the cell centres. For other orientations and within a slab it is
+//! right to first order: its error is of the order of the optical depth of a voxel times the
+//! slab thickness in cells, `O(τvoxel)` in `ln T`, and it falls as the grid is refined (the
+//! convergence table in `docs/method.md`). Unlike multiplying by `exp(−τ/2)` for the voxel's
+//! own `τ` only, `S/2` also counts the half of the neighbours in the same slab whose kernels
+//! overlap the ray.
+//!
+//! ## Paper mode: per-box local buffers
+//!
+//! [`LightPassMode::PaperBoxes`] keeps the paper's scheme: boxes sorted along the light by
+//! their centres; for each box a local buffer, a texel-aligned window of the global buffer
+//! covering the box's footprint, is copied out, the box's voxels are processed (slabs as
+//! above, so that only the box ordering differs), and the window is written back. On
+//! interpenetrating boxes the box processed first is not shadowed by the other box's voxels in
+//! front of it, at any resolution: the failure `tests/splat_overlap.rs` measures.
+//!
+//! ## Buffers
+//!
+//! Directional lights: one orthographic buffer covering exactly the light-space footprint of
+//! the volumes' supports. Point lights: one perspective buffer when the scene lies within 60°
+//! of the axis towards it, else a cube of six faces; `Li = I/r²` is applied by the view pass.
+//! The texel is the smallest cell edge divided by [`BufferResolution::Auto`]'s
+//! `texels_per_cell` (at the nearest box's distance for point lights), or a fixed count per
+//! side; at most `max_side` texels per side, growing the texel beyond.
+//!
+//! Materials whose `J` does not depend on lights (emissive, absorbing-emissive, temperature)
+//! are not shaded here but, if absorbing, still cast shadows; non-absorbing emissive volumes
+//! cast none.
+
+mod buffer;
+mod frame;
+
+use glam::{IVec2, Mat3, Vec3};
+use rayon::prelude::*;
+
+use crate::error::ModelError;
+use crate::kernel::tent3_line_integral;
+use crate::lit::{LitScene, cell_coords};
+use crate::scene::{Light, Scene, Volume, volume::cell_centre};
+use crate::shading::is_lit;
+use buffer::Plane;
+use frame::LightFrame;
+
+/// How voxels are ordered along the light.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub enum LightPassMode {
+    /// All voxels of all boxes in light-space slabs, one global buffer (converges).
+    #[default]
+    Slabs,
+    /// The paper's per-box scheme: boxes sorted by centre, local buffers as windows of the
+    /// global one (fails on interpenetrating boxes).
+    PaperBoxes,
+}
+
+/// Shadow buffer resolution.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum BufferResolution {
+    /// Texel = smallest cell edge / `texels_per_cell` (projected to the nearest box for point
+    /// lights).
+    Auto {
+        /// Texels per cell edge (1 by default).
+        texels_per_cell: f32,
+    },
+    /// Texels along the longer side of the buffer (of each cube face for point lights).
+    Texels(u32),
+}
+
+impl Default for BufferResolution {
+    fn default() -> Self {
+        Self::Auto { texels_per_cell: 1.0 }
+    }
+}
+
+/// Settings of the light pass.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LightPassSettings {
+    /// Ordering scheme.
+    pub mode: LightPassMode,
+    /// Buffer resolution.
+    pub resolution: BufferResolution,
+    /// Largest buffer side in texels; the texel grows beyond it.
+    pub max_side: u32,
+    /// Slab thickness in units of the smallest cell edge.
+    pub slab_cells: f32,
+}
+
+impl Default for LightPassSettings {
+    fn default() -> Self {
+        Self { mode: LightPassMode::Slabs, resolution: BufferResolution::default(), max_side: 4096, slab_cells: 1.0 }
+    }
+}
+
+impl LightPassSettings {
+    /// Checks ranges; errors name the field under `light_pass`.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        match self.resolution {
+            BufferResolution::Auto { texels_per_cell } if !(texels_per_cell.is_finite() && texels_per_cell > 0.0) => {
+                return Err(ModelError::new(
+                    "light_pass.resolution.texels_per_cell",
+                    format!("{texels_per_cell} must be a finite number > 0"),
+                ));
+            }
+            BufferResolution::Texels(n) if !(1..=16384).contains(&n) => {
+                return Err(ModelError::new("light_pass.resolution", format!("{n} texels must be in 1..=16384")));
+            }
+            _ => {}
+        }
+        if !(1..=16384).contains(&self.max_side) {
+            return Err(ModelError::new("light_pass.max_side", format!("{} must be in 1..=16384", self.max_side)));
+        }
+        if !(self.slab_cells.is_finite() && self.slab_cells > 0.0) {
+            return Err(ModelError::new(
+                "light_pass.slab_cells",
+                format!("{} must be a finite number > 0", self.slab_cells),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One non-empty voxel taking part in a light pass.
+#[derive(Clone, Copy, Debug)]
+struct Item {
+    depth: f32,
+    volume: u32,
+    rank: u32,
+}
+
+/// Per-volume constants of a light pass.
+struct Source {
+    /// `γ` for absorbing volumes, 0 for those that cast no shadow.
+    gamma: f32,
+    lit: bool,
+    /// World edge vectors of one cell (the kernel's support is ± one of each).
+    cell: [Vec3; 3],
+    to_kernel: Mat3,
+}
+
+/// Shared read-only state of one light's pass.
+struct Pass<'a> {
+    scene: &'a Scene,
+    lit: &'a LitScene,
+    sources: &'a [Source],
+    frame: LightFrame,
+    slab: f32,
+}
+
+/// Runs the light pass for every light and stores the transmittances in `lit` (made by
+/// [`LitScene::new`] for the same scene).
+pub fn run(scene: &Scene, settings: &LightPassSettings, lit: &mut LitScene) -> Result<(), ModelError> {
+    settings.validate()?;
+    if lit.light_count() != scene.lights.len() {
+        return Err(ModelError::new(
+            "lit",
+            format!(
+                "holds {} lights but the scene has {}: rebuild it with LitScene::new",
+                lit.light_count(),
+                scene.lights.len()
+            ),
+        ));
+    }
+    let sources: Vec<Source> = scene.volumes.iter().map(|v| source(scene, v)).collect();
+    let active: Vec<usize> = (0..scene.volumes.len())
+        .filter(|&i| (sources[i].lit || sources[i].gamma > 0.0) && !lit.occupancy(scene.volumes[i].grid).is_empty())
+        .collect();
+    // Only lit volumes need a pass; shadows of absorbing ones matter only if something is lit.
+    if !active.iter().any(|&i| sources[i].lit) {
+        return Ok(());
+    }
+    let min_cell = active.iter().flat_map(|&i| sources[i].cell.map(Vec3::length)).fold(f32::INFINITY, f32::min);
+    let texel = match settings.resolution {
+        BufferResolution::Auto { texels_per_cell } => min_cell / texels_per_cell,
+        BufferResolution::Texels(_) => min_cell,
+    };
+    let fixed = match settings.resolution {
+        BufferResolution::Texels(n) => Some(n),
+        BufferResolution::Auto { .. } => None,
+    };
+    let boxes: Vec<(Vec3, [Vec3; 3])> = active.iter().map(|&i| support_box(scene, i)).collect();
+    for (l, light) in scene.lights.iter().enumerate() {
+        let frame = match *light {
+            Light::Directional { direction, .. } => {
+                LightFrame::directional(direction, &boxes, texel, fixed, settings.max_side)
+            }
+            Light::Point { position, .. } => LightFrame::point(position, &boxes, texel, fixed, settings.max_side),
+        };
+        let pass = Pass { scene, lit, sources: &sources, frame, slab: min_cell * settings.slab_cells };
+        let results = match settings.mode {
+            LightPassMode::Slabs => pass.global(&active),
+            LightPassMode::PaperBoxes => pass.per_box(&active),
+        };
+        for (item, t) in results {
+            lit.set_transmittance(item.volume as usize, item.rank as usize, l, t);
+        }
+    }
+    Ok(())
+}
+
+fn source(scene: &Scene, v: &Volume) -> Source {
+    let m = scene.material_of(v);
+    let dims = scene.grid_of(v).dims().as_vec3();
+    let lin = v.transform.linear();
+    let cell = [lin.col(0) / dims.x, lin.col(1) / dims.y, lin.col(2) / dims.z];
+    let gamma = if m.absorbs() && v.density_scale > 0.0 { m.gamma } else { 0.0 };
+    Source { gamma, lit: is_lit(m), cell, to_kernel: Mat3::from_cols(cell[0], cell[1], cell[2]).inverse() }
+}
+
+/// Centre and half-edge vectors of the support of volume `i` (its box grown by half a cell).
+fn support_box(scene: &Scene, i: usize) -> (Vec3, [Vec3; 3]) {
+    let v = &scene.volumes[i];
+    let dims = scene.grid_of(v).dims().as_vec3();
+    let lin = v.transform.linear();
+    let half = |k: usize| lin.col(k) * (0.5 + 0.5 / dims[k]);
+    (v.transform.to_world(Vec3::splat(0.5)), [half(0), half(1), half(2)])
+}
+
+impl Pass<'_> {
+    /// World centre of the cell of rank `rank` of volume `volume`.
+    fn centre(&self, volume: usize, rank: usize) -> Vec3 {
+        let v = &self.scene.volumes[volume];
+        let dims = self.scene.grid_of(v).dims();
+        let cell = self.lit.occupancy(v.grid).cells()[rank];
+        v.transform.to_world(cell_centre(dims, cell_coords(dims, cell)))
+    }
+
+    /// The voxels of `volumes`, sorted along the light (ties by volume, then cell).
+    fn items(&self, volumes: &[usize]) -> Vec<Item> {
+        let mut items: Vec<Item> = volumes
+            .par_iter()
+            .flat_map_iter(|&vi| {
+                let n = self.lit.occupancy(self.scene.volumes[vi].grid).len();
+                (0..n).map(move |r| Item {
+                    depth: self.frame.depth(self.centre(vi, r)),
+                    volume: vi as u32,
+                    rank: r as u32,
+                })
+            })
+            .collect();
+        items.par_sort_by(|a, b| a.depth.total_cmp(&b.depth));
+        items
+    }
+
+    fn planes(&self) -> Vec<Plane> {
+        self.frame.faces.iter().map(|f| Plane::new(f.size)).collect()
+    }
+
+    /// Default mode: all voxels in slabs through one global buffer.
+    fn global(&self, volumes: &[usize]) -> Vec<(Item, f32)> {
+        let mut planes = self.planes();
+        self.slabs(&self.items(volumes), &mut planes)
+    }
+
+    /// Paper mode: boxes in order of their centres, each through a window of the global buffer.
+    fn per_box(&self, volumes: &[usize]) -> Vec<(Item, f32)> {
+        let mut order: Vec<(f32, usize)> =
+            volumes.iter().map(|&i| (self.frame.depth(support_box(self.scene, i).0), i)).collect();
+        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let mut global = self.planes();
+        let mut out = Vec::new();
+        for (_, vi) in order {
+            let (c, axes) = support_box(self.scene, vi);
+            let mut local: Vec<Option<Plane>> = self
+                .frame
+                .faces
+                .iter()
+                .zip(&global)
+                .map(|(f, g)| {
+                    let r = f.footprint(c, axes)?;
+                    // One texel of margin so bilinear reads at the box's edge have their taps.
+                    g.clip([r[0] - 1, r[1] - 1, r[2] + 1, r[3] + 1]).map(|r| g.window(r))
+                })
+                .collect();
+            // Faces the box misses get an empty window: nothing lands there.
+            let mut windows: Vec<Plane> =
+                local.iter_mut().map(|p| p.take().unwrap_or_else(|| Plane::new(IVec2::ZERO))).collect();
+            out.extend(self.slabs(&self.items(&[vi]), &mut windows));
+            for (g, w) in global.iter_mut().zip(&windows) {
+                g.write_back(w);
+            }
+        }
+        out
+    }
+
+    /// Processes `items` (sorted along the light) slab by slab through `planes`, returning the
+    /// transmittance of every lit voxel.
+    fn slabs(&self, items: &[Item], planes: &mut [Plane]) -> Vec<(Item, f32)> {
+        let mut out = Vec::new();
+        let mut start = 0;
+        while start < items.len() {
+            let limit = items[start].depth + self.slab;
+            let end = start + items[start..].partition_point(|it| it.depth < limit);
+            let slab = &items[start..end];
+            let deposits: Vec<Vec<(u8, IVec2, f32)>> = slab
+                .par_chunks(64)
+                .map(|chunk| chunk.iter().flat_map(|it| self.deposits(it, planes)).collect())
+                .collect();
+            for (face, t, tau) in deposits.into_iter().flatten() {
+                planes[face as usize].deposit(t, tau);
+            }
+            let planes_ref = &*planes;
+            out.par_extend(
+                slab.par_iter()
+                    .filter(|it| self.sources[it.volume as usize].lit)
+                    .map(|it| (*it, (-self.optical_depth(it, planes_ref)).exp())),
+            );
+            for p in planes.iter_mut() {
+                p.end_slab();
+            }
+            start = end;
+        }
+        out
+    }
+
+    /// What one voxel lays into the buffers: `(face, texel, γ·ρ'·F)`.
+    fn deposits(&self, it: &Item, planes: &[Plane]) -> Vec<(u8, IVec2, f32)> {
+        let s = &self.sources[it.volume as usize];
+        let v = &self.scene.volumes[it.volume as usize];
+        let m = self.scene.material_of(v);
+        let cell = self.lit.occupancy(v.grid).cells()[it.rank as usize] as usize;
+        let sigma = s.gamma * m.attenuate(v.density_scale * self.scene.grid_of(v).density()[cell]);
+        let mut out = Vec::new();
+        if sigma <= 0.0 {
+            return out;
+        }
+        let x = self.centre(it.volume as usize, it.rank as usize);
+        for (fi, (face, plane)) in self.frame.faces.iter().zip(planes).enumerate() {
+            let Some(r) = face.footprint(x, s.cell).and_then(|r| plane.clip(r)) else { continue };
+            for ty in r[1]..r[3] {
+                for tx in r[0]..r[2] {
+                    let t = IVec2::new(tx, ty);
+                    let (o, dir, t_min) = face.texel_ray(t, x);
+                    let f = tent3_line_integral(s.to_kernel * (o - x), s.to_kernel * dir, t_min);
+                    if f > 0.0 {
+                        out.push((fi as u8, t, sigma * f));
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// `B + S/2` at a lit voxel's centre.
+    fn optical_depth(&self, it: &Item, planes: &[Plane]) -> f32 {
+        let x = self.centre(it.volume as usize, it.rank as usize);
+        let fi = self.frame.face_of(x);
+        let face = &self.frame.faces[fi];
+        face.plane(x).map_or(0.0, |p| planes[fi].read(face.texel_coords(p)))
+    }
+}

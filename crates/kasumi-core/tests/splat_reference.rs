@@ -1,0 +1,165 @@
+//! The splat method against the reference ray marcher: convergence with resolution, the
+//! per-box failure on interpenetrating boxes, a camera inside a volume. The per-scene table of
+//! docs/method.md is `table` (ignored, ~3 minutes):
+//! `cargo test --release -p kasumi-core --test splat_reference -- --ignored --nocapture`.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use glam::{Quat, UVec3, Vec3};
+use kasumi_core::metrics::{rel_l2, rel_l2_blocks};
+use kasumi_core::pipeline::{SplatSettings, render_splat};
+use kasumi_core::procedural;
+use kasumi_core::progress::NoProgress;
+use kasumi_core::reference::{self, ReferenceSettings};
+use kasumi_core::scene::{Camera, Light, Material, MaterialKind, Phase, Projection, Transform};
+use kasumi_core::{Image, Scene, test_scenes};
+
+/// The reference at `spp × spp` rays per pixel (default steps): 2 in the regular tests to
+/// keep them fast, the default 4 in `table`.
+fn reference_spp(s: &Scene, spp: u32) -> (Image, f64) {
+    let t = Instant::now();
+    let img = reference::render(s, &ReferenceSettings { spp, ..ReferenceSettings::default() }, &NoProgress).unwrap();
+    (img, t.elapsed().as_secs_f64())
+}
+
+fn reference(s: &Scene) -> (Image, f64) {
+    reference_spp(s, 2)
+}
+
+fn splat(s: &Scene, settings: &SplatSettings) -> (Image, f64) {
+    let (img, t) = render_splat(s, settings).unwrap();
+    (img, t.total())
+}
+
+/// The analytic [`procedural::asymmetric`] field sampled at `n³` in a rotated box: HG medium,
+/// one oblique light, perspective camera framing it at `size²` pixels.
+fn analytic(n: u32, size: u32) -> Scene {
+    let mut s = test_scenes::homogeneous_cube(size, size);
+    s.camera = Camera {
+        position: Vec3::new(0.6, 0.5, 2.6),
+        target: Vec3::ZERO,
+        up: Vec3::Y,
+        projection: Projection::Perspective { fov_y_deg: 30.0 },
+    };
+    s.grids = vec![Arc::new(procedural::asymmetric_field(UVec3::splat(n), 1.0).unwrap())];
+    s.materials = vec![Material {
+        name: "field".into(),
+        gamma: 6.0,
+        kind: MaterialKind::Phase { albedo: Vec3::splat(0.9), phase: Phase::HenyeyGreenstein { g: 0.4 } },
+        emission: Vec3::ZERO,
+        attenuation: None,
+    }];
+    s.volumes[0].transform = Transform::centred(Vec3::ZERO, Vec3::splat(1.1), Quat::from_rotation_y(0.5));
+    s.lights = vec![Light::Directional {
+        direction: Vec3::new(0.5, -0.8, -0.3).normalize(),
+        irradiance: Vec3::new(3.0, 2.8, 2.5),
+    }];
+    s
+}
+
+/// The convergence table: the splat images of 16³, 32³, 64³ samplings against the reference
+/// of the 64³ one at `size²` pixels.
+fn convergence(size: u32, spp: u32) -> Vec<f64> {
+    let (r, rt) = reference_spp(&analytic(64, size), spp);
+    println!("reference (64³): {rt:.2} s");
+    println!("| grid | relL2 | relL2 (4×4 blocks) | splat time |");
+    println!("|---|---|---|---|");
+    let mut errors = Vec::new();
+    for n in [16, 32, 64] {
+        let (img, t) = splat(&analytic(n, size), &SplatSettings::default());
+        let (e, eb) = (rel_l2(&img, &r).unwrap(), rel_l2_blocks(&img, &r, 4).unwrap());
+        println!("| {n}³ | {:.2}% | {:.2}% | {t:.3} s |", 100.0 * e, 100.0 * eb);
+        errors.push(e);
+    }
+    errors
+}
+
+#[test]
+fn converges_as_the_grid_is_refined() {
+    let errors = convergence(64, 2);
+    assert!(errors.windows(2).all(|w| w[1] < 0.75 * w[0]), "error must fall with resolution: {errors:?}");
+    assert!(errors[2] < 0.03, "64³ error {:.2}% above 3%", 100.0 * errors[2]);
+}
+
+#[test]
+fn interpenetrating_boxes_default_and_paper_mode() {
+    let s = test_scenes::overlapping_spheres(64, 64);
+    let (r, rt) = reference(&s);
+    let (d, dt) = splat(&s, &SplatSettings::default());
+    let paper_light = SplatSettings { light: SplatSettings::paper().light, ..SplatSettings::default() };
+    let (p, _) = splat(&s, &paper_light);
+    let (ed, ep) = (rel_l2(&d, &r).unwrap(), rel_l2(&p, &r).unwrap());
+    println!(
+        "overlapping spheres: default {:.2}% ({dt:.3} s), paper mode {:.2}%, reference {rt:.2} s",
+        100.0 * ed,
+        100.0 * ep
+    );
+    assert!(ed < 0.03, "default mode {:.2}%", 100.0 * ed);
+    assert!(ep > 1.2 * ed, "paper mode should be visibly worse: {ep} vs {ed}");
+}
+
+#[test]
+fn camera_inside_a_volume() {
+    let mut s = test_scenes::HomogeneousCube { dims: UVec3::splat(16), ..Default::default() }.scene(48, 48);
+    s.camera = Camera {
+        position: Vec3::new(0.1, -0.05, 0.2),
+        target: Vec3::new(-0.2, 0.0, -1.0),
+        up: Vec3::Y,
+        projection: Projection::Perspective { fov_y_deg: 70.0 },
+    };
+    s.materials[0].gamma = 1.0;
+    let (r, rt) = reference(&s);
+    let (img, t) = splat(&s, &SplatSettings::default());
+    let e = rel_l2(&img, &r).unwrap();
+    println!("camera inside the cube: relL2 {:.2}% (splat {t:.3} s, reference {rt:.2} s)", 100.0 * e);
+    // No holes or streaks: every pixel looks through the medium to the far wall.
+    let min_alpha = img.pixels().iter().map(|p| p.w).fold(1.0, f32::min);
+    let min_ref = r.pixels().iter().map(|p| p.w).fold(1.0, f32::min);
+    assert!(min_alpha > 0.9 * min_ref, "alpha {min_alpha} vs reference {min_ref}");
+    assert!(e < 0.05, "relL2 {e}");
+}
+
+/// The table of docs/method.md at 112² with the default reference (4×4 rays per pixel).
+#[test]
+#[ignore]
+fn convergence_table() {
+    convergence(112, 4);
+}
+
+#[test]
+#[ignore]
+fn table() {
+    let n = 128;
+    println!(
+        "| scene | relL2 | relL2 4×4 | paper light pass | paper look | splat s (light/view/composite) | reference s |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for (name, s) in [
+        ("homogeneous_cube", test_scenes::homogeneous_cube(n, n)),
+        ("hg_medium", test_scenes::hg_medium(n, n)),
+        ("overlapping_spheres", test_scenes::overlapping_spheres(n, n)),
+        ("emissive_in_scattering", test_scenes::emissive_in_scattering(n, n)),
+        ("point_light", test_scenes::point_light(n, n)),
+        ("phong_sphere", test_scenes::phong_sphere(n, n)),
+        ("thin_voxels", test_scenes::thin_voxels(n, n)),
+        ("asymmetric_two_lights", test_scenes::asymmetric_two_lights(n, n)),
+    ] {
+        let (r, rt) = reference_spp(&s, 4);
+        let (img, t) = render_splat(&s, &SplatSettings::default()).unwrap();
+        let paper_light = SplatSettings { light: SplatSettings::paper().light, ..SplatSettings::default() };
+        let (pl, _) = splat(&s, &paper_light);
+        let (pp, _) = splat(&s, &SplatSettings::paper());
+        println!(
+            "| {name} | {:.2}% | {:.2}% | {:.2}% | {:.2}% | {:.3} ({:.3}/{:.3}/{:.3}) | {rt:.2} |",
+            100.0 * rel_l2(&img, &r).unwrap(),
+            100.0 * rel_l2_blocks(&img, &r, 4).unwrap(),
+            100.0 * rel_l2(&pl, &r).unwrap(),
+            100.0 * rel_l2(&pp, &r).unwrap(),
+            t.total(),
+            t.light_pass,
+            t.view_pass,
+            t.composite
+        );
+    }
+}

@@ -1,0 +1,216 @@
+//! Splats per second: kasumi's pipeline vs a raw instanced-quad draw of the same count and
+//! pixel rectangles on the same adapter (`shaders/raw_quad.wgsl`), and the CPU compositor vs the
+//! GPU on a test scene. Both GPU draws are timed from encoding to the finished submission with
+//! the stream already on the device, into the same `Rgba32Float` target with the same blend.
+//!
+//! ```text
+//! cargo bench -p kasumi-gpu --bench splats
+//! ```
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use glam::{Mat3, Vec3};
+use kasumi_core::compositor::CpuCompositor;
+use kasumi_core::light_pass::{self, LightPassSettings};
+use kasumi_core::lit::LitScene;
+use kasumi_core::scene::{Camera, Projection, View};
+use kasumi_core::splat::{Compositing, Splat, SplatFrame, SplatStream};
+use kasumi_core::view_pass::ViewPass;
+use kasumi_core::{Image, test_scenes};
+use kasumi_gpu::{AdapterRequest, GpuContext, HeadlessRenderer, SplatRenderer, TargetDesc, splat_quad_bounds};
+use wgpu::util::DeviceExt;
+
+const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+
+/// `count` splats of cells `cell_px` pixels wide scattered over a 512² orthographic view.
+fn stream(count: usize, cell_px: f32) -> (View, SplatStream) {
+    let view = Camera {
+        position: Vec3::new(0.0, 0.0, 3.0),
+        target: Vec3::ZERO,
+        up: Vec3::Y,
+        projection: Projection::Orthographic { height: 2.0 },
+    }
+    .view(512, 512);
+    let h = cell_px * 2.0 / 512.0;
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    let mut unit = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+    };
+    let mut splats: Vec<Splat> = (0..count)
+        .map(|_| Splat {
+            centre: [unit() * 0.9, unit() * 0.9, unit()],
+            frame: 0,
+            sigma: 2.0 / h,
+            colour: [0.8, 0.7, 0.6],
+        })
+        .collect();
+    splats.sort_by(|a, b| a.centre[2].total_cmp(&b.centre[2]));
+    let frames = vec![SplatFrame::from_cell_axes(Mat3::from_diagonal(Vec3::splat(h)))];
+    (view, SplatStream { frames, splats })
+}
+
+fn target(device: &wgpu::Device, view: &View) -> wgpu::TextureView {
+    device
+        .create_texture(&wgpu::TextureDescriptor {
+            label: Some("bench target"),
+            size: wgpu::Extent3d { width: view.width, height: view.height, depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            view_formats: &[],
+        })
+        .create_view(&wgpu::TextureViewDescriptor::default())
+}
+
+/// The baseline: the same instances as bare rectangles.
+struct RawQuads {
+    pipeline: wgpu::RenderPipeline,
+    bind_group: wgpu::BindGroup,
+    count: u32,
+}
+
+impl RawQuads {
+    fn new(device: &wgpu::Device, view: &View, stream: &SplatStream) -> Self {
+        let rects: Vec<[f32; 4]> = stream
+            .splats
+            .iter()
+            .map(|s| splat_quad_bounds(view, &stream.frames[s.frame as usize], s).map_or([0.0; 4], |b| b.map(|v| v as f32)))
+            .collect();
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("raw quad"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../../shaders/raw_quad.wgsl").into()),
+        });
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("raw quad"),
+            layout: None,
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_main"),
+                compilation_options: wgpu::PipelineCompilationOptions::default(),
+                buffers: &[],
+            },
+            primitive: wgpu::PrimitiveState { topology: wgpu::PrimitiveTopology::TriangleStrip, ..Default::default() },
+            depth_stencil: None,
+            multisample: wgpu::MultisampleState::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_main"),
+                compilation_options: wgpu::PipelineCompilationOptions::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: FORMAT,
+                    blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let size = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("raw quad size"),
+            contents: bytemuck::cast_slice(&[view.width as f32, view.height as f32, 0.0, 0.0]),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let rects = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("raw quad rects"),
+            contents: bytemuck::cast_slice(&rects),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("raw quad"),
+            layout: &pipeline.get_bind_group_layout(0),
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: size.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: rects.as_entire_binding() },
+            ],
+        });
+        Self { pipeline, bind_group, count: stream.splats.len() as u32 }
+    }
+
+    fn draw(&self, pass: &mut wgpu::RenderPass<'_>) {
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        pass.draw(0..4, 0..self.count);
+    }
+}
+
+/// Encodes one pass over `target` with `draw`, submits it and waits for the device.
+fn run_pass(ctx: &GpuContext, target: &wgpu::TextureView, draw: impl FnOnce(&mut wgpu::RenderPass<'_>)) {
+    let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
+    {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("bench"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: target,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        draw(&mut pass);
+    }
+    ctx.queue.submit([encoder.finish()]);
+    ctx.device.poll(wgpu::PollType::wait_indefinitely()).expect("device poll");
+}
+
+fn pipelines(c: &mut Criterion) {
+    let ctx = match GpuContext::new(&AdapterRequest::from_env()) {
+        Ok(ctx) => ctx,
+        Err(e) => {
+            eprintln!("skipping the GPU benchmarks: {e}");
+            return;
+        }
+    };
+    eprintln!("adapter: {}", ctx.adapter_name());
+    for (count, cell_px) in [(100_000usize, 1.0f32), (20_000, 6.0)] {
+        let (view, stream) = stream(count, cell_px);
+        let target = target(&ctx.device, &view);
+        let mut kasumi = SplatRenderer::new(&ctx.device, &TargetDesc::for_compositing(Compositing::Physical));
+        kasumi.prepare(&ctx.device, &ctx.queue, &view, None, &stream).expect("prepare");
+        let raw = RawQuads::new(&ctx.device, &view, &stream);
+        let mut g = c.benchmark_group(format!("splats_{count}_cell_{cell_px}px"));
+        g.throughput(Throughput::Elements(count as u64))
+            .sample_size(10)
+            .warm_up_time(Duration::from_secs(1))
+            .measurement_time(Duration::from_secs(4));
+        g.bench_function("kasumi", |b| b.iter(|| run_pass(&ctx, &target, |p| kasumi.draw(p))));
+        g.bench_function("raw_quad", |b| b.iter(|| run_pass(&ctx, &target, |p| raw.draw(p))));
+        g.finish();
+    }
+    cpu_vs_gpu(c, ctx);
+}
+
+/// The whole compositing step of `kasumi render` on a test scene: CPU compositor vs the GPU
+/// (upload, draw and readback).
+fn cpu_vs_gpu(c: &mut Criterion, ctx: GpuContext) {
+    let scene = test_scenes::many_boxes(400, 320, 240);
+    let mut lit = LitScene::new(&scene);
+    light_pass::run(&scene, &LightPassSettings::default(), &mut lit).expect("light pass");
+    let view = scene.view();
+    let mut stream = SplatStream::default();
+    ViewPass::new().run(&scene, &lit, &view, &mut stream);
+    let mut gpu = HeadlessRenderer::new(ctx);
+    let mut cpu = CpuCompositor::default();
+    let mut image = Image::new(view.width, view.height);
+    let mut g = c.benchmark_group(format!("composite_many_boxes_400_{}_splats", stream.splats.len()));
+    g.throughput(Throughput::Elements(stream.splats.len() as u64))
+        .sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(10));
+    g.bench_function("cpu", |b| b.iter(|| cpu.composite(&view, &stream, Compositing::Physical, black_box(&mut image))));
+    g.bench_function("gpu", |b| b.iter(|| black_box(gpu.render(&view, &stream, Compositing::Physical).expect("render"))));
+    g.finish();
+}
+
+criterion_group!(benches, pipelines);
+criterion_main!(benches);

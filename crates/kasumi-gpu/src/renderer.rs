@@ -1,0 +1,572 @@
+//! The splat pipeline: one instanced quad per splat, drawn in stream order.
+//!
+//! [`SplatRenderer`] owns a render pipeline for one target format and blend state and the
+//! buffers of the stream it last prepared. The stream is uploaded as storage buffers (32-byte
+//! splats, 96-byte frames) and drawn as `draw(0..4, 0..n)` triangle strips per chunk; chunks are
+//! as large as the device's storage-binding and buffer limits allow, so a stream of any length
+//! draws in a few calls, in order. The shader (`shaders/splat.wgsl`) is a port of
+//! `kasumi_core::splat::{splat_pixel_bounds, splat_fragment}` and evaluates the exact tent³
+//! line integral at each pixel centre, so the output matches the CPU compositor.
+//!
+//! # Output convention
+//!
+//! With [`wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING`] (the physical model) the target
+//! receives premultiplied radiance: over a cleared transparent-black target, `rgb` is the
+//! volume's radiance without the background and `a = 1 − T`. Drawn over an engine's opaque
+//! colour `C` it yields `rgb + T·C` (alpha `a + T·a_dst`), which is the physically right
+//! composite of the volume in front of that surface.
+
+use std::num::NonZeroU64;
+
+use bytemuck::{Pod, Zeroable};
+use glam::{Mat4, Vec2, Vec3};
+use kasumi_core::scene::View;
+use kasumi_core::splat::{Compositing, MIN_FOOTPRINT_PX, Splat, SplatFrame, SplatStream};
+use wgpu::util::DeviceExt;
+
+use crate::error::GpuError;
+
+/// The WGSL of the splat pipeline.
+pub const SPLAT_SHADER: &str = include_str!("../../../shaders/splat.wgsl");
+
+const SPLAT_BYTES: u64 = size_of::<Splat>() as u64;
+const FRAME_BYTES: u64 = size_of::<SplatFrame>() as u64;
+
+/// An engine's depth buffer, which ends every pixel's volume integral at the opaque surface it
+/// stores: volumes behind geometry are hidden, volumes in front are untouched, and a surface
+/// cutting through a volume cuts it exactly (not one splat at a time).
+#[derive(Clone, Copy, Debug)]
+pub struct EngineDepth<'a> {
+    /// A depth-aspect view of the engine's depth texture (created with
+    /// `TextureUsages::TEXTURE_BINDING`, one sample per pixel, the target's size); for combined
+    /// depth-stencil formats use `TextureAspect::DepthOnly`. kasumi only reads it.
+    pub view: &'a wgpu::TextureView,
+    /// The engine's world → clip transform (wgpu clip space) that wrote it; any depth
+    /// convention (standard or reversed Z) works, since kasumi unprojects the stored depth.
+    pub clip_from_world: Mat4,
+}
+
+/// What a [`SplatRenderer`] draws into.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TargetDesc {
+    /// Format of the colour target.
+    pub format: wgpu::TextureFormat,
+    /// How splats are blended into it.
+    pub blend: wgpu::BlendState,
+    /// Whether splats are cut by an [`EngineDepth`] (given to [`SplatRenderer::prepare`]).
+    pub engine_depth: bool,
+}
+
+impl TargetDesc {
+    /// The headless target of a compositing mode: `Physical` accumulates premultiplied in
+    /// `Rgba32Float`; `Paper` blends into `Rgba8Unorm`, the paper's 8-bit framebuffer, whose
+    /// every blend clamps to `[0, 1]`: premultiplied over of `α·J` is the paper's straight-alpha
+    /// over (Eq. 11) and an emissive splat's `α = 0` turns it into its clamped additive blend
+    /// (Eq. 12). Unlike the CPU compositor's `Paper`, which clamps in fp32, every blend is also
+    /// rounded to 8 bits.
+    #[must_use]
+    pub fn for_compositing(compositing: Compositing) -> Self {
+        let format = match compositing {
+            Compositing::Physical => wgpu::TextureFormat::Rgba32Float,
+            Compositing::Paper => wgpu::TextureFormat::Rgba8Unorm,
+        };
+        Self { format, blend: wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING, engine_depth: false }
+    }
+}
+
+/// The view uniform; layout matches `ViewUniform` in `shaders/splat.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+struct ViewUniform {
+    position: [f32; 3],
+    half_extent: f32,
+    forward: [f32; 3],
+    orthographic: u32,
+    right: [f32; 3],
+    width: f32,
+    up: [f32; 3],
+    height: f32,
+    world_from_clip: [[f32; 4]; 4],
+}
+
+/// A projection matrix (wgpu clip space, depth 0 at `near`, 1 at `far`) that agrees with `view`:
+/// what an engine whose camera *is* the kasumi view can use for its opaque geometry and pass
+/// as [`EngineDepth::clip_from_world`].
+#[must_use]
+pub fn clip_from_world(view: &View, near: f32, far: f32) -> Mat4 {
+    // Rows of the map world → (right, up, forward) view coordinates, forward = view depth z.
+    let row = |axis: Vec3| axis.extend(-axis.dot(view.position));
+    let (sx, sy) = (1.0 / (view.half_extent * view.aspect()), 1.0 / view.half_extent);
+    let (x, y, z) = (row(view.right) * sx, row(view.up) * sy, row(view.forward));
+    let rows = if view.orthographic {
+        // z_ndc = (z − near) / (far − near), w = 1.
+        let k = 1.0 / (far - near);
+        [x, y, z * k - glam::Vec4::W * (near * k), glam::Vec4::W]
+    } else {
+        // z_ndc = far·(z − near) / ((far − near)·z), w = z.
+        let k = far / (far - near);
+        [x, y, z * k - glam::Vec4::W * (near * k), z]
+    };
+    Mat4::from_cols(rows[0], rows[1], rows[2], rows[3]).transpose()
+}
+
+/// One storage buffer of splats and the bind group that draws it.
+#[derive(Debug)]
+struct Chunk {
+    buffer: wgpu::Buffer,
+    bind_group: Option<wgpu::BindGroup>,
+    count: u32,
+}
+
+/// The splat pipeline for one target, and the stream it last prepared.
+#[derive(Debug)]
+pub struct SplatRenderer {
+    desc: TargetDesc,
+    pipeline: wgpu::RenderPipeline,
+    layout: wgpu::BindGroupLayout,
+    depth_layout: Option<wgpu::BindGroupLayout>,
+    depth_bind_group: Option<wgpu::BindGroup>,
+    uniform: wgpu::Buffer,
+    frames: Option<(wgpu::Buffer, u64)>,
+    chunks: Vec<Chunk>,
+    splats_per_draw: u64,
+}
+
+impl SplatRenderer {
+    /// A pipeline drawing into `desc`'s target on `device`. Chunks are as large as the device's
+    /// limits allow.
+    #[must_use]
+    pub fn new(device: &wgpu::Device, desc: &TargetDesc) -> Self {
+        let limits = device.limits();
+        let bytes = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        // Whole multiples of the offset alignment keep chunk boundaries valid binding offsets.
+        let align = u64::from(limits.min_storage_buffer_offset_alignment).max(SPLAT_BYTES);
+        let splats_per_draw = (bytes / align * align / SPLAT_BYTES).clamp(1, u64::from(u32::MAX));
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("kasumi splat"),
+            source: wgpu::ShaderSource::Wgsl(SPLAT_SHADER.into()),
+        });
+        let storage = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: true },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("kasumi splat"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: NonZeroU64::new(size_of::<ViewUniform>() as u64),
+                    },
+                    count: None,
+                },
+                storage(1),
+                storage(2),
+            ],
+        });
+        let depth_layout = desc.engine_depth.then(|| {
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("kasumi engine depth"),
+                entries: &[wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Depth,
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                }],
+            })
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("kasumi splat"),
+            bind_group_layouts: &[Some(&layout), depth_layout.as_ref()],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("kasumi splat"),
+            layout: Some(&pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_main"),
+                compilation_options: wgpu::PipelineCompilationOptions::default(),
+                buffers: &[],
+            },
+            primitive: wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::TriangleStrip,
+                ..Default::default()
+            },
+            depth_stencil: None,
+            multisample: wgpu::MultisampleState::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some(if desc.engine_depth { "fs_occluded" } else { "fs_main" }),
+                compilation_options: wgpu::PipelineCompilationOptions::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: desc.format,
+                    blend: Some(desc.blend),
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let uniform = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("kasumi view"),
+            size: size_of::<ViewUniform>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        Self {
+            desc: *desc,
+            pipeline,
+            layout,
+            depth_layout,
+            depth_bind_group: None,
+            uniform,
+            frames: None,
+            chunks: Vec::new(),
+            splats_per_draw,
+        }
+    }
+
+    /// Caps the splats one draw call takes (and one storage buffer holds) below the device's
+    /// limits: streams then split into more draws. For tests of the chunking, and for devices
+    /// whose limits overstate what they can allocate.
+    #[must_use]
+    pub fn with_max_splats_per_draw(mut self, n: u32) -> Self {
+        let align = (256 / SPLAT_BYTES) as u32;
+        self.splats_per_draw = u64::from(n.max(align) / align * align);
+        self
+    }
+
+    /// The target this renderer draws into.
+    #[must_use]
+    pub fn target(&self) -> &TargetDesc {
+        &self.desc
+    }
+
+    /// Splats per draw call (and per storage buffer).
+    #[must_use]
+    pub fn splats_per_draw(&self) -> u64 {
+        self.splats_per_draw
+    }
+
+    /// Uploads `stream` for `view` (which must be the engine's camera when drawing into an
+    /// engine's frame). `depth` is required when the target has
+    /// [`TargetDesc::engine_depth`] and refused otherwise.
+    pub fn prepare(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        view: &View,
+        depth: Option<EngineDepth<'_>>,
+        stream: &SplatStream,
+    ) -> Result<(), GpuError> {
+        self.prepare_splats(device, queue, view, depth, &stream.frames, &stream.splats)
+    }
+
+    /// [`SplatRenderer::prepare`] with the frames and a run of the splats (streams too large to
+    /// hold on the device at once are prepared and drawn a run at a time).
+    pub fn prepare_splats(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        view: &View,
+        depth: Option<EngineDepth<'_>>,
+        frames: &[SplatFrame],
+        splats: &[Splat],
+    ) -> Result<(), GpuError> {
+        check_view(view)?;
+        if let Some(bad) = splats.iter().position(|s| s.frame as usize >= frames.len()) {
+            return Err(GpuError::Stream(format!(
+                "splats[{bad}].frame = {} but the stream has {} frames",
+                splats[bad].frame,
+                frames.len()
+            )));
+        }
+        let world_from_clip = match (&self.depth_layout, depth) {
+            (Some(layout), Some(d)) => {
+                let inverse = d.clip_from_world.inverse();
+                if !inverse.is_finite() {
+                    return Err(GpuError::Target("EngineDepth::clip_from_world is not invertible".into()));
+                }
+                self.depth_bind_group = Some(device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("kasumi engine depth"),
+                    layout,
+                    entries: &[wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(d.view) }],
+                }));
+                inverse
+            }
+            (None, None) => Mat4::IDENTITY,
+            (Some(_), None) => {
+                return Err(GpuError::Target(
+                    "the target was made with engine_depth but prepare got no EngineDepth".into(),
+                ));
+            }
+            (None, Some(_)) => {
+                return Err(GpuError::Target(
+                    "prepare got an EngineDepth but the target was made without engine_depth".into(),
+                ));
+            }
+        };
+        queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&view_uniform(view, world_from_clip)));
+        self.upload_frames(device, queue, frames);
+        self.upload_splats(device, queue, splats);
+        self.bind(device);
+        Ok(())
+    }
+
+    fn upload_frames(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, frames: &[SplatFrame]) {
+        // An empty storage binding is invalid: keep at least one (unused) frame.
+        let bytes = (frames.len() as u64).max(1) * FRAME_BYTES;
+        if self.frames.as_ref().is_none_or(|(_, cap)| *cap < bytes) {
+            let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("kasumi frames"),
+                size: bytes,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            self.frames = Some((buffer, bytes));
+        }
+        if let Some((buffer, _)) = &self.frames {
+            queue.write_buffer(buffer, 0, bytemuck::cast_slice(frames));
+        }
+    }
+
+    fn upload_splats(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, splats: &[Splat]) {
+        let per = self.splats_per_draw as usize;
+        let runs = splats.chunks(per);
+        for chunk in &mut self.chunks {
+            chunk.count = 0;
+        }
+        for (i, run) in runs.enumerate() {
+            let bytes = run.len() as u64 * SPLAT_BYTES;
+            let reuse = self.chunks.get(i).is_some_and(|c| c.buffer.size() >= bytes);
+            if reuse {
+                queue.write_buffer(&self.chunks[i].buffer, 0, bytemuck::cast_slice(run));
+            } else {
+                let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("kasumi splats"),
+                    contents: bytemuck::cast_slice(run),
+                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                });
+                let chunk = Chunk { buffer, bind_group: None, count: 0 };
+                if i < self.chunks.len() {
+                    self.chunks[i] = chunk;
+                } else {
+                    self.chunks.push(chunk);
+                }
+            }
+            self.chunks[i].count = run.len() as u32;
+        }
+        // Spare chunks from a longer earlier stream stay allocated for reuse but draw nothing.
+    }
+
+    fn bind(&mut self, device: &wgpu::Device) {
+        let Some((frames, _)) = &self.frames else { return };
+        for chunk in &mut self.chunks {
+            chunk.bind_group = (chunk.count > 0).then(|| {
+                device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("kasumi splats"),
+                    layout: &self.layout,
+                    entries: &[
+                        wgpu::BindGroupEntry { binding: 0, resource: self.uniform.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: frames.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 2, resource: chunk.buffer.as_entire_binding() },
+                    ],
+                })
+            });
+        }
+    }
+
+    /// Splats the last [`SplatRenderer::prepare`] uploaded.
+    #[must_use]
+    pub fn prepared_splats(&self) -> u64 {
+        self.chunks.iter().map(|c| u64::from(c.count)).sum()
+    }
+
+    /// Draws the prepared stream into an engine's open render pass, in stream order. The pass
+    /// must have one colour attachment of the [`TargetDesc`]'s format and no depth attachment
+    /// (or a read-only one, since the shader only reads the [`EngineDepth`] texture).
+    pub fn draw(&self, pass: &mut wgpu::RenderPass<'_>) {
+        pass.set_pipeline(&self.pipeline);
+        if let Some(depth) = &self.depth_bind_group {
+            pass.set_bind_group(1, depth, &[]);
+        }
+        for chunk in &self.chunks {
+            if let Some(bind_group) = &chunk.bind_group {
+                pass.set_bind_group(0, bind_group, &[]);
+                pass.draw(0..4, 0..chunk.count);
+            }
+        }
+    }
+
+    /// Records the prepared stream into `encoder` as one render pass over `target`, keeping
+    /// what is there (`LoadOp::Load`).
+    pub fn record(&self, encoder: &mut wgpu::CommandEncoder, target: &wgpu::TextureView) {
+        self.record_pass(encoder, target, wgpu::LoadOp::Load);
+    }
+
+    /// One render pass over `target` with `load`, drawing the prepared stream.
+    pub(crate) fn record_pass(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        target: &wgpu::TextureView,
+        load: wgpu::LoadOp<wgpu::Color>,
+    ) {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("kasumi splats"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: target,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations { load, store: wgpu::StoreOp::Store },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        self.draw(&mut pass);
+    }
+}
+
+fn view_uniform(view: &View, world_from_clip: Mat4) -> ViewUniform {
+    ViewUniform {
+        position: view.position.into(),
+        half_extent: view.half_extent,
+        forward: view.forward.into(),
+        orthographic: u32::from(view.orthographic),
+        right: view.right.into(),
+        width: view.width as f32,
+        up: view.up.into(),
+        height: view.height as f32,
+        world_from_clip: world_from_clip.to_cols_array_2d(),
+    }
+}
+
+fn check_view(view: &View) -> Result<(), GpuError> {
+    let finite = |v: Vec3| v.is_finite();
+    if view.width == 0 || view.height == 0 {
+        return Err(GpuError::Target(format!("view size {}×{} must be at least 1×1", view.width, view.height)));
+    }
+    if !(finite(view.position) && finite(view.forward) && finite(view.right) && finite(view.up))
+        || !(view.half_extent.is_finite() && view.half_extent > 0.0)
+    {
+        return Err(GpuError::Target("view: position, axes and half_extent must be finite (half_extent > 0)".into()));
+    }
+    Ok(())
+}
+
+/// The pixel rectangle `[x0, x1) × [y0, y1)` the GPU draws for `splat` (the CPU mirror of the
+/// vertex stage of `shaders/splat.wgsl`): the bounding box of the projected kernel support, the
+/// parallelepiped `centre ± axes`, scaled about the projected centre by `1/s` for splats dilated
+/// by `s < 1`, clipped to the image. Every fragment outside it is exactly zero, so it is a
+/// tighter stand-in for [`kasumi_core::splat::splat_pixel_bounds`]. `None` when nothing is drawn.
+#[must_use]
+pub fn splat_quad_bounds(view: &View, frame: &SplatFrame, splat: &Splat) -> Option<[u32; 4]> {
+    let centre = Vec3::from(splat.centre);
+    let axis = |i: usize| Vec3::new(frame.axes[i][0], frame.axes[i][1], frame.axes[i][2]);
+    let mut lo = Vec2::splat(f32::INFINITY);
+    let mut hi = Vec2::splat(f32::NEG_INFINITY);
+    let mut whole = false;
+    for i in 0..8 {
+        let sign = |bit: usize| if i & bit == 0 { -1.0 } else { 1.0 };
+        let corner = centre + sign(1) * axis(0) + sign(2) * axis(1) + sign(4) * axis(2);
+        match view.project(corner) {
+            Some((p, _)) => {
+                lo = lo.min(p);
+                hi = hi.max(p);
+            }
+            None => {
+                whole = true;
+                break;
+            }
+        }
+    }
+    let mut scale = 1.0;
+    let projected = view.project(centre);
+    if let Some((c, z)) = projected {
+        let px = frame.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
+        if px < MIN_FOOTPRINT_PX {
+            scale = px / MIN_FOOTPRINT_PX;
+            if !whole && scale > 0.0 {
+                lo = c + (lo - c) / scale;
+                hi = c + (hi - c) / scale;
+            }
+        }
+    }
+    if whole {
+        lo = Vec2::ZERO;
+        hi = Vec2::new(view.width as f32, view.height as f32);
+    }
+    let x0 = lo.x.floor().max(0.0);
+    let y0 = lo.y.floor().max(0.0);
+    let x1 = hi.x.ceil().min(view.width as f32);
+    let y1 = hi.y.ceil().min(view.height as f32);
+    (x0 < x1 && y0 < y1 && scale > 0.0).then_some([x0 as u32, y0 as u32, x1 as u32, y1 as u32])
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::{Mat3, Quat};
+    use kasumi_core::scene::{Camera, Projection};
+    use kasumi_core::splat::{splat_fragment, splat_pixel_bounds};
+
+    use super::*;
+
+    /// Every pixel the CPU's bounds hold but the GPU's quad leaves out is exactly zero.
+    #[test]
+    fn quad_bounds_drop_only_zero_fragments() {
+        let views = [
+            Camera {
+                position: Vec3::new(0.7, 0.4, 3.0),
+                target: Vec3::ZERO,
+                up: Vec3::Y,
+                projection: Projection::Perspective { fov_y_deg: 40.0 },
+            }
+            .view(64, 48),
+            Camera {
+                position: Vec3::new(0.0, 0.0, 3.0),
+                target: Vec3::ZERO,
+                up: Vec3::Y,
+                projection: Projection::Orthographic { height: 2.0 },
+            }
+            .view(40, 40),
+        ];
+        let mut dropped = 0;
+        for view in &views {
+            for (k, cell) in [0.3f32, 0.05, 0.004].into_iter().enumerate() {
+                let rot = Quat::from_euler(glam::EulerRot::XYZ, 0.4 * k as f32, 0.9, 0.2);
+                let frame = SplatFrame::from_cell_axes(Mat3::from_quat(rot) * Mat3::from_diagonal(Vec3::splat(cell)));
+                for centre in [Vec3::ZERO, Vec3::new(0.37, -0.21, 0.4), Vec3::new(-0.9, 0.6, -0.3)] {
+                    let splat = Splat { centre: centre.into(), frame: 0, sigma: 5.0, colour: [1.0; 3] };
+                    let Some([x0, y0, x1, y1]) = splat_pixel_bounds(view, &frame, &splat) else { continue };
+                    let quad = splat_quad_bounds(view, &frame, &splat).unwrap_or([0; 4]);
+                    for y in y0..y1 {
+                        for x in x0..x1 {
+                            if (quad[0]..quad[2]).contains(&x) && (quad[1]..quad[3]).contains(&y) {
+                                continue;
+                            }
+                            dropped += 1;
+                            let (c, a) = splat_fragment(view, &frame, &splat, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+                            assert!(c == Vec3::ZERO && a == 0.0, "pixel ({x}, {y}) of cell {cell} at {centre}: {c} {a}");
+                        }
+                    }
+                }
+            }
+        }
+        assert!(dropped > 100, "the quad should be tighter than the CPU bounds ({dropped} pixels dropped)");
+    }
+}

@@ -1,0 +1,561 @@
+//! Scene files: RON text describing a [`Scene`] (the schema is in `docs/scene-format.md`).
+//!
+//! A file is one [`SceneFile`]: a `version`, the film, camera, background, ambient and lights,
+//! named materials and grids, volumes that place a grid with a material, and procedural
+//! [`Generator`]s that append their own grids, materials and (many) volumes. Grids come from
+//! Mitsuba 3 `.vol` files (paths relative to the scene file), from arrays written in the file,
+//! or from the procedural shapes of [`kasumi_core::procedural`].
+//!
+//! Reading goes through three checks, each with an error that says where and what:
+//!
+//! 1. **Syntax and schema** ([`parse`]): ron reports the position, `serde_path_to_error` the
+//!    field path, e.g. `scene.ron:12:21: volumes[0].transform.size: expected a 3-tuple of
+//!    floats …`. Unknown fields are refused (a misspelt field would otherwise be ignored
+//!    silently).
+//! 2. **Building** ([`SceneFile::build`]): names must resolve (`volumes[2].grid: no grid named
+//!    "smok"; the grids are "smoke", "ball"`), `.vol` files must exist and hold the channels
+//!    asked for (the message names the scene file and the `.vol` file).
+//! 3. **The model** ([`Scene::validate`]): ranges of every parameter, reported with the file.
+//!
+//! The RON extensions `implicit_some` (write `attenuation: (points: …)` rather than
+//! `Some((points: …))`) and `unwrap_variant_newtypes` (write `Cloud(particles: 2000)` and
+//! `Euler(0, 45, 0)`) are on for every file.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use glam::{Quat, UVec3, Vec3};
+use kasumi_core::io::vol::{VolError, VolGrid};
+use kasumi_core::procedural;
+use kasumi_core::scene::{Camera, Film, Grid, Light, Material, Transform, Volume};
+use kasumi_core::{ModelError, Scene};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::generator::Generator;
+
+/// The scene-file version this build reads and writes.
+pub const VERSION: u32 = 1;
+
+/// The embedded default scene (`assets/default.ron`): what `kasumi` shows without arguments.
+pub const DEFAULT_SCENE: &str = include_str!("../../../assets/default.ron");
+
+/// The name the embedded default scene has in messages.
+pub const DEFAULT_SCENE_NAME: &str = "<embedded assets/default.ron>";
+
+/// A scene file as written: everything a [`Scene`] needs, with names instead of indices.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    /// Format version; this build reads [`VERSION`].
+    pub version: u32,
+    /// Image size and PNG exposure.
+    pub film: Film,
+    /// The camera.
+    pub camera: Camera,
+    /// Background radiance, linear RGB, composited only into PNG output.
+    #[serde(default)]
+    pub background: Vec3,
+    /// Uniform ambient radiance `Ia`, linear RGB.
+    #[serde(default)]
+    pub ambient: Vec3,
+    /// Lights.
+    #[serde(default)]
+    pub lights: Vec<Light>,
+    /// Materials, referred to by `name` from [`VolumeEntry::material`].
+    #[serde(default)]
+    pub materials: Vec<Material>,
+    /// Grids, referred to by name from [`VolumeEntry::grid`].
+    #[serde(default)]
+    pub grids: Vec<GridEntry>,
+    /// Placed volumes.
+    #[serde(default)]
+    pub volumes: Vec<VolumeEntry>,
+    /// Procedural generators, run in order after the explicit volumes.
+    #[serde(default)]
+    pub generators: Vec<Generator>,
+}
+
+/// A named grid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridEntry {
+    /// Name the volumes use.
+    pub name: String,
+    /// Where the values come from.
+    pub source: GridSource,
+}
+
+/// Where a grid's values come from. Procedural shapes are sampled at the cell centres of the
+/// unit cube (see [`kasumi_core::procedural`]); sizes and radii are in unit-cube units.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum GridSource {
+    /// A Mitsuba 3 `.vol` file; `path` is relative to the scene file.
+    Vol {
+        /// The `.vol` file.
+        path: PathBuf,
+        /// Channel holding the density.
+        #[serde(default)]
+        density_channel: u32,
+        /// Channel holding temperatures in kelvin, if any.
+        #[serde(default)]
+        temperature_channel: Option<u32>,
+        /// First of three channels holding an RGB emission colour, if any.
+        #[serde(default)]
+        emission_channel: Option<u32>,
+    },
+    /// Values written in the file, `x` fastest: `density[(z·ny + y)·nx + x]`.
+    Raw {
+        /// Cells along x, y, z.
+        dims: UVec3,
+        /// Density per cell.
+        density: Vec<f32>,
+        /// Temperature per cell in kelvin.
+        #[serde(default)]
+        temperature: Option<Vec<f32>>,
+        /// Emission colour per cell.
+        #[serde(default)]
+        emission: Option<Vec<Vec3>>,
+    },
+    /// Constant density everywhere (a homogeneous box).
+    Constant {
+        /// Cells along x, y, z.
+        dims: UVec3,
+        /// The density.
+        density: f32,
+    },
+    /// A sphere centred in the cube, constant to `radius − falloff`, smoothstep to 0 at `radius`.
+    Sphere {
+        /// Cells along x, y, z.
+        dims: UVec3,
+        /// Outer radius (≤ 0.5 stays inside the cube).
+        radius: f32,
+        /// Width of the soft edge.
+        falloff: f32,
+        /// Density inside.
+        density: f32,
+    },
+    /// A Gaussian `peak · exp(−|u − ½|² / 2σ²)` centred in the cube.
+    Gaussian {
+        /// Cells along x, y, z.
+        dims: UVec3,
+        /// Standard deviation.
+        sigma: f32,
+        /// Density at the centre.
+        peak: f32,
+    },
+    /// The smooth asymmetric test field [`procedural::asymmetric`] times `density`.
+    Analytic {
+        /// Cells along x, y, z.
+        dims: UVec3,
+        /// Scale of the field (its values are in `[0, 1]`).
+        density: f32,
+    },
+}
+
+/// One placed volume.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VolumeEntry {
+    /// Name for messages and the viewer (default: the grid's name).
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Name of a grid in [`SceneFile::grids`].
+    pub grid: String,
+    /// Name of a material in [`SceneFile::materials`].
+    pub material: String,
+    /// Where the grid's unit cube goes.
+    pub transform: Placement,
+    /// Multiplies every density value of the grid for this volume.
+    #[serde(default = "one")]
+    pub density_scale: f32,
+}
+
+fn one() -> f32 {
+    1.0
+}
+
+/// Placement of a grid's unit cube: scale to `size`, rotate, then put its centre (or its
+/// `u = 0` corner) at the given point. Give `centre` or `corner`, not both; neither means
+/// centred on the origin.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Placement {
+    /// Size of the box along its own axes, world units.
+    pub size: Vec3,
+    /// World position of the box's centre; the rotation turns about it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub centre: Option<Vec3>,
+    /// World position of the corner `u = (0, 0, 0)`; the rotation turns about it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub corner: Option<Vec3>,
+    /// Rotation (identity by default).
+    #[serde(default)]
+    pub rotation: Rotation,
+}
+
+/// A rotation in a scene file.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Rotation {
+    /// Euler angles in degrees, applied about world X first, then Y, then Z
+    /// ([`Transform::rotation_from_euler_deg`]).
+    Euler(Vec3),
+    /// A unit quaternion `(x, y, z, w)`.
+    Quat(Quat),
+}
+
+impl Default for Rotation {
+    fn default() -> Self {
+        Self::Euler(Vec3::ZERO)
+    }
+}
+
+impl Rotation {
+    /// The quaternion.
+    #[must_use]
+    pub fn quat(&self) -> Quat {
+        match *self {
+            Self::Euler(deg) => Transform::rotation_from_euler_deg(deg),
+            Self::Quat(q) => q,
+        }
+    }
+}
+
+impl Placement {
+    /// The core transform; errors name the field relative to the placement.
+    pub fn transform(&self) -> Result<Transform, ModelError> {
+        let rotation = self.rotation.quat();
+        match (self.centre, self.corner) {
+            (Some(_), Some(_)) => Err(ModelError::new("corner", "give either centre or corner, not both")),
+            (None, Some(corner)) => Ok(Transform { scale: self.size, rotation, translation: corner }),
+            (centre, None) => Ok(Transform::centred(centre.unwrap_or(Vec3::ZERO), self.size, rotation)),
+        }
+    }
+}
+
+/// A scene file that cannot be read; every variant names the file.
+#[derive(Debug, Error)]
+pub enum SceneFileError {
+    /// The scene file could not be read.
+    #[error("{path}: cannot read the scene file: {source}")]
+    Io {
+        /// The scene file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The text is not a valid scene file.
+    #[error("{path}:{line}:{column}: {field}{message}")]
+    Parse {
+        /// The scene file.
+        path: PathBuf,
+        /// 1-based line of the problem.
+        line: usize,
+        /// 1-based column of the problem.
+        column: usize,
+        /// Field path (`volumes[0].transform.size: `), empty at the top level.
+        field: FieldPath,
+        /// What ron found and expected.
+        message: String,
+    },
+    /// The file declares a version this build does not read.
+    #[error("{path}: scene file version {found}, but this kasumi reads version {VERSION}")]
+    Version {
+        /// The scene file.
+        path: PathBuf,
+        /// The version in the file.
+        found: u32,
+    },
+    /// A value is out of range or a name does not resolve.
+    #[error("{path}: {error}")]
+    Model {
+        /// The scene file.
+        path: PathBuf,
+        /// Which field and why.
+        error: ModelError,
+    },
+    /// A `.vol` file named by a grid could not be read.
+    #[error("{path}: {field}: {source}")]
+    Vol {
+        /// The scene file.
+        path: PathBuf,
+        /// The grid entry (`grids[0] "smoke"`).
+        field: String,
+        /// The `.vol` error (it names the `.vol` file).
+        source: VolError,
+    },
+}
+
+/// A field path shown before a parse message, or nothing at the top level.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct FieldPath(pub String);
+
+impl fmt::Display for FieldPath {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.0.is_empty() || self.0 == "." { Ok(()) } else { write!(f, "{}: ", self.0) }
+    }
+}
+
+fn ron_options() -> ron::Options {
+    use ron::extensions::Extensions;
+    ron::Options::default().with_default_extension(Extensions::IMPLICIT_SOME | Extensions::UNWRAP_VARIANT_NEWTYPES)
+}
+
+/// ron names glam's types; say how to write them.
+fn with_hint(message: String) -> String {
+    if message.contains("`Vec3`") {
+        message + "; write a vector as (x, y, z)"
+    } else if message.contains("`Quat`") {
+        message + "; write a quaternion as (x, y, z, w)"
+    } else if message.contains("`UVec3`") {
+        message + "; write cell counts as (nx, ny, nz)"
+    } else {
+        message
+    }
+}
+
+/// Only the version, read before the full schema so that a file from another version gets a
+/// version error rather than a confusing schema one.
+#[derive(Deserialize)]
+struct VersionProbe {
+    version: Option<u32>,
+}
+
+/// Parses scene-file text; `path` names the file in errors.
+pub fn parse(text: &str, path: &Path) -> Result<SceneFile, SceneFileError> {
+    let parse_error = |e: ron::error::SpannedError, field: String| SceneFileError::Parse {
+        path: path.to_owned(),
+        line: e.span.start.line,
+        column: e.span.start.col,
+        field: FieldPath(field.trim_end_matches(".?").trim_end_matches('?').to_owned()),
+        message: with_hint(e.code.to_string()),
+    };
+    // A probe that fails (bad syntax) falls through to the full parse, which reports it.
+    if let Ok(VersionProbe { version: Some(found) }) = ron_options().from_str::<VersionProbe>(text)
+        && found != VERSION
+    {
+        return Err(SceneFileError::Version { path: path.to_owned(), found });
+    }
+    let options = ron_options();
+    let mut de = ron::Deserializer::from_str_with_options(text, &options).map_err(|e| parse_error(e, String::new()))?;
+    let file: SceneFile = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let field = e.path().to_string();
+        let spanned = de.span_error(e.into_inner());
+        parse_error(spanned, field)
+    })?;
+    de.end().map_err(|e| parse_error(de.span_error(e), String::new()))?;
+    Ok(file)
+}
+
+/// Reads, builds and validates the scene file at `path`.
+pub fn load(path: &Path) -> Result<Scene, SceneFileError> {
+    read(path)?.build(path)
+}
+
+/// Reads and parses the scene file at `path` without building it.
+pub fn read(path: &Path) -> Result<SceneFile, SceneFileError> {
+    let text = std::fs::read_to_string(path).map_err(|source| SceneFileError::Io { path: path.to_owned(), source })?;
+    parse(&text, path)
+}
+
+/// The embedded default scene, parsed.
+pub fn default_scene_file() -> Result<SceneFile, SceneFileError> {
+    parse(DEFAULT_SCENE, Path::new(DEFAULT_SCENE_NAME))
+}
+
+/// The embedded default scene, built.
+pub fn default_scene() -> Result<Scene, SceneFileError> {
+    default_scene_file()?.build(Path::new(DEFAULT_SCENE_NAME))
+}
+
+impl SceneFile {
+    /// Builds and validates the scene. `origin` is the scene file's path: relative `.vol` paths
+    /// are resolved against its folder, and errors name it.
+    pub fn build(&self, origin: &Path) -> Result<Scene, SceneFileError> {
+        let model = |error: ModelError| SceneFileError::Model { path: origin.to_owned(), error };
+        if self.version != VERSION {
+            return Err(SceneFileError::Version { path: origin.to_owned(), found: self.version });
+        }
+        let base = origin.parent().unwrap_or(Path::new(""));
+        let grid_names = unique_names("grids", self.grids.iter().map(|g| g.name.as_str())).map_err(model)?;
+        let material_names =
+            unique_names("materials", self.materials.iter().map(|m| m.name.as_str())).map_err(model)?;
+        let mut grids = Vec::with_capacity(self.grids.len());
+        for (i, entry) in self.grids.iter().enumerate() {
+            grids.push(Arc::new(entry.source.build(base).map_err(|e| match e {
+                SourceError::Model(e) => model(e.within(&format!("grids[{i}].source"))),
+                SourceError::Vol(source) => SceneFileError::Vol {
+                    path: origin.to_owned(),
+                    field: format!("grids[{i}] {:?}", entry.name),
+                    source,
+                },
+            })?));
+        }
+        let mut volumes = Vec::with_capacity(self.volumes.len());
+        for (i, v) in self.volumes.iter().enumerate() {
+            let at = |f: &str| format!("volumes[{i}].{f}");
+            let grid = resolve(&grid_names, &v.grid, "grid").map_err(|e| model(ModelError::new(at("grid"), e)))?;
+            let material = resolve(&material_names, &v.material, "material")
+                .map_err(|e| model(ModelError::new(at("material"), e)))?;
+            let transform = v.transform.transform().map_err(|e| model(e.within(&at("transform"))))?;
+            volumes.push(Volume {
+                name: v.name.clone().unwrap_or_else(|| v.grid.clone()),
+                grid,
+                material,
+                transform,
+                density_scale: v.density_scale,
+            });
+        }
+        let mut scene = Scene {
+            grids,
+            materials: self.materials.clone(),
+            volumes,
+            lights: self.lights.iter().map(normalised).collect(),
+            ambient: self.ambient,
+            background: self.background,
+            camera: self.camera,
+            film: self.film,
+        };
+        for (i, g) in self.generators.iter().enumerate() {
+            g.append_to(&mut scene).map_err(|e| model(e.within(&format!("generators[{i}]"))))?;
+        }
+        scene.validate().map_err(model)?;
+        Ok(scene)
+    }
+
+    /// The file as pretty RON text, which [`parse`] reads back to the same value.
+    #[must_use]
+    pub fn to_ron(&self) -> String {
+        use ron::extensions::Extensions;
+        let pretty = ron::ser::PrettyConfig::new()
+            .struct_names(false)
+            .extensions(Extensions::IMPLICIT_SOME | Extensions::UNWRAP_VARIANT_NEWTYPES);
+        // Serialising plain data into a String cannot fail: no map keys are non-strings and
+        // every float is written as it is.
+        ron::ser::to_string_pretty(self, pretty).unwrap_or_else(|e| format!("// cannot serialise: {e}"))
+    }
+}
+
+/// Directional lights may be written with any non-zero direction: it is normalised here (a
+/// zero or non-finite one is left for [`Scene::validate`] to report).
+fn normalised(light: &Light) -> Light {
+    match *light {
+        Light::Directional { direction, irradiance } if direction.length() > 0.0 && direction.is_finite() => {
+            Light::Directional { direction: direction.normalize(), irradiance }
+        }
+        l => l,
+    }
+}
+
+/// Index of every name; duplicates are an error naming the list.
+fn unique_names<'a>(list: &str, names: impl Iterator<Item = &'a str>) -> Result<Vec<(&'a str, usize)>, ModelError> {
+    let mut out: Vec<(&str, usize)> = Vec::new();
+    for (i, n) in names.enumerate() {
+        if let Some((_, j)) = out.iter().find(|(m, _)| *m == n) {
+            return Err(ModelError::new(
+                format!("{list}[{i}].name"),
+                format!("{n:?} is already the name of {list}[{j}]"),
+            ));
+        }
+        out.push((n, i));
+    }
+    Ok(out)
+}
+
+fn resolve(names: &[(&str, usize)], name: &str, what: &str) -> Result<usize, String> {
+    names.iter().find(|(n, _)| *n == name).map(|(_, i)| *i).ok_or_else(|| {
+        let known: Vec<String> = names.iter().map(|(n, _)| format!("{n:?}")).collect();
+        if known.is_empty() {
+            format!("no {what} named {name:?}: the file defines no {what}s")
+        } else {
+            format!("no {what} named {name:?}; the {what}s are {}", known.join(", "))
+        }
+    })
+}
+
+/// Most cells a procedural grid may have (512³): more is a typo, and would exhaust memory.
+const MAX_CELLS: u64 = 1 << 27;
+
+fn check_cells(dims: UVec3) -> Result<(), ModelError> {
+    let n = dims.as_u64vec3().element_product();
+    if dims.min_element() == 0 || n > MAX_CELLS {
+        return Err(ModelError::new("dims", format!("{dims} must have every side ≥ 1 and at most {MAX_CELLS} cells")));
+    }
+    Ok(())
+}
+
+enum SourceError {
+    Model(ModelError),
+    Vol(VolError),
+}
+
+impl From<ModelError> for SourceError {
+    fn from(e: ModelError) -> Self {
+        Self::Model(e)
+    }
+}
+
+impl GridSource {
+    /// The grid; relative `.vol` paths are resolved against `base`.
+    fn build(&self, base: &Path) -> Result<Grid, SourceError> {
+        if let Self::Constant { dims, .. }
+        | Self::Sphere { dims, .. }
+        | Self::Gaussian { dims, .. }
+        | Self::Analytic { dims, .. } = self
+        {
+            check_cells(*dims)?;
+        }
+        Ok(match self {
+            Self::Vol { path, density_channel, temperature_channel, emission_channel } => {
+                let full = base.join(path);
+                let vol = VolGrid::read(&full).map_err(SourceError::Vol)?;
+                let channel = |field: &str, c: u32, width: u32| {
+                    if c + width <= vol.channels {
+                        Ok(vol.channel(c))
+                    } else {
+                        Err(SourceError::Vol(VolError::Format {
+                            path: full.clone(),
+                            offset: 20,
+                            reason: format!(
+                                "{field} = {c} asks for channel {}, but the file has {} channel(s)",
+                                c + width - 1,
+                                vol.channels
+                            ),
+                        }))
+                    }
+                };
+                let mut grid = Grid::try_new(vol.dims, channel("density_channel", *density_channel, 1)?)?;
+                if let Some(c) = temperature_channel {
+                    grid = grid.with_temperature(channel("temperature_channel", *c, 1)?)?;
+                }
+                if let Some(c) = emission_channel {
+                    let (r, g, b) = (channel("emission_channel", *c, 3)?, vol.channel(c + 1), vol.channel(c + 2));
+                    grid = grid
+                        .with_emission(r.iter().zip(&g).zip(&b).map(|((&r, &g), &b)| Vec3::new(r, g, b)).collect())?;
+                }
+                grid
+            }
+            Self::Raw { dims, density, temperature, emission } => {
+                let mut grid = Grid::try_new(*dims, density.clone())?;
+                if let Some(t) = temperature {
+                    grid = grid.with_temperature(t.clone())?;
+                }
+                if let Some(e) = emission {
+                    grid = grid.with_emission(e.clone())?;
+                }
+                grid
+            }
+            Self::Constant { dims, density } => procedural::constant_box(*dims, *density)?,
+            Self::Sphere { dims, radius, falloff, density } => {
+                procedural::smooth_sphere(*dims, *radius, *falloff, *density)?
+            }
+            Self::Gaussian { dims, sigma, peak } => procedural::gaussian_blob(*dims, *sigma, *peak)?,
+            Self::Analytic { dims, density } => procedural::asymmetric_field(*dims, *density)?,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests;

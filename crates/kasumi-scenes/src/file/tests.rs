@@ -1,0 +1,158 @@
+//! Scene-file tests: the shipped scenes build, round trips, and every kind of error message.
+
+use std::path::{Path, PathBuf};
+
+use glam::{UVec3, Vec3};
+use kasumi_core::io::vol::VolGrid;
+
+use super::*;
+
+fn assets() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets")
+}
+
+/// A minimal valid file with `volumes` spliced into it.
+fn minimal(extra: &str) -> String {
+    format!(
+        "(version: 1, film: (width: 8, height: 6), \
+         camera: (position: (0, 0, 5), target: (0, 0, 0), up: (0, 1, 0), projection: Perspective(fov_y_deg: 40)), \
+         materials: [(name: \"m\", gamma: 1.0, kind: Phase(albedo: (0.5, 0.5, 0.5), phase: Isotropic))], \
+         grids: [(name: \"g\", source: Constant(dims: (2, 2, 2), density: 1.0))], {extra})"
+    )
+}
+
+fn err(text: &str) -> String {
+    match parse(text, Path::new("scene.ron")).and_then(|f| f.build(Path::new("scene.ron"))) {
+        Ok(_) => panic!("expected an error for {text}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn the_default_scene_builds() {
+    let scene = default_scene().unwrap();
+    assert!(scene.volumes.len() >= 1000, "{} volumes", scene.volumes.len());
+    assert!(scene.grids.len() < 20, "particles share templates");
+    assert_eq!(scene.lights.len(), 1);
+}
+
+#[test]
+fn the_complete_example_builds_and_is_the_one_in_the_docs() {
+    let path = assets().join("example.ron");
+    let scene = load(&path).unwrap();
+    assert_eq!(scene.materials.len(), 6, "five named materials and the cloud's");
+    assert_eq!(scene.volumes.len(), 6 + 200);
+    // The .vol grid was found relative to the scene file and keeps its x-fastest layout.
+    assert_eq!(scene.grids[0].dims(), UVec3::new(12, 10, 8));
+    // Directions are normalised on reading.
+    let Light::Directional { direction, .. } = scene.lights[0] else { panic!() };
+    assert!((direction.length() - 1.0).abs() < 1e-6);
+    // Euler degrees: 30° about y.
+    let q = scene.volumes[1].transform.rotation;
+    assert!((q * Vec3::X - Vec3::new(30f32.to_radians().cos(), 0.0, -30f32.to_radians().sin())).length() < 1e-5);
+    // Centre vs corner placement.
+    assert!((scene.volumes[0].transform.to_world(Vec3::splat(0.5)) - Vec3::new(-1.3, 0.8, 0.0)).length() < 1e-5);
+    assert_eq!(scene.volumes[5].transform.translation, Vec3::new(-3.0, -0.2, -2.0));
+    let docs = std::fs::read_to_string(assets().join("../docs/scene-format.md")).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(docs.contains(text.trim()), "docs/scene-format.md must contain assets/example.ron verbatim");
+}
+
+#[test]
+fn to_ron_reads_back_to_the_same_file() {
+    let file = read(&assets().join("example.ron")).unwrap();
+    let text = file.to_ron();
+    assert_eq!(parse(&text, Path::new("saved.ron")).unwrap(), file, "{text}");
+}
+
+#[test]
+fn syntax_errors_name_file_line_and_column() {
+    let e = err("(\n  version: 1,\n  film: (width: 8 height: 6),\n)");
+    assert!(e.starts_with("scene.ron:3:"), "{e}");
+    assert!(e.contains("film"), "{e}");
+}
+
+#[test]
+fn type_errors_name_the_field_and_what_was_expected() {
+    let text = minimal("volumes: [(grid: \"g\", material: \"m\", transform: (size: \"big\"))]");
+    let e = err(&text);
+    assert!(e.starts_with("scene.ron:1:"), "{e}");
+    assert!(e.contains("volumes[0].transform.size"), "{e}");
+    assert!(e.to_lowercase().contains("expected"), "{e}");
+}
+
+#[test]
+fn unknown_and_missing_fields_are_reported() {
+    let e = err(&minimal("volumes: [(grid: \"g\", material: \"m\", transform: (size: (1, 1, 1), centr: (0, 0, 0)))]"));
+    assert!(e.contains("volumes[0].transform") && e.contains("centr"), "{e}");
+    let e = err(&minimal("volumes: [(grid: \"g\", transform: (size: (1, 1, 1)))]"));
+    assert!(e.contains("volumes[0]") && e.contains("material"), "{e}");
+    // Optional fields of the core's types are checked too: a typo is not a silent default.
+    let e = err(&minimal("").replace("phase: Isotropic)", "phase: Isotropic), emision: (1, 1, 1)"));
+    assert!(e.contains("materials[0].emision") && e.contains("expected one of"), "{e}");
+    let e = err(&minimal("").replace("height: 6)", "height: 6, exposur: 1)"));
+    assert!(e.contains("film.exposur"), "{e}");
+    let e = err("(film: (width: 8, height: 6))");
+    assert!(e.contains("version"), "{e}");
+}
+
+#[test]
+fn names_must_resolve() {
+    let e = err(&minimal("volumes: [(grid: \"gg\", material: \"m\", transform: (size: (1, 1, 1)))]"));
+    assert_eq!(e, "scene.ron: volumes[0].grid: no grid named \"gg\"; the grids are \"g\"");
+    let e = err(&minimal("volumes: [(grid: \"g\", material: \"x\", transform: (size: (1, 1, 1)))]"));
+    assert!(e.contains("volumes[0].material: no material named \"x\""), "{e}");
+}
+
+#[test]
+fn model_errors_are_reported_with_the_file() {
+    let text = minimal("lights: [Directional(direction: (0, -1, 0), irradiance: (1, -1, 1))]");
+    assert!(err(&text).starts_with("scene.ron: lights[0].irradiance:"), "{}", err(&text));
+    let text = minimal("volumes: [(grid: \"g\", material: \"m\", transform: (size: (1, 0, 1)))]");
+    assert!(err(&text).contains("volumes[0].transform.scale"), "{}", err(&text));
+    let text = minimal(
+        "volumes: [(grid: \"g\", material: \"m\", transform: (size: (1, 1, 1), centre: (0, 0, 0), corner: (0, 0, 0)))]",
+    );
+    assert!(err(&text).contains("volumes[0].transform.corner: give either centre or corner"), "{}", err(&text));
+    let text = minimal("generators: [Cloud(particles: 0)]");
+    assert!(err(&text).contains("generators[0].cloud.particles"), "{}", err(&text));
+    let raw = "grids: [(name: \"r\", source: Raw(dims: (2, 1, 1), density: [1.0]))]";
+    let text = minimal("").replace("grids: [(name: \"g\", source: Constant(dims: (2, 2, 2), density: 1.0))], ", raw);
+    assert!(err(&text).contains("grids[0].source.density: 1 values for 2×1×1"), "{}", err(&text));
+}
+
+#[test]
+fn versions_other_than_this_one_are_refused() {
+    let e = err(&minimal("").replace("version: 1", "version: 7"));
+    assert_eq!(e, "scene.ron: scene file version 7, but this kasumi reads version 1");
+}
+
+#[test]
+fn vol_files_are_relative_to_the_scene_and_errors_name_both_files() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("data")).unwrap();
+    let vol = VolGrid { dims: UVec3::new(3, 2, 1), channels: 2, bbox: (Vec3::ZERO, Vec3::ONE), data: vec![0.5; 12] };
+    std::fs::write(dir.path().join("data/g.vol"), vol.to_bytes()).unwrap();
+    let scene_path = dir.path().join("s.ron");
+    let with = |source: &str| {
+        minimal("volumes: [(grid: \"v\", material: \"m\", transform: (size: (1, 1, 1)))]").replace(
+            "(name: \"g\", source: Constant(dims: (2, 2, 2), density: 1.0))",
+            &format!("(name: \"v\", source: {source})"),
+        )
+    };
+    std::fs::write(&scene_path, with("Vol(path: \"data/g.vol\", temperature_channel: 1)")).unwrap();
+    let scene = load(&scene_path).unwrap();
+    assert_eq!(scene.grids[0].dims(), UVec3::new(3, 2, 1));
+    assert!(scene.grids[0].temperature().is_some());
+
+    std::fs::write(&scene_path, with("Vol(path: \"data/missing.vol\")")).unwrap();
+    let e = load(&scene_path).unwrap_err().to_string();
+    assert!(e.contains("s.ron") && e.contains("grids[0] \"v\"") && e.contains("missing.vol"), "{e}");
+
+    std::fs::write(&scene_path, with("Vol(path: \"data/g.vol\", emission_channel: 0)")).unwrap();
+    let e = load(&scene_path).unwrap_err().to_string();
+    assert!(e.contains("s.ron") && e.contains("g.vol") && e.contains("the file has 2 channel(s)"), "{e}");
+
+    let e = load(&dir.path().join("nope.ron")).unwrap_err().to_string();
+    assert!(e.contains("nope.ron: cannot read the scene file"), "{e}");
+}

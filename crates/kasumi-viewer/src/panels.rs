@@ -1,0 +1,410 @@
+//! The control panel: file, camera, lights, material, quality, method and timings.
+//!
+//! Every widget edits [`ViewerState`] (directly for plain values, through its methods for
+//! anything with a convention attached, such as the light direction); the stages notice the
+//! change on the next update. Widgets clamp to the model's ranges (albedo in `[0, 1]`,
+//! `|g| < 1`, …), so an edit cannot make the scene invalid.
+
+use std::path::{Path, PathBuf};
+
+use egui::{DragValue, Ui};
+use glam::Vec3;
+use kasumi_core::io::image_io::{self, ToneMap};
+use kasumi_core::light_pass::{BufferResolution, LightPassMode};
+use kasumi_core::scene::{AttenuationCurve, Light, MaterialKind, Phase, Projection};
+use kasumi_core::splat::Compositing;
+
+use crate::app::{ViewerApp, median};
+use crate::light_gizmo::{self, GizmoFrame};
+use crate::scene_io;
+use crate::stages::Compositor;
+use kasumi_core::compositor::CpuCompositor;
+use crate::state::{Method, ViewerState};
+
+/// Text fields of the file section.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Paths {
+    open: String,
+    save_scene: String,
+    save_image: String,
+}
+
+impl Paths {
+    /// Defaults next to the scene's file (or the working directory for the default scene).
+    pub(crate) fn for_state(state: &ViewerState) -> Self {
+        let stem = state.path.as_deref().and_then(Path::file_stem).map_or("default".into(), |s| s.to_string_lossy());
+        Self {
+            open: state.path.as_deref().map(|p| p.display().to_string()).unwrap_or_default(),
+            save_scene: format!("{stem}-edited.ron"),
+            save_image: format!("{stem}.png"),
+        }
+    }
+}
+
+/// Draws the whole panel.
+pub(crate) fn show(app: &mut ViewerApp, ui: &mut Ui) {
+    egui::ScrollArea::vertical().show(ui, |ui| {
+        ui.heading("kasumi");
+        ui.label(app.state.title());
+        if let Some(m) = &app.message {
+            ui.colored_label(ui.visuals().warn_fg_color, m);
+        }
+        egui::CollapsingHeader::new("File").default_open(false).show(ui, |ui| file(app, ui));
+        egui::CollapsingHeader::new("Camera").default_open(true).show(ui, |ui| camera(&mut app.state, ui));
+        egui::CollapsingHeader::new("Lights").default_open(true).show(ui, |ui| lights(&mut app.state, ui));
+        egui::CollapsingHeader::new("Material").default_open(false).show(ui, |ui| material(&mut app.state, ui));
+        egui::CollapsingHeader::new("Quality").default_open(false).show(ui, |ui| quality(&mut app.state, ui));
+        egui::CollapsingHeader::new("Method").default_open(true).show(ui, |ui| method(app, ui));
+        egui::CollapsingHeader::new("Timings").default_open(true).show(ui, |ui| timings(app, ui));
+    });
+}
+
+fn vec3_row(ui: &mut Ui, label: &str, v: &mut Vec3, speed: f32) -> bool {
+    ui.horizontal(|ui| {
+        ui.label(label);
+        let mut changed = false;
+        for c in [&mut v.x, &mut v.y, &mut v.z] {
+            changed |= ui.add(DragValue::new(c).speed(speed).max_decimals(3)).changed();
+        }
+        changed
+    })
+    .inner
+}
+
+/// An RGB quantity as a colour (max channel 1) times a strength.
+fn colour_strength(ui: &mut Ui, label: &str, v: &mut Vec3, max: f32) {
+    let strength = v.max_element();
+    let mut colour = if strength > 0.0 { (*v / strength).to_array() } else { [1.0; 3] };
+    let mut s = strength;
+    ui.horizontal(|ui| {
+        ui.label(label);
+        let c = egui::color_picker::color_edit_button_rgb(ui, &mut colour).changed();
+        let d = ui.add(DragValue::new(&mut s).speed(0.05).range(0.0..=max).max_decimals(3)).changed();
+        if c || d {
+            let colour = Vec3::from(colour);
+            let m = colour.max_element();
+            *v = if m > 0.0 { colour / m * s } else { Vec3::ZERO };
+        }
+    });
+}
+
+fn file(app: &mut ViewerApp, ui: &mut Ui) {
+    ui.horizontal(|ui| {
+        ui.text_edit_singleline(&mut app.paths.open);
+        if ui.button("Open").clicked() {
+            let path = PathBuf::from(app.paths.open.trim());
+            match scene_io::load(Some(&path)).and_then(|l| {
+                let file = l.file.clone();
+                Ok((ViewerState::new(l.scene, l.path)?, file))
+            }) {
+                Ok((state, file)) => {
+                    app.replace(state, file);
+                    app.message = None;
+                }
+                Err(e) => app.message = Some(e.to_string()),
+            }
+        }
+    });
+    if ui.button("Open the default scene").clicked() {
+        match scene_io::load(None) {
+            Ok(l) => match ViewerState::new(l.scene, None) {
+                Ok(state) => app.replace(state, l.file),
+                Err(e) => app.message = Some(e.to_string()),
+            },
+            Err(e) => app.message = Some(e.to_string()),
+        }
+    }
+    ui.horizontal(|ui| {
+        ui.text_edit_singleline(&mut app.paths.save_scene);
+        if ui.button("Save scene").clicked() {
+            let path = PathBuf::from(app.paths.save_scene.trim());
+            app.message = Some(match scene_io::save(&path, &app.file, &app.state.scene, app.view_size) {
+                Ok(lost) if lost.is_empty() => format!("saved {}", path.display()),
+                Ok(lost) => format!("saved {}; edits of material(s) {} are not kept", path.display(), lost.join(", ")),
+                Err(e) => e.to_string(),
+            });
+        }
+    });
+    ui.horizontal(|ui| {
+        ui.text_edit_singleline(&mut app.paths.save_image);
+        if ui.button("Save image").on_hover_text("PNG: tone-mapped over the background; EXR: linear").clicked() {
+            let path = PathBuf::from(app.paths.save_image.trim());
+            let s = &app.state.scene;
+            let tone = ToneMap { background: s.background, exposure: s.film.exposure };
+            app.message = Some(match image_io::write_image(&path, app.shown_image(), tone) {
+                Ok(()) => format!("saved {}", path.display()),
+                Err(e) => e.to_string(),
+            });
+        }
+    });
+}
+
+fn camera(state: &mut ViewerState, ui: &mut Ui) {
+    ui.label("Drag: orbit · right/middle or shift-drag: pan · wheel: zoom · double-click: reset");
+    let c = state.scene.camera;
+    let (mut position, mut target, mut projection) = (c.position, c.target, c.projection);
+    let mut changed = vec3_row(ui, "position", &mut position, 0.1);
+    changed |= vec3_row(ui, "target", &mut target, 0.1);
+    ui.horizontal(|ui| match &mut projection {
+        Projection::Perspective { fov_y_deg } => {
+            ui.label("vertical fov °");
+            changed |= ui.add(DragValue::new(fov_y_deg).speed(0.2).range(1.0..=170.0)).changed();
+        }
+        Projection::Orthographic { height } => {
+            ui.label("ortho height");
+            changed |= ui.add(DragValue::new(height).speed(0.1).range(1e-3..=1e6)).changed();
+        }
+    });
+    if changed && state.set_camera(position, target, projection).is_err() {
+        // Target on the eye or looking straight up: keep the previous camera.
+        ui.label("(that camera is degenerate)");
+    }
+    ui.horizontal(|ui| {
+        if ui.button("Reset camera").clicked() {
+            state.reset_camera();
+        }
+        ui.checkbox(&mut state.show_overlays, "overlays");
+    });
+    ui.horizontal(|ui| {
+        ui.label("exposure (stops)");
+        ui.add(DragValue::new(&mut state.scene.film.exposure).speed(0.05).range(-20.0..=20.0));
+    });
+}
+
+fn lights(state: &mut ViewerState, ui: &mut Ui) {
+    let frame: GizmoFrame = state.gizmo_frame();
+    let mut remove = None;
+    for i in 0..state.scene.lights.len() {
+        ui.push_id(i, |ui| {
+            ui.separator();
+            ui.horizontal(|ui| {
+                ui.strong(format!("light {i}"));
+                if ui.small_button("remove").clicked() {
+                    remove = Some(i);
+                }
+            });
+            if let Some(mut towards) = state.light_towards(i) {
+                ui.label("direction towards the light (drag the dot; ring = behind the cloud)");
+                ui.horizontal(|ui| {
+                    let mut changed = light_gizmo::towards_light(ui, &mut towards, frame, 110.0);
+                    ui.vertical(|ui| {
+                        for (name, c) in [("x", &mut towards.x), ("y", &mut towards.y), ("z", &mut towards.z)] {
+                            ui.horizontal(|ui| {
+                                ui.label(name);
+                                changed |= ui.add(DragValue::new(c).speed(0.01).range(-1.0..=1.0)).changed();
+                            });
+                        }
+                        if ui.button("flip").on_hover_text("through the rim to the other hemisphere").clicked() {
+                            towards -= 2.0 * towards.dot(frame.back) * frame.back;
+                            changed = true;
+                        }
+                    });
+                    if changed {
+                        // A zero vector is refused and the light stays where it was.
+                        let _ = state.set_light_towards(i, towards);
+                    }
+                });
+            }
+            match &mut state.scene.lights[i] {
+                Light::Directional { irradiance, .. } => colour_strength(ui, "irradiance", irradiance, 1e4),
+                Light::Point { position, intensity } => {
+                    vec3_row(ui, "position", position, 0.1);
+                    colour_strength(ui, "intensity", intensity, 1e8);
+                }
+            }
+        });
+    }
+    if let Some(i) = remove {
+        state.remove_light(i);
+    }
+    ui.separator();
+    if ui.button("Add a directional light").clicked() {
+        state.add_light();
+    }
+    colour_strength(ui, "ambient", &mut state.scene.ambient, 1e3);
+}
+
+fn material(state: &mut ViewerState, ui: &mut Ui) {
+    for (i, m) in state.scene.materials.iter_mut().enumerate() {
+        ui.push_id(i, |ui| {
+            ui.strong(&m.name);
+            ui.horizontal(|ui| {
+                ui.label("γ (extinction per density)");
+                ui.add(DragValue::new(&mut m.gamma).speed(0.05).range(0.0..=1e4));
+            });
+            if let MaterialKind::Phase { albedo, phase } = &mut m.kind {
+                ui.horizontal(|ui| {
+                    ui.label("albedo");
+                    let mut a = albedo.to_array();
+                    if egui::color_picker::color_edit_button_rgb(ui, &mut a).changed() {
+                        *albedo = Vec3::from(a).clamp(Vec3::ZERO, Vec3::ONE);
+                    }
+                });
+                phase_ui(ui, phase);
+            }
+            attenuation_ui(ui, &mut m.attenuation);
+            ui.separator();
+        });
+    }
+}
+
+fn phase_ui(ui: &mut Ui, phase: &mut Phase) {
+    let g_range = -0.99..=0.99;
+    match phase {
+        Phase::HenyeyGreenstein { g } => {
+            ui.horizontal(|ui| {
+                ui.label("phase g");
+                ui.add(DragValue::new(g).speed(0.01).range(g_range));
+            });
+        }
+        Phase::RayleighHg { rayleigh_weight, g } => {
+            ui.horizontal(|ui| {
+                ui.label("phase g");
+                ui.add(DragValue::new(g).speed(0.01).range(g_range));
+            });
+            ui.horizontal(|ui| {
+                ui.label("Rayleigh weight");
+                ui.add(DragValue::new(rayleigh_weight).speed(0.01).range(0.0..=1.0));
+            });
+        }
+        Phase::Isotropic | Phase::Rayleigh => {
+            ui.label(format!("phase: {phase:?}"));
+        }
+    }
+}
+
+/// The attenuation curve as editable `(ρ, c)` points; the first stays at `(0, 0)` and the
+/// others are kept increasing in ρ and non-decreasing in c, as the model requires.
+fn attenuation_ui(ui: &mut Ui, curve: &mut Option<AttenuationCurve>) {
+    let mut on = curve.is_some();
+    if ui.checkbox(&mut on, "attenuation curve (shadows only)").changed() {
+        *curve = on.then(|| AttenuationCurve { points: vec![(0.0, 0.0), (0.5, 0.25), (1.0, 1.0)] });
+    }
+    let Some(c) = curve else { return };
+    let mut remove = None;
+    for k in 1..c.points.len() {
+        let (lo_x, lo_y) = c.points[k - 1];
+        ui.horizontal(|ui| {
+            let (x, y) = &mut c.points[k];
+            ui.label("ρ");
+            ui.add(DragValue::new(x).speed(0.01).range(lo_x + 1e-3..=1e3));
+            ui.label("c");
+            ui.add(DragValue::new(y).speed(0.01).range(lo_y..=1e3));
+            if ui.small_button("−").clicked() {
+                remove = Some(k);
+            }
+        });
+    }
+    if let Some(k) = remove
+        && c.points.len() > 2
+    {
+        c.points.remove(k);
+    }
+    if ui.small_button("add point").clicked()
+        && let Some(&(x, y)) = c.points.last()
+    {
+        c.points.push((x + 0.5, y + 0.5));
+    }
+}
+
+fn quality(state: &mut ViewerState, ui: &mut Ui) {
+    let light = &mut state.settings.light;
+    ui.horizontal(|ui| {
+        ui.label("shadow buffer");
+        let mut auto = matches!(light.resolution, BufferResolution::Auto { .. });
+        if ui.radio_value(&mut auto, true, "auto").clicked() {
+            light.resolution = BufferResolution::Auto { texels_per_cell: 1.0 };
+        }
+        if ui.radio_value(&mut auto, false, "fixed").clicked() {
+            light.resolution = BufferResolution::Texels(256);
+        }
+    });
+    match &mut light.resolution {
+        BufferResolution::Auto { texels_per_cell } => {
+            ui.horizontal(|ui| {
+                ui.label("texels per cell");
+                ui.add(DragValue::new(texels_per_cell).speed(0.05).range(0.125..=8.0));
+            });
+        }
+        BufferResolution::Texels(n) => {
+            ui.horizontal(|ui| {
+                ui.label("texels per side");
+                ui.add(DragValue::new(n).speed(4).range(8..=4096));
+            });
+        }
+    }
+    ui.horizontal(|ui| {
+        ui.label("light pass");
+        ui.radio_value(&mut light.mode, LightPassMode::Slabs, "slabs");
+        ui.radio_value(&mut light.mode, LightPassMode::PaperBoxes, "paper (per box)");
+    });
+    ui.horizontal(|ui| {
+        ui.label("blending");
+        ui.radio_value(&mut state.settings.compositing, Compositing::Physical, "physical");
+        ui.radio_value(&mut state.settings.compositing, Compositing::Paper, "paper look");
+    });
+}
+
+fn method(app: &mut ViewerApp, ui: &mut Ui) {
+    ui.horizontal(|ui| {
+        ui.radio_value(&mut app.state.method, Method::Splat, "splat");
+        ui.radio_value(&mut app.state.method, Method::Reference, "reference (progressive)");
+    });
+    let Some(r) = app.reference.as_mut() else { return };
+    if ui.checkbox(&mut r.show_difference, "show |splat − reference|").changed() {
+        app.texture_stale = true;
+    }
+    if let Some(p) = &r.pass {
+        ui.label(format!(
+            "pass {}/{}: {}×{} at {}×{} rays per pixel, {:.1} s",
+            p.pass.0,
+            p.pass.1,
+            p.image.width(),
+            p.image.height(),
+            p.spp,
+            p.spp,
+            p.seconds
+        ));
+    }
+    if r.job.is_running() {
+        ui.add(egui::ProgressBar::new(r.job.progress()).show_percentage());
+    }
+    if let Some(e) = r.rel_l2 {
+        ui.label(format!("relL2 (splat vs reference) = {:.2}%", 100.0 * e));
+    }
+    if let Some(e) = &r.error {
+        ui.colored_label(ui.visuals().error_fg_color, e);
+    }
+}
+
+fn timings(app: &mut ViewerApp, ui: &mut Ui) {
+    ui.horizontal(|ui| {
+        ui.label(app.stages.compositor().describe());
+        let gpu = matches!(app.stages.compositor(), Compositor::Gpu(_));
+        if gpu && ui.small_button("use CPU").clicked() {
+            app.stages.set_compositor(Compositor::Cpu(CpuCompositor::default()));
+        } else if !gpu && ui.small_button("try GPU").clicked() {
+            let (c, why) = Compositor::best();
+            app.message = why.map(|w| format!("no GPU adapter: {w}"));
+            app.stages.set_compositor(c);
+        }
+    });
+    let t = app.stages.times();
+    egui::Grid::new("timings").show(ui, |ui| {
+        for (name, s) in [("light pass", t.light_pass), ("view pass", t.view_pass), ("compositor", t.composite)] {
+            ui.label(name);
+            ui.label(format!("{:.1} ms", 1e3 * s));
+            ui.end_row();
+        }
+        ui.label("frame (median)");
+        ui.label(format!("{:.1} ms", 1e3 * median(&app.frame_times)));
+        ui.end_row();
+        ui.label("view size");
+        ui.label(format!("{}×{}", app.view_size[0], app.view_size[1]));
+        ui.end_row();
+        ui.label("splats");
+        ui.label(app.stages.splat_count().to_string());
+        ui.end_row();
+    });
+    ui.label("A light edit re-runs the light pass; a camera edit only the view pass and compositor.");
+}

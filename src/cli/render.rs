@@ -1,0 +1,255 @@
+//! `kasumi render SCENE -o OUT`: renders a scene file to PNG or EXR, headless.
+//!
+//! - `--method splat` (default): the paper's method made to converge (light pass → lit volumes
+//!   → view sort → compositor), composited on the CPU (`--backend cpu`, default) or with wgpu
+//!   (`--backend gpu`: an adapter with `FLOAT32_BLENDABLE`, e.g. lavapipe; `KASUMI_ADAPTER`
+//!   picks one by name). `--paper-mode` switches to the paper's per-box light pass and clamped
+//!   straight-alpha blending (outside the accuracy goals).
+//! - `--method reference`: the CPU reference ray marcher, with a progress bar.
+//!
+//! The output format follows the extension: `.exr` holds premultiplied linear radiance without
+//! the background (32-bit float RGBA, alpha = 1 − T); `.png` the tone-mapped sRGB image over
+//! the scene's background at the film's exposure. Files are written atomically: a failed
+//! render leaves any existing file untouched and no partial file behind.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::ValueEnum;
+use kasumi_core::Scene;
+use kasumi_core::image::Image;
+use kasumi_core::io::image_io::{self, ImageFormat, ToneMap};
+use kasumi_core::light_pass;
+use kasumi_core::lit::LitScene;
+use kasumi_core::pipeline::{self, SplatSettings};
+use kasumi_core::reference::{self, ReferenceSettings};
+use kasumi_core::splat::SplatStream;
+use kasumi_core::view_pass::ViewPass;
+
+use super::progress::Bar;
+use super::stats::{Stats, peak_memory_bytes};
+use super::{Subcommand, subcommand};
+
+/// Render a scene file to a PNG or EXR image.
+#[derive(Clone, Debug, clap::Args)]
+pub struct Args {
+    /// Scene file (RON, see docs/scene-format.md).
+    pub scene: PathBuf,
+    /// Output image: .png (tone-mapped over the background) or .exr (linear, premultiplied,
+    /// alpha = 1 − T).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Image size WxH, overriding the scene's film (e.g. 800x600).
+    #[arg(long, value_parser = parse_size)]
+    pub size: Option<[u32; 2]>,
+    /// Rendering method.
+    #[arg(long, value_enum, default_value_t = Method::Splat)]
+    pub method: Method,
+    /// Where the splat method composites.
+    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+    pub backend: Backend,
+    /// The paper's look: per-box light pass and clamped straight-alpha blending (splat only).
+    #[arg(long)]
+    pub paper_mode: bool,
+    /// Write timings, sizes and peak memory as JSON to this file.
+    #[arg(long, value_name = "STATS.json")]
+    pub stats: Option<PathBuf>,
+    /// Reference: eye rays per pixel per axis (default 4, i.e. 16 rays a pixel).
+    #[arg(long)]
+    pub spp: Option<u32>,
+    /// Reference: eye-ray step as a fraction of the finest cell along the ray (default 0.5).
+    #[arg(long)]
+    pub step: Option<f32>,
+}
+
+/// How to render.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Method {
+    /// The CPU reference ray marcher of the physical model.
+    Reference,
+    /// The splat method (shadow buffers and sorted splats).
+    Splat,
+}
+
+/// Where the splat method composites.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Backend {
+    /// The multithreaded CPU compositor.
+    Cpu,
+    /// wgpu (needs an adapter with FLOAT32_BLENDABLE).
+    Gpu,
+}
+
+impl Method {
+    fn name(self) -> &'static str {
+        match self {
+            Self::Reference => "reference",
+            Self::Splat => "splat",
+        }
+    }
+}
+
+impl Backend {
+    fn name(self) -> &'static str {
+        match self {
+            Self::Cpu => "cpu",
+            Self::Gpu => "gpu",
+        }
+    }
+}
+
+/// The `render` subcommand.
+pub const SUBCOMMAND: Subcommand = subcommand!("render", Args, run);
+
+/// Parses `WxH` (or `W×H`), both sides 1..=16384.
+pub fn parse_size(s: &str) -> Result<[u32; 2], String> {
+    let (w, h) = s.split_once(['x', 'X', '×']).ok_or_else(|| format!("{s:?} is not WxH, e.g. 800x600"))?;
+    let side = |v: &str| match v.trim().parse::<u32>() {
+        Ok(n) if (1..=16384).contains(&n) => Ok(n),
+        _ => Err(format!("{v:?} in {s:?} must be a whole number of pixels in 1..=16384")),
+    };
+    Ok([side(w)?, side(h)?])
+}
+
+fn run(args: Args) -> Result<()> {
+    let start = Instant::now();
+    check_args(&args)?;
+    let mut stats = Stats {
+        scene: args.scene.display().to_string(),
+        method: args.method.name().into(),
+        backend: args.backend.name().into(),
+        paper_mode: args.paper_mode,
+        ..Stats::default()
+    };
+
+    let t = Instant::now();
+    let mut scene = kasumi_scenes::file::load(&args.scene)?;
+    if let Some([w, h]) = args.size {
+        scene.film.width = w;
+        scene.film.height = h;
+    }
+    stats.stage_seconds.insert("load".into(), t.elapsed().as_secs_f64());
+    stats.describe_scene(&scene);
+    stats.width = scene.film.width;
+    stats.height = scene.film.height;
+
+    let image = match args.method {
+        Method::Reference => render_reference(&scene, &args, &mut stats)?,
+        Method::Splat => render_splat(&scene, &args, &mut stats)?,
+    };
+
+    let t = Instant::now();
+    let tone = ToneMap { background: scene.background, exposure: scene.film.exposure };
+    image_io::write_image(&args.output, &image, tone)?;
+    stats.stage_seconds.insert("write".into(), t.elapsed().as_secs_f64());
+    stats.total_seconds = start.elapsed().as_secs_f64();
+    stats.peak_memory_bytes = peak_memory_bytes();
+    if let Some(path) = &args.stats {
+        stats.write(path)?;
+    }
+    eprintln!(
+        "kasumi: wrote {} ({}×{}, {} on {}, {} volumes, {:.2} s)",
+        args.output.display(),
+        stats.width,
+        stats.height,
+        stats.method,
+        stats.adapter,
+        stats.volumes,
+        stats.total_seconds
+    );
+    Ok(())
+}
+
+/// Refuses contradictory options and unwritable outputs before any work is done.
+fn check_args(args: &Args) -> Result<()> {
+    ImageFormat::from_path(&args.output)?;
+    if args.method == Method::Reference && args.backend == Backend::Gpu {
+        bail!("the reference renderer runs on the CPU only: drop --backend gpu, or use --method splat");
+    }
+    if args.method == Method::Reference && args.paper_mode {
+        bail!("--paper-mode changes the splat method only: use it with --method splat");
+    }
+    if args.method == Method::Splat && (args.spp.is_some() || args.step.is_some()) {
+        bail!("--spp and --step set the reference renderer's quality: use them with --method reference");
+    }
+    for path in std::iter::once(&args.output).chain(&args.stats) {
+        let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        if !dir.is_dir() {
+            bail!("{}: the folder {} does not exist", path.display(), dir.display());
+        }
+    }
+    Ok(())
+}
+
+fn render_reference(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> {
+    let defaults = ReferenceSettings::default();
+    let settings = ReferenceSettings {
+        spp: args.spp.unwrap_or(defaults.spp),
+        step: args.step.unwrap_or(defaults.step),
+        ..defaults
+    };
+    stats.adapter = cpu_adapter();
+    let t = Instant::now();
+    let bar = Bar::new("reference");
+    let image = reference::render(scene, &settings, &bar);
+    bar.finish();
+    stats.stage_seconds.insert("reference".into(), t.elapsed().as_secs_f64());
+    Ok(image.with_context(|| format!("{}: the reference render failed", args.scene.display()))?)
+}
+
+fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> {
+    let settings = if args.paper_mode { SplatSettings::paper() } else { SplatSettings::default() };
+    let context = || format!("{}: the splat render failed", args.scene.display());
+    match args.backend {
+        Backend::Cpu => {
+            stats.adapter = cpu_adapter();
+            let (image, times) = pipeline::render_splat(scene, &settings).with_context(context)?;
+            stats.stage_seconds.insert("light_pass".into(), times.light_pass);
+            stats.stage_seconds.insert("view_pass".into(), times.view_pass);
+            stats.stage_seconds.insert("composite".into(), times.composite);
+            Ok(image)
+        }
+        Backend::Gpu => {
+            scene.validate().with_context(context)?;
+            let t = Instant::now();
+            let gpu = kasumi_gpu::GpuContext::new(&kasumi_gpu::AdapterRequest::from_env())
+                .context("no GPU adapter for --backend gpu; use --backend cpu (same image, CPU compositor)")?;
+            stats.adapter = gpu.adapter_name();
+            let mut renderer = kasumi_gpu::HeadlessRenderer::new(gpu);
+            stats.stage_seconds.insert("gpu_setup".into(), t.elapsed().as_secs_f64());
+
+            // The same stages as `pipeline::render_splat`, with the wgpu compositor at the end.
+            let t = Instant::now();
+            let mut lit = LitScene::new(scene);
+            light_pass::run(scene, &settings.light, &mut lit).with_context(context)?;
+            stats.stage_seconds.insert("light_pass".into(), t.elapsed().as_secs_f64());
+            let t = Instant::now();
+            let view = scene.view();
+            let mut stream = SplatStream::default();
+            ViewPass::new().run(scene, &lit, &view, &mut stream);
+            stats.stage_seconds.insert("view_pass".into(), t.elapsed().as_secs_f64());
+            let t = Instant::now();
+            let image = renderer.render(&view, &stream, settings.compositing).with_context(context)?;
+            stats.stage_seconds.insert("composite".into(), t.elapsed().as_secs_f64());
+            Ok(image)
+        }
+    }
+}
+
+fn cpu_adapter() -> String {
+    format!("cpu ({} threads)", rayon::current_num_threads())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_size;
+
+    #[test]
+    fn sizes_parse_and_bad_ones_say_why() {
+        assert_eq!(parse_size("800x600"), Ok([800, 600]));
+        assert_eq!(parse_size("12×34"), Ok([12, 34]));
+        assert!(parse_size("800").unwrap_err().contains("is not WxH"));
+        assert!(parse_size("0x10").unwrap_err().contains("1..=16384"));
+    }
+}

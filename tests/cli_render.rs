@@ -1,0 +1,129 @@
+//! `kasumi render` end to end: a `.vol`-based scene through the reference and the splat
+//! method, to EXR and PNG with `--stats`, and atomic output when a render fails.
+
+mod common;
+
+use std::path::Path;
+
+use common::{kasumi, write_box_scene};
+use kasumi::core::io::image_io::read_image;
+
+#[test]
+fn reference_renders_a_vol_scene_to_exr_and_png_with_stats() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "");
+    let exr = dir.path().join("ref.exr");
+    let stats = dir.path().join("stats.json");
+    let out = kasumi(&["render", s(&scene), "-o", s(&exr), "--method", "reference", "--stats", s(&stats)]);
+    assert!(out.status.success(), "{}", out.stderr);
+
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    for key in ["total_seconds", "stage_seconds", "width", "height", "method", "backend", "adapter", "volumes"] {
+        assert!(json.get(key).is_some(), "--stats lacks {key}: {json}");
+    }
+    assert_eq!((json["width"].as_u64(), json["height"].as_u64()), (Some(24), Some(16)));
+    assert_eq!(json["method"], "reference");
+    assert_eq!(json["backend"], "cpu");
+    assert_eq!(json["volumes"], 1);
+    assert_eq!(json["voxels"], 64);
+    assert!(json["stage_seconds"]["reference"].as_f64().unwrap() > 0.0, "{json}");
+    assert!(json["total_seconds"].as_f64().unwrap() >= json["stage_seconds"]["reference"].as_f64().unwrap());
+    assert!(json["peak_memory_bytes"].as_u64().unwrap() > 1 << 20, "{json}");
+
+    // The box is 2 units deep along the orthographic view, density 1, γ = 0.5: T = e⁻¹ through
+    // its middle (the zero-padded fade adds exactly what the half cells inside lose), so the
+    // EXR's alpha there is 1 − e⁻¹; outside the box nothing is in front: alpha 0, no radiance.
+    let img = read_image(&exr).unwrap();
+    assert_eq!((img.width(), img.height()), (24, 16));
+    let centre = img.get(12, 8);
+    let expected = 1.0 - (-1.0f32).exp();
+    assert!((centre.w - expected).abs() < 0.01 * expected, "alpha {} vs 1 − T = {expected}", centre.w);
+    assert!(centre.x > 0.0, "the lit box has radiance: {centre}");
+    assert_eq!(img.get(0, 0), glam::Vec4::ZERO, "no background in the EXR");
+
+    // The PNG is the same image over the background, tone-mapped.
+    let png = dir.path().join("ref.png");
+    let out = kasumi(&["render", s(&scene), "-o", s(&png), "--method", "reference"]);
+    assert!(out.status.success(), "{}", out.stderr);
+    let shown = read_image(&png).unwrap();
+    let bg = glam::Vec3::new(0.1, 0.2, 0.3);
+    assert!((shown.get(0, 0).truncate() - bg).abs().max_element() < 0.005, "background in the PNG");
+    let over = centre.truncate() + (1.0 - centre.w) * bg;
+    assert!((shown.get(12, 8).truncate() - over.min(glam::Vec3::ONE)).abs().max_element() < 0.01);
+}
+
+#[test]
+fn splat_agrees_with_the_reference_through_compare() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "");
+    let (reference, splat) = (dir.path().join("r.exr"), dir.path().join("s.exr"));
+    let out = kasumi(&["render", s(&scene), "-o", s(&reference), "--method", "reference"]);
+    assert!(out.status.success(), "{}", out.stderr);
+    let out = kasumi(&["render", s(&scene), "-o", s(&splat), "--method", "splat", "--size", "24x16"]);
+    assert!(out.status.success(), "{}", out.stderr);
+
+    let out = kasumi(&["compare", s(&splat), s(&reference), "--json", "--blocks", "2"]);
+    assert!(out.status.success(), "{}", out.stderr);
+    let json: serde_json::Value = serde_json::from_str(&out.stdout).unwrap();
+    let rel = json["rel_l2"].as_f64().unwrap();
+    assert!(rel < 0.1, "splat vs reference relL2 {rel} on a homogeneous box");
+    assert!(json["psnr_db"].as_f64().unwrap() > 15.0, "{json}");
+    let flip = json["flip_mean"].as_f64().unwrap();
+    assert!((0.0..0.2).contains(&flip), "{json}");
+    assert_eq!(json["flip_pixels_per_degree"], 67.0);
+    assert!(json["rel_l2_blocks"][1].as_f64().unwrap() <= rel + 1e-9);
+
+    let out = kasumi(&["compare", s(&splat), s(&reference)]);
+    assert!(out.stdout.contains("relL2") && out.stdout.contains("PSNR") && out.stdout.contains("FLIP mean"));
+}
+
+#[test]
+fn a_failed_render_leaves_no_file_and_keeps_an_old_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "").to_owned();
+    let bad = dir.path().join("bad.ron");
+    let text = std::fs::read_to_string(&scene).unwrap().replace("albedo: (0.8, 0.8, 0.8)", "albedo: (1.5, 0.8, 0.8)");
+    std::fs::write(&bad, text).unwrap();
+
+    let fresh = dir.path().join("fresh.png");
+    let out = kasumi(&["render", s(&bad), "-o", s(&fresh)]);
+    assert!(!out.status.success());
+    assert!(out.stderr.contains("bad.ron") && out.stderr.contains("materials[0].albedo"), "{}", out.stderr);
+    assert!(!fresh.exists());
+
+    let old = dir.path().join("old.exr");
+    std::fs::write(&old, b"previous").unwrap();
+    let out = kasumi(&["render", s(&bad), "-o", s(&old), "--method", "reference"]);
+    assert!(!out.status.success());
+    assert_eq!(std::fs::read(&old).unwrap(), b"previous");
+    let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(names.iter().all(|n| !n.to_string_lossy().ends_with(".tmp")), "{names:?}");
+}
+
+#[test]
+fn contradictory_options_fail_before_rendering() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "");
+    let o = dir.path().join("o.png");
+    let cases: [(&[&str], &str); 4] = [
+        (&["--method", "reference", "--paper-mode"], "--paper-mode"),
+        (&["--method", "reference", "--backend", "gpu"], "CPU only"),
+        (&["--spp", "8"], "--method reference"),
+        (&["--size", "10"], "is not WxH"),
+    ];
+    for (extra, expected) in cases {
+        let mut args = vec!["render", s(&scene), "-o", s(&o)];
+        args.extend_from_slice(extra);
+        let out = kasumi(&args);
+        assert!(!out.status.success() && out.stderr.contains(expected), "{extra:?}: {}", out.stderr);
+    }
+    let out = kasumi(&["render", s(&scene), "-o", s(&dir.path().join("o.jpg"))]);
+    assert!(out.stderr.contains("use a .png or .exr"), "{}", out.stderr);
+    let out = kasumi(&["render", s(&scene), "-o", s(&dir.path().join("no/such/o.png"))]);
+    assert!(out.stderr.contains("does not exist"), "{}", out.stderr);
+    assert!(!o.exists());
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}

@@ -1,0 +1,51 @@
+//! Helpers shared by the CLI tests: running the binary and writing small scenes.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use glam::{UVec3, Vec3};
+use kasumi::core::io::vol::VolGrid;
+
+/// What a `kasumi` run printed and how it ended.
+pub struct Output {
+    /// Exit status.
+    pub status: std::process::ExitStatus,
+    /// Standard output.
+    pub stdout: String,
+    /// Standard error.
+    pub stderr: String,
+}
+
+/// Runs the `kasumi` binary built for these tests.
+pub fn kasumi(args: &[&str]) -> Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_kasumi")).args(args).output().expect("the kasumi binary runs");
+    Output {
+        status: out.status,
+        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+    }
+}
+
+/// Writes `box.vol` (4³ cells of density 1) and `box.ron` into `dir`: a 2-unit cube at the
+/// origin, γ = 0.5, lit from above, seen by a 24×16 orthographic camera down −z whose image is
+/// 4 units high, over the background (0.1, 0.2, 0.3). `extra` is spliced into the top level.
+pub fn write_box_scene(dir: &Path, extra: &str) -> PathBuf {
+    let vol = VolGrid { dims: UVec3::splat(4), channels: 1, bbox: (Vec3::ZERO, Vec3::ONE), data: vec![1.0; 64] };
+    std::fs::write(dir.join("box.vol"), vol.to_bytes()).unwrap();
+    let text = format!(
+        r#"(
+    version: 1,
+    film: (width: 24, height: 16),
+    camera: (position: (0, 0, 5), target: (0, 0, 0), up: (0, 1, 0), projection: Orthographic(height: 4)),
+    background: (0.1, 0.2, 0.3),
+    lights: [Directional(direction: (0, -1, 0), irradiance: (2, 2, 2))],
+    materials: [(name: "m", gamma: 0.5, kind: Phase(albedo: (0.8, 0.8, 0.8), phase: Isotropic))],
+    grids: [(name: "box", source: Vol(path: "box.vol"))],
+    volumes: [(grid: "box", material: "m", transform: (size: (2, 2, 2)))],
+    {extra}
+)"#
+    );
+    let path = dir.join("box.ron");
+    std::fs::write(&path, text).unwrap();
+    path
+}
