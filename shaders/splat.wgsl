@@ -104,99 +104,82 @@ fn pixel_ray(p: vec2<f32>) -> Ray {
     return Ray(view.position, normalize(view.forward + sx * view.right + sy * view.up));
 }
 
-// One factor of the tent³ kernel along the line, `max(0, 1 − |p + q·t|)`.
-fn tent(p: f32, q: f32, t: f32) -> f32 {
-    return max(1.0 - abs(p + q * t), 0.0);
+// One factor of the tent³ kernel along the line, `max(0, 1 − |p + q·t|)`; 1 for a factor that
+// is constant along the line (its value is folded into the constant of the integral).
+fn tent(p: f32, q: f32, t: f32, moves: bool) -> f32 {
+    return select(1.0, max(1.0 - abs(p + q * t), 0.0), moves);
 }
 
-// The kernel along the line at `t`; constant factors (q ≈ 0) are folded into `c`.
-fn kernel_at(p: vec3<f32>, q: vec3<f32>, c: f32, t: f32) -> f32 {
-    var v = c;
-    for (var i = 0u; i < 3u; i++) {
-        if abs(q[i]) >= 1e-12 {
-            v *= tent(p[i], q[i], t);
-        }
-    }
-    return v;
+// The varying factors of the kernel along the line at `t`.
+fn kernel_at(p: vec3<f32>, q: vec3<f32>, v: vec3<bool>, t: f32) -> f32 {
+    return tent(p.x, q.x, t, v.x) * tent(p.y, q.y, t, v.y) * tent(p.z, q.z, t, v.z);
+}
+
+// Simpson's rule on [a, b], exact for the cubic piece; an empty piece adds exactly zero.
+fn piece(p: vec3<f32>, q: vec3<f32>, v: vec3<bool>, a: f32, b: f32, fa: f32, fb: f32) -> f32 {
+    return (b - a) / 6.0 * (fa + 4.0 * kernel_at(p, q, v, 0.5 * (a + b)) + fb);
 }
 
 // `kernel::tent3_line_integral`, ended at `t_max`: ∫_{t_min}^{t_max} K(p + q·t) dt, exactly.
-// The product of three piecewise-linear factors is a cubic between at most five breakpoints,
-// so Simpson's rule is exact on every piece. Unused breakpoints are set to `hi` and all five are sorted with a
-// sorting network: empty pieces then add exactly zero, which keeps the sum equal to the CPU's.
+// Each factor is piecewise linear along the line with one kink, so the product is a cubic
+// between the entry `lo`, the exit `hi` and up to three kinks: Simpson's rule is exact on every
+// piece. Written without loops, dynamic indexing or branches after the early-out (llvmpipe runs
+// fragments eight to a SIMD register and would spill indexed arrays): kinks outside (lo, hi)
+// are set to `hi`, so their pieces are empty and add exactly zero, as the CPU's absent pieces.
 fn tent3_line_integral(p: vec3<f32>, q: vec3<f32>, t_min: f32, t_max: f32) -> f32 {
-    var lo = t_min;
-    var hi = BIG;
-    var c = 1.0;
-    var kink = vec3<f32>(BIG);
-    for (var i = 0u; i < 3u; i++) {
-        let pi = p[i];
-        let qi = q[i];
-        if abs(qi) < 1e-12 {
-            let w = 1.0 - abs(pi);
-            if w <= 0.0 {
-                return 0.0;
-            }
-            c *= w;
-            continue;
-        }
-        let inv = 1.0 / qi;
-        let a = (-1.0 - pi) * inv;
-        let b = (1.0 - pi) * inv;
-        lo = max(lo, min(a, b));
-        hi = min(hi, max(a, b));
-        kink[i] = -pi * inv;
-    }
-    if hi >= BIG {
+    let v = abs(q) >= vec3<f32>(1e-12);
+    // Factors constant along the line (the line is parallel to that slab).
+    let fixed = select(max(vec3<f32>(1.0) - abs(p), vec3<f32>(0.0)), vec3<f32>(1.0), v);
+    let c = fixed.x * fixed.y * fixed.z;
+    let inv = 1.0 / select(vec3<f32>(1.0), q, v);
+    let a = (vec3<f32>(-1.0) - p) * inv;
+    let b = (vec3<f32>(1.0) - p) * inv;
+    let enter = select(vec3<f32>(-BIG), min(a, b), v);
+    let exit = select(vec3<f32>(BIG), max(a, b), v);
+    let lo = max(t_min, max(enter.x, max(enter.y, enter.z)));
+    let unbounded = min(exit.x, min(exit.y, exit.z));
+    let hi = min(unbounded, t_max);
+    if c <= 0.0 || unbounded >= BIG || lo >= hi {
         return 0.0;
     }
-    hi = min(hi, t_max);
-    if lo >= hi {
-        return 0.0;
-    }
-    var t = array<f32, 5>(lo, hi, hi, hi, hi);
-    for (var i = 0u; i < 3u; i++) {
-        if kink[i] > lo && kink[i] < hi {
-            t[i + 2u] = kink[i];
-        }
-    }
-    // Optimal 9-comparator sorting network for five elements.
-    var s0 = t[0];
-    var s1 = t[1];
-    var s2 = t[2];
-    var s3 = t[3];
-    var s4 = t[4];
-    var x = 0.0;
-    x = min(s0, s1); s1 = max(s0, s1); s0 = x;
-    x = min(s3, s4); s4 = max(s3, s4); s3 = x;
-    x = min(s2, s4); s4 = max(s2, s4); s2 = x;
-    x = min(s2, s3); s3 = max(s2, s3); s2 = x;
-    x = min(s0, s3); s3 = max(s0, s3); s0 = x;
-    x = min(s0, s2); s2 = max(s0, s2); s0 = x;
-    x = min(s1, s4); s4 = max(s1, s4); s1 = x;
-    x = min(s1, s3); s3 = max(s1, s3); s1 = x;
-    x = min(s1, s2); s2 = max(s1, s2); s1 = x;
-    let b = array<f32, 5>(s0, s1, s2, s3, s4);
-    var sum = 0.0;
-    var fa = kernel_at(p, q, c, b[0]);
-    for (var k = 0u; k < 4u; k++) {
-        let t0 = b[k];
-        let t1 = b[k + 1u];
-        let fb = kernel_at(p, q, c, t1);
-        if t1 > t0 {
-            sum += (t1 - t0) / 6.0 * (fa + 4.0 * kernel_at(p, q, c, 0.5 * (t0 + t1)) + fb);
-        }
-        fa = fb;
-    }
-    return sum;
+    let kink = -p * inv;
+    let inside = v & (kink > vec3<f32>(lo)) & (kink < vec3<f32>(hi));
+    let k = select(vec3<f32>(hi), kink, inside);
+    // Sort the three kinks (lo and hi already bound them).
+    let k0 = min(k.x, min(k.y, k.z));
+    let k2 = max(k.x, max(k.y, k.z));
+    let k1 = max(min(k.x, k.y), min(max(k.x, k.y), k.z));
+    let f_lo = kernel_at(p, q, v, lo);
+    let f0 = kernel_at(p, q, v, k0);
+    let f1 = kernel_at(p, q, v, k1);
+    let f2 = kernel_at(p, q, v, k2);
+    let f_hi = kernel_at(p, q, v, hi);
+    let sum = piece(p, q, v, lo, k0, f_lo, f0) + piece(p, q, v, k0, k1, f0, f1) + piece(p, q, v, k1, k2, f1, f2)
+        + piece(p, q, v, k2, hi, f2, f_hi);
+    return c * sum;
 }
 
+// Per-splat constants for the fragment stage, in the splat's kernel coordinates (M the
+// world → kernel map): the ray through image-plane offset (sx, sy) is `M·(o − centre) + t·M·d`
+// with `o` the eye (perspective) or `position + sx·right + sy·up` (orthographic) and `d` the
+// unit `forward + sx·right + sy·up` (perspective) or `forward`. The fragment then needs no
+// storage reads and no matrix product.
 struct VertexOut {
     @builtin(position) position: vec4<f32>,
-    @location(0) @interpolate(flat) centre: vec3<f32>,
-    @location(1) @interpolate(flat) splat: u32,
+    // M·(view.position − centre).
+    @location(0) @interpolate(flat) p0: vec3<f32>,
+    @location(1) @interpolate(flat) m_forward: vec3<f32>,
+    @location(2) @interpolate(flat) m_right: vec3<f32>,
+    @location(3) @interpolate(flat) m_up: vec3<f32>,
+    // Colour (rgb) and σ (a).
+    @location(4) @interpolate(flat) colour_sigma: vec4<f32>,
     // Dilation: projected centre (xy) and image-plane scale s (z); s = 1 means none.
-    @location(2) @interpolate(flat) dilation: vec3<f32>,
+    @location(5) @interpolate(flat) dilation: vec3<f32>,
+}
+
+// M·v for the frame's world → kernel rows.
+fn to_kernel(frame: Frame, v: vec3<f32>) -> vec3<f32> {
+    return vec3<f32>(dot(frame.to_kernel[0].xyz, v), dot(frame.to_kernel[1].xyz, v), dot(frame.to_kernel[2].xyz, v));
 }
 
 fn splat_centre(s: Splat) -> vec3<f32> {
@@ -251,8 +234,11 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
     let y1 = min(ceil(hi.y), view.height);
 
     var out: VertexOut;
-    out.centre = centre;
-    out.splat = iid;
+    out.p0 = to_kernel(frame, view.position - centre);
+    out.m_forward = to_kernel(frame, view.forward);
+    out.m_right = to_kernel(frame, view.right);
+    out.m_up = to_kernel(frame, view.up);
+    out.colour_sigma = vec4<f32>(s.colour_r, s.colour_g, s.colour_b, s.sigma);
     out.dilation = dilation;
     if !(x0 < x1 && y0 < y1) || dilation.z <= 0.0 {
         // Off screen, or a degenerate cell (no area): a degenerate quad, which rasterises nothing.
@@ -268,32 +254,36 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
 // `splat_fragment` for the pixel at `position`, its kernel integral ended at `t_max` along the
 // (possibly dilated) pixel ray.
 fn shade(in: VertexOut, t_max: f32) -> vec4<f32> {
-    let s = splats[in.splat];
-    let frame = frames[s.frame];
-    let ray = splat_ray(in);
-    let o = ray.origin - in.centre;
-    let m0 = frame.to_kernel[0].xyz;
-    let m1 = frame.to_kernel[1].xyz;
-    let m2 = frame.to_kernel[2].xyz;
-    let p = vec3<f32>(dot(m0, o), dot(m1, o), dot(m2, o));
-    let q = vec3<f32>(dot(m0, ray.dir), dot(m1, ray.dir), dot(m2, ray.dir));
+    // `View::ray` at the kernel's pixel, in kernel coordinates.
+    let pixel = splat_pixel(in);
+    let sx = (2.0 * pixel.x / view.width - 1.0) * view.half_extent * (view.width / view.height);
+    let sy = (1.0 - 2.0 * pixel.y / view.height) * view.half_extent;
+    let side = sx * in.m_right + sy * in.m_up;
+    var p = in.p0;
+    var q = in.m_forward;
+    if view.orthographic != 0u {
+        p += side;
+    } else {
+        // |forward + sx·right + sy·up|² = 1 + sx² + sy² for the orthonormal view frame.
+        q = (q + side) * inverseSqrt(1.0 + sx * sx + sy * sy);
+    }
     let f = tent3_line_integral(p, q, 0.0, t_max) * dilation_area(in);
-    let colour = vec3<f32>(s.colour_r, s.colour_g, s.colour_b);
-    if s.sigma > 0.0 {
-        let a = 1.0 - exp(-s.sigma * f);
+    let colour = in.colour_sigma.xyz;
+    let sigma = in.colour_sigma.w;
+    if sigma > 0.0 {
+        let a = 1.0 - exp(-sigma * f);
         return vec4<f32>(a * colour, a);
     }
     return vec4<f32>(f * colour, 0.0);
 }
 
-// The ray at which the kernel is evaluated: through the pixel centre, moved towards the splat's
-// projected centre for dilated splats (`dilate`).
-fn splat_ray(in: VertexOut) -> Ray {
-    var pixel = in.position.xy;
+// The pixel position at which the kernel is evaluated: the pixel centre, moved towards the
+// splat's projected centre for dilated splats (`dilate`).
+fn splat_pixel(in: VertexOut) -> vec2<f32> {
     if in.dilation.z < 1.0 {
-        pixel = in.dilation.xy + (pixel - in.dilation.xy) * in.dilation.z;
+        return in.dilation.xy + (in.position.xy - in.dilation.xy) * in.dilation.z;
     }
-    return pixel_ray(pixel);
+    return in.position.xy;
 }
 
 // The amplitude factor of a dilated splat, which keeps its image-plane integral.
@@ -319,7 +309,7 @@ fn fs_occluded(in: VertexOut) -> @location(0) vec4<f32> {
     var t_max = BIG;
     // w → 0: a depth at infinity (reversed infinite projections), nothing is hidden.
     if abs(h.w) > 1e-30 {
-        let ray = splat_ray(in);
+        let ray = pixel_ray(splat_pixel(in));
         t_max = dot(h.xyz / h.w - ray.origin, ray.dir);
     }
     return shade(in, t_max);

@@ -10,15 +10,33 @@ use std::process::ExitCode;
 /// `run(Args) -> anyhow::Result<()>`, declare the module in `src/cli/mod.rs`, end the module
 /// with `pub const SUBCOMMAND: Subcommand = subcommand!("NAME", Args, run);` and add one
 /// line here.
-const SUBCOMMANDS: &[cli::Subcommand] =
-    &[cli::render::SUBCOMMAND, cli::compare::SUBCOMMAND, cli::export::SUBCOMMAND, cli::table::SUBCOMMAND, cli::view::SUBCOMMAND];
+const SUBCOMMANDS: &[cli::Subcommand] = &[
+    cli::render::SUBCOMMAND,
+    cli::compare::SUBCOMMAND,
+    cli::export::SUBCOMMAND,
+    cli::table::SUBCOMMAND,
+    cli::view::SUBCOMMAND,
+];
 
 fn main() -> ExitCode {
     match cli::dispatch(SUBCOMMANDS, std::env::args_os()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("kasumi: error: {e:#}");
+            eprintln!("kasumi: error: {}", message(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes joined by ": ", leaving out a cause whose text an outer message
+/// already contains (many errors print their source themselves).
+fn message(e: &anyhow::Error) -> String {
+    let mut text = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !text.contains(&c) {
+            text = format!("{text}: {c}");
+        }
+    }
+    text
 }

@@ -66,7 +66,9 @@ fn splat_agrees_with_the_reference_through_compare() {
     assert!(out.status.success(), "{}", out.stderr);
     let json: serde_json::Value = serde_json::from_str(&out.stdout).unwrap();
     let rel = json["rel_l2"].as_f64().unwrap();
-    assert!(rel < 0.1, "splat vs reference relL2 {rel} on a homogeneous box");
+    // 4³ cells at 24×16 pixels are far from converged (7% measured); the bound catches a
+    // broken pipeline or a broken compare, not the method's accuracy.
+    assert!(rel < 0.15, "splat vs reference relL2 {rel} on a homogeneous 4³ box");
     assert!(json["psnr_db"].as_f64().unwrap() > 15.0, "{json}");
     let flip = json["flip_mean"].as_f64().unwrap();
     assert!((0.0..0.2).contains(&flip), "{json}");
@@ -126,4 +128,29 @@ fn contradictory_options_fail_before_rendering() {
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
+}
+
+/// `--backend gpu` on lavapipe (or any adapter with FLOAT32_BLENDABLE) gives the CPU
+/// compositor's image. Needs `mesa-vulkan-drivers`: fails without an adapter when `CI=true`,
+/// skips with a message otherwise.
+#[test]
+fn the_gpu_backend_matches_the_cpu_compositor() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "");
+    let (cpu, gpu, stats) = (dir.path().join("cpu.exr"), dir.path().join("gpu.exr"), dir.path().join("gpu.json"));
+    let out = kasumi(&["render", s(&scene), "-o", s(&gpu), "--backend", "gpu", "--stats", s(&stats)]);
+    if !out.status.success() && out.stderr.contains("no GPU adapter") {
+        assert!(std::env::var("CI").as_deref() != Ok("true"), "CI needs lavapipe: {}", out.stderr);
+        eprintln!("skipped: no GPU adapter (apt-get install -y mesa-vulkan-drivers): {}", out.stderr);
+        return;
+    }
+    assert!(out.status.success(), "{}", out.stderr);
+    let out = kasumi(&["render", s(&scene), "-o", s(&cpu), "--backend", "cpu"]);
+    assert!(out.status.success(), "{}", out.stderr);
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert_eq!(json["backend"], "gpu");
+    assert!(!json["adapter"].as_str().unwrap().starts_with("cpu"), "{json}");
+    let (a, r) = (read_image(&gpu).unwrap(), read_image(&cpu).unwrap());
+    let rel = kasumi::core::metrics::rel_l2(&a, &r).unwrap();
+    assert!(rel < 0.01, "GPU vs CPU compositor relL2 {rel}");
 }

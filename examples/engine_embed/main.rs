@@ -85,7 +85,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut kasumi = SplatRenderer::new(&device, &desc);
     let stream = cloud(view.position, view.forward);
     kasumi.prepare(&device, &queue, &view, Some(EngineDepth { view: &depth_view, clip_from_world: clip }), &stream)?;
-    println!("{} splats in {} draw(s)", stream.splats.len(), stream.splats.len().div_ceil(kasumi.splats_per_draw() as usize));
+    println!(
+        "{} splats in {} draw(s)",
+        stream.splats.len(),
+        stream.splats.len().div_ceil(kasumi.splats_per_draw() as usize)
+    );
 
     let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("engine frame") });
     slab.record(&mut encoder, &colour_view, &depth_view);

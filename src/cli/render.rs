@@ -195,7 +195,7 @@ fn render_reference(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Ima
     let image = reference::render(scene, &settings, &bar);
     bar.finish();
     stats.stage_seconds.insert("reference".into(), t.elapsed().as_secs_f64());
-    Ok(image.with_context(|| format!("{}: the reference render failed", args.scene.display()))?)
+    image.with_context(|| format!("{}: the reference render failed", args.scene.display()))
 }
 
 fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> {

@@ -91,8 +91,12 @@ struct Row {
     volumes: usize,
     voxels: usize,
     splat_seconds: f64,
+    /// CPU seconds of the splat render, all threads.
+    splat_cpu_seconds: Option<f64>,
     splat_stage_seconds: pipeline::StageTimes,
     reference_tile_seconds: f64,
+    /// CPU seconds of the reference tiles, all threads.
+    reference_tile_cpu_seconds: Option<f64>,
     /// `[x0, y0, x1, y1]`, half-open.
     tiles: Vec<[u32; 4]>,
     /// Pixels of the film rectangle the scene's bounds project to.
@@ -249,18 +253,37 @@ fn strip(image: &Image, tiles: &[[u32; 4]]) -> Image {
     out
 }
 
+/// CPU seconds (user + system, all threads) this process has used, from `/proc/self/stat`
+/// (Linux, at the usual 100 ticks a second); `None` elsewhere. Beside wall-clock times it shows
+/// how much a loaded machine slowed a run down.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are the 14th and 15th.
+    let rest = stat.rsplit_once(')')?.1;
+    let mut fields = rest.split_whitespace().skip(11);
+    let utime: f64 = fields.next()?.parse().ok()?;
+    let stime: f64 = fields.next()?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
+/// Wall-clock and CPU seconds of `f`.
+fn timed<T>(f: impl FnOnce() -> T) -> (T, f64, Option<f64>) {
+    let (t, cpu) = (Instant::now(), cpu_seconds());
+    let out = f();
+    let cpu = cpu.zip(cpu_seconds()).map(|(a, b)| b - a);
+    (out, t.elapsed().as_secs_f64(), cpu)
+}
+
 fn measure(name: &str, scene: &Scene, args: &Args, settings: &ReferenceSettings) -> Result<(Row, Image)> {
-    let t = Instant::now();
-    let (splat, stages) = pipeline::render_splat(scene, &SplatSettings::default())?;
-    let splat_seconds = t.elapsed().as_secs_f64();
+    let (splat, splat_seconds, splat_cpu_seconds) = timed(|| pipeline::render_splat(scene, &SplatSettings::default()));
+    let (splat, stages) = splat?;
 
     let film = [scene.film.width, scene.film.height];
     let rect = covered_rect(scene);
     let tiles = tiles(rect, args.tiles, args.tile_size, film);
     let bar = Bar::new("reference tiles");
-    let t = Instant::now();
-    let reference = reference::render_tiles(scene, settings, &tiles, &bar);
-    let reference_tile_seconds = t.elapsed().as_secs_f64();
+    let (reference, reference_tile_seconds, reference_tile_cpu_seconds) =
+        timed(|| reference::render_tiles(scene, settings, &tiles, &bar));
     bar.finish();
     let reference = strip(&reference?, &tiles);
     let tile_pixels: u64 = tiles.iter().map(|t| u64::from(t[2] - t[0]) * u64::from(t[3] - t[1])).sum();
@@ -288,8 +311,10 @@ fn measure(name: &str, scene: &Scene, args: &Args, settings: &ReferenceSettings)
         volumes: scene.volumes.len(),
         voxels: scene.voxel_count(),
         splat_seconds,
+        splat_cpu_seconds,
         splat_stage_seconds: stages,
         reference_tile_seconds,
+        reference_tile_cpu_seconds,
         tiles,
         covered_pixels,
         reference_seconds_scaled,
@@ -302,18 +327,22 @@ fn measure(name: &str, scene: &Scene, args: &Args, settings: &ReferenceSettings)
 }
 
 fn markdown_row(r: &Row) -> String {
+    let cpu = |v: Option<f64>| v.map_or_else(String::new, |v| format!(", CPU {v:.1} s"));
     let conv = r.reference_convergence_rel_l2.map_or_else(|| "—".to_owned(), |v| format!("{:.2}%", 100.0 * v));
+    let st = &r.splat_stage_seconds;
     format!(
-        "| {} | {}×{} | {} | {:.2} s (light {:.2} + view {:.2} + composite {:.2}) | {:.1} s on {} tiles → {:.0} s | {:.2}% | {:.3} | {:.0}× | {} |",
+        "| {} | {}×{} | {} | {:.2} s{} (light {:.2} + view {:.2} + composite {:.2}) | {:.1} s{} on {} tiles → {:.0} s | {:.2}% | {:.3} | {:.0}× | {} |",
         r.scene,
         r.width,
         r.height,
         r.volumes,
         r.splat_seconds,
-        r.splat_stage_seconds.light_pass,
-        r.splat_stage_seconds.view_pass,
-        r.splat_stage_seconds.composite,
+        cpu(r.splat_cpu_seconds),
+        st.light_pass,
+        st.view_pass,
+        st.composite,
         r.reference_tile_seconds,
+        cpu(r.reference_tile_cpu_seconds),
         r.tiles.len(),
         r.reference_seconds_scaled,
         100.0 * r.rel_l2,
@@ -347,7 +376,7 @@ fn markdown(report: &Report) -> String {
         let rows: Vec<&Row> = report.rows.iter().filter(|r| &r.scene == name).collect();
         let px = |r: &&Row| -> u64 { u64::from(r.width) * u64::from(r.height) };
         if let (Some(small), Some(large)) = (rows.iter().copied().min_by_key(px), rows.iter().copied().max_by_key(px))
-            && px(small) != px(large)
+            && px(&small) != px(&large)
         {
             s.push_str(&format!(
                 "\n{name}: splat time {}×{} / {}×{} = {:.2}",

@@ -32,7 +32,10 @@
 //! `Ti = exp(−∫ σ't)` towards each light use `ρ' = trilinear(c(values))`, `c` the material's
 //! attenuation curve. Along an eye ray
 //! `B = ∫ T(0,t)·[Σk γk·ρk·Jk + Σe εe] dt + T(0,∞)·Bbg`, where non-absorbing emissive volumes
-//! add `εe = γe·ρe·Iee` per unit length and are in neither `σt` nor the shadows.
+//! add `εe = γe·ρe·Iee` per unit length and are in neither `σt` nor the shadows. Per-voxel
+//! emission (an emission channel, or a temperature map) is evaluated at the cells and
+//! interpolated weighted by density, so the emitted power is trilinear in the cells' powers
+//! ([`shading::emission_at`]).
 
 pub mod blackbody;
 pub mod compositor;
@@ -42,6 +45,7 @@ pub mod io;
 pub mod kernel;
 pub mod light_pass;
 pub mod lit;
+pub mod lod;
 pub mod metrics;
 pub mod pipeline;
 pub mod procedural;
@@ -50,8 +54,8 @@ pub mod reference;
 pub mod scene;
 pub mod shading;
 pub mod splat;
-pub mod view_pass;
 pub mod test_scenes;
+pub mod view_pass;
 
 pub use error::ModelError;
 pub use image::Image;

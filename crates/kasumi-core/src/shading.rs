@@ -7,6 +7,7 @@
 
 use glam::Vec3;
 
+use crate::scene::volume::trilinear;
 use crate::scene::{Grid, Material, MaterialKind};
 
 /// Light arriving at a point from one light, after its shadow.
@@ -19,13 +20,33 @@ pub struct LightSample {
 }
 
 /// `Ie(x)` of `material` at unit-cube position `u` of `grid` (before any density factor).
+///
+/// Per-voxel emission (the grid's emission channel, or the temperature map applied to the
+/// temperature channel) is evaluated *at the cells* and interpolated weighted by density:
+/// `Ie(x) = trilinear(ρi·Iei) / trilinear(ρi)`, so that the emitted power `γρ·Ie` is the
+/// trilinear field of the cells' emitted powers. Interpolating the temperature first and
+/// mapping after would let the zero-padded border (0 K) put out every particle's glow in its
+/// outer half cell, and would make a splat (one voxel, one colour) unable to converge to it.
+/// At a cell centre this is exactly that cell's `Iei`, which is what the view pass draws.
 #[must_use]
 pub fn emission_at(material: &Material, grid: &Grid, u: Vec3) -> Vec3 {
-    let base = material.emission * grid.sample_emission(u);
-    match &material.kind {
-        MaterialKind::Temperature { map } => base * map.eval(grid.sample_temperature(u)),
-        _ => base,
+    let per_cell = grid.emission().is_some() || matches!(material.kind, MaterialKind::Temperature { .. });
+    if !per_cell || material.emission == Vec3::ZERO {
+        return material.emission;
     }
+    let rho = grid.density();
+    let cell_ie = |i: usize| {
+        let e = grid.emission().map_or(Vec3::ONE, |e| e[i]);
+        match &material.kind {
+            MaterialKind::Temperature { map } => e * map.eval(grid.temperature().map_or(0.0, |t| t[i])),
+            _ => e,
+        }
+    };
+    let weight = trilinear(grid.dims(), u, |i| rho[i]);
+    if weight <= 0.0 {
+        return Vec3::ZERO;
+    }
+    material.emission * trilinear(grid.dims(), u, |i| cell_ie(i) * rho[i]) / weight
 }
 
 /// The source per unit extinction `J` (for absorbing materials) given the emission `ie`,

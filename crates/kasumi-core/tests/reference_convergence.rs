@@ -10,6 +10,7 @@ use kasumi_core::progress::NoProgress;
 use kasumi_core::reference::{ReferenceSettings, render};
 use kasumi_core::test_scenes;
 
+/// Image side for most scenes: small, so a refined render (8× the work) stays a few seconds.
 const SIZE: u32 = 32;
 
 fn check(name: &str, scene: &Scene) {
@@ -57,7 +58,9 @@ fn phong_sphere() {
 
 #[test]
 fn thin_voxels() {
-    check("thin_voxels", &test_scenes::thin_voxels(SIZE, SIZE));
+    // The plates' many sharp edges make the stratified pixel estimate the slowest to settle
+    // (O(1/spp) on edge pixels); at 48 × 48 a smaller share of the pixels lies on an edge.
+    check("thin_voxels", &test_scenes::thin_voxels(48, 48));
 }
 
 #[test]

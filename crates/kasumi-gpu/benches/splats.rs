@@ -81,7 +81,9 @@ impl RawQuads {
         let rects: Vec<[f32; 4]> = stream
             .splats
             .iter()
-            .map(|s| splat_quad_bounds(view, &stream.frames[s.frame as usize], s).map_or([0.0; 4], |b| b.map(|v| v as f32)))
+            .map(|s| {
+                splat_quad_bounds(view, &stream.frames[s.frame as usize], s).map_or([0.0; 4], |b| b.map(|v| v as f32))
+            })
             .collect();
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("raw quad"),
@@ -150,7 +152,10 @@ fn run_pass(ctx: &GpuContext, target: &wgpu::TextureView, draw: impl FnOnce(&mut
                 view: target,
                 depth_slice: None,
                 resolve_target: None,
-                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                    store: wgpu::StoreOp::Store,
+                },
             })],
             depth_stencil_attachment: None,
             timestamp_writes: None,
@@ -208,7 +213,9 @@ fn cpu_vs_gpu(c: &mut Criterion, ctx: GpuContext) {
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(10));
     g.bench_function("cpu", |b| b.iter(|| cpu.composite(&view, &stream, Compositing::Physical, black_box(&mut image))));
-    g.bench_function("gpu", |b| b.iter(|| black_box(gpu.render(&view, &stream, Compositing::Physical).expect("render"))));
+    g.bench_function("gpu", |b| {
+        b.iter(|| black_box(gpu.render(&view, &stream, Compositing::Physical).expect("render")))
+    });
     g.finish();
 }
 

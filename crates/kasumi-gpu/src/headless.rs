@@ -12,7 +12,7 @@ use kasumi_core::splat::{Compositing, SplatStream};
 
 use crate::context::GpuContext;
 use crate::error::GpuError;
-use crate::renderer::{SplatRenderer, TargetDesc};
+use crate::renderer::{SplatRenderer, TargetDesc, check_frames};
 
 /// Default cap on splats held on the device at once: 8 Mi splats, 256 MiB.
 pub const DEFAULT_MAX_RESIDENT_SPLATS: usize = 8 << 20;
@@ -79,6 +79,8 @@ impl HeadlessRenderer {
                 view.width, view.height
             )));
         }
+        // Checked on the whole stream so that errors name the splat's index in it, not in a run.
+        check_frames(&stream.frames, &stream.splats)?;
         let desc = TargetDesc::for_compositing(compositing);
         let device = &self.context.device;
         let queue = &self.context.queue;
@@ -159,9 +161,7 @@ pub fn read_back(
     let (tx, rx) = std::sync::mpsc::channel();
     buffer.map_async(wgpu::MapMode::Read, .., move |r| drop(tx.send(r)));
     wait(device)?;
-    rx.recv()
-        .map_err(|e| GpuError::Readback(e.to_string()))?
-        .map_err(|e| GpuError::Readback(e.to_string()))?;
+    rx.recv().map_err(|e| GpuError::Readback(e.to_string()))?.map_err(|e| GpuError::Readback(e.to_string()))?;
     let pixels = {
         let data = buffer.get_mapped_range(..).map_err(|e| GpuError::Readback(e.to_string()))?;
         let mut pixels = Vec::with_capacity(width as usize * height as usize);

@@ -5,8 +5,9 @@
 //! splats, 96-byte frames) and drawn as `draw(0..4, 0..n)` triangle strips per chunk; chunks are
 //! as large as the device's storage-binding and buffer limits allow, so a stream of any length
 //! draws in a few calls, in order. The shader (`shaders/splat.wgsl`) is a port of
-//! `kasumi_core::splat::{splat_pixel_bounds, splat_fragment}` and evaluates the exact tent³
-//! line integral at each pixel centre, so the output matches the CPU compositor.
+//! `kasumi_core::splat::splat_fragment`: it evaluates the exact tent³ line integral at each
+//! pixel centre of [`splat_quad_bounds`] (a tight form of `splat_pixel_bounds` outside which
+//! every fragment is zero), so the output matches the CPU compositor.
 //!
 //! # Output convention
 //!
@@ -202,10 +203,7 @@ impl SplatRenderer {
                 compilation_options: wgpu::PipelineCompilationOptions::default(),
                 buffers: &[],
             },
-            primitive: wgpu::PrimitiveState {
-                topology: wgpu::PrimitiveTopology::TriangleStrip,
-                ..Default::default()
-            },
+            primitive: wgpu::PrimitiveState { topology: wgpu::PrimitiveTopology::TriangleStrip, ..Default::default() },
             depth_stencil: None,
             multisample: wgpu::MultisampleState::default(),
             fragment: Some(wgpu::FragmentState {
@@ -288,13 +286,7 @@ impl SplatRenderer {
         splats: &[Splat],
     ) -> Result<(), GpuError> {
         check_view(view)?;
-        if let Some(bad) = splats.iter().position(|s| s.frame as usize >= frames.len()) {
-            return Err(GpuError::Stream(format!(
-                "splats[{bad}].frame = {} but the stream has {} frames",
-                splats[bad].frame,
-                frames.len()
-            )));
-        }
+        check_frames(frames, splats)?;
         let world_from_clip = match (&self.depth_layout, depth) {
             (Some(layout), Some(d)) => {
                 let inverse = d.clip_from_world.inverse();
@@ -304,7 +296,10 @@ impl SplatRenderer {
                 self.depth_bind_group = Some(device.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("kasumi engine depth"),
                     layout,
-                    entries: &[wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(d.view) }],
+                    entries: &[wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: wgpu::BindingResource::TextureView(d.view),
+                    }],
                 }));
                 inverse
             }
@@ -456,14 +451,24 @@ fn view_uniform(view: &View, world_from_clip: Mat4) -> ViewUniform {
     }
 }
 
+/// Every splat's frame index exists.
+pub(crate) fn check_frames(frames: &[SplatFrame], splats: &[Splat]) -> Result<(), GpuError> {
+    match splats.iter().position(|s| s.frame as usize >= frames.len()) {
+        Some(bad) => Err(GpuError::Stream(format!(
+            "splats[{bad}].frame = {} but the stream has {} frames",
+            splats[bad].frame,
+            frames.len()
+        ))),
+        None => Ok(()),
+    }
+}
+
 fn check_view(view: &View) -> Result<(), GpuError> {
-    let finite = |v: Vec3| v.is_finite();
+    let axes_finite = [view.position, view.forward, view.right, view.up].iter().all(|v| v.is_finite());
     if view.width == 0 || view.height == 0 {
         return Err(GpuError::Target(format!("view size {}×{} must be at least 1×1", view.width, view.height)));
     }
-    if !(finite(view.position) && finite(view.forward) && finite(view.right) && finite(view.up))
-        || !(view.half_extent.is_finite() && view.half_extent > 0.0)
-    {
+    if !(axes_finite && view.half_extent.is_finite() && view.half_extent > 0.0) {
         return Err(GpuError::Target("view: position, axes and half_extent must be finite (half_extent > 0)".into()));
     }
     Ok(())
@@ -560,8 +565,12 @@ mod tests {
                                 continue;
                             }
                             dropped += 1;
-                            let (c, a) = splat_fragment(view, &frame, &splat, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
-                            assert!(c == Vec3::ZERO && a == 0.0, "pixel ({x}, {y}) of cell {cell} at {centre}: {c} {a}");
+                            let (c, a) =
+                                splat_fragment(view, &frame, &splat, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+                            assert!(
+                                c == Vec3::ZERO && a == 0.0,
+                                "pixel ({x}, {y}) of cell {cell} at {centre}: {c} {a}"
+                            );
                         }
                     }
                 }

@@ -105,7 +105,8 @@ fn a_surface_through_a_splat_keeps_exactly_the_half_in_front() {
         splats: vec![kasumi_core::splat::Splat { centre: [0.0; 3], frame: 0, sigma, colour: [1.0, 1.0, 1.0] }],
     };
     let plane_colour = Vec4::new(0.0, 0.0, 0.0, 1.0);
-    let corners = [Vec3::new(-2.0, -2.0, 0.0), Vec3::new(2.0, -2.0, 0.0), Vec3::new(-2.0, 2.0, 0.0), Vec3::new(2.0, 2.0, 0.0)];
+    let corners =
+        [Vec3::new(-2.0, -2.0, 0.0), Vec3::new(2.0, -2.0, 0.0), Vec3::new(-2.0, 2.0, 0.0), Vec3::new(2.0, 2.0, 0.0)];
     let quad = opaque::OpaqueQuad::new(device, format, clip, corners, plane_colour);
     let colour = opaque::target(device, view.width, view.height, format);
     let depth = opaque::target(device, view.width, view.height, opaque::DEPTH_FORMAT);

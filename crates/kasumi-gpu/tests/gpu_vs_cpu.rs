@@ -117,9 +117,15 @@ fn sub_pixel_voxels_keep_their_mass() {
     // Cells of 0.004 at distance ≈ 3 project to ≈ 0.23 px and are dilated to one pixel.
     let view = perspective(Vec3::new(0.0, 0.0, 3.0), 40.0, 128, 128);
     let mut s = SplatStream::default();
-    ball(&mut s, 24, 0.004, Vec3::ZERO, Quat::from_rotation_x(0.5), |r| 50.0 * (1.0 - r * r), |_, u| {
-        Vec3::new(1.0, 0.6 + 0.4 * u.x, 0.5)
-    });
+    ball(
+        &mut s,
+        24,
+        0.004,
+        Vec3::ZERO,
+        Quat::from_rotation_x(0.5),
+        |r| 50.0 * (1.0 - r * r),
+        |_, u| Vec3::new(1.0, 0.6 + 0.4 * u.x, 0.5),
+    );
     sort_back_to_front(&view, &mut s);
     compare("sub_pixel_voxels", &view, &s);
 }
@@ -133,7 +139,8 @@ fn chunked_draws_match_one_draw() {
     let mut r = kasumi_gpu::HeadlessRenderer::new(ctx).with_max_splats_per_draw(256).with_max_resident_splats(1000);
     assert!(stream.splats.len() > 2000, "the test needs several runs");
     let chunked = r.render(&view, &stream, Compositing::Physical).expect("chunked render");
-    let worst = one.pixels().iter().zip(chunked.pixels()).map(|(a, b)| (*a - *b).abs().max_element()).fold(0.0, f32::max);
+    let worst =
+        one.pixels().iter().zip(chunked.pixels()).map(|(a, b)| (*a - *b).abs().max_element()).fold(0.0, f32::max);
     assert!(worst <= 1e-6, "chunked differs from one draw by {worst}");
 }
 
@@ -165,12 +172,26 @@ fn empty_stream_clears_to_transparent() {
 #[test]
 fn bad_frame_index_is_a_clear_error() {
     let view = perspective(Vec3::new(0.0, 0.0, 3.0), 40.0, 16, 8);
-    let stream = SplatStream {
-        frames: vec![SplatFrame::default()],
-        splats: vec![Splat { frame: 3, ..Splat::default() }],
-    };
+    let stream =
+        SplatStream { frames: vec![SplatFrame::default()], splats: vec![Splat { frame: 3, ..Splat::default() }] };
     let Some(r) = renderer() else { return };
     let err = r.lock().unwrap_or_else(std::sync::PoisonError::into_inner).render(&view, &stream, Compositing::Physical);
     let msg = err.expect_err("frame 3 of 1").to_string();
     assert!(msg.contains("splats[0].frame = 3"), "{msg}");
+}
+
+/// The 75,000-particle cloud (tens of millions of splats) streams through the device in runs
+/// of [`kasumi_gpu::headless::DEFAULT_MAX_RESIDENT_SPLATS`] and chunks of the device's limits.
+/// Minutes on lavapipe: `cargo test --release -p kasumi-gpu --test gpu_vs_cpu -- --ignored`.
+#[test]
+#[ignore = "minutes on lavapipe"]
+fn seventy_five_thousand_particle_cloud_renders() {
+    let (view, stream) = scene_stream(&kasumi_core::test_scenes::many_boxes(75_000, 320, 240));
+    let t = std::time::Instant::now();
+    let Some(img) = gpu_render(&view, &stream, Compositing::Physical) else { return };
+    eprintln!("{} splats in {:.1} s", stream.splats.len(), t.elapsed().as_secs_f64());
+    assert!(stream.splats.len() > kasumi_gpu::headless::DEFAULT_MAX_RESIDENT_SPLATS, "needs several runs");
+    assert!(img.pixels().iter().all(|p| p.is_finite()));
+    let covered = img.pixels().iter().filter(|p| p.w > 0.5).count();
+    assert!(covered > img.pixels().len() / 20, "only {covered} pixels covered");
 }

@@ -112,7 +112,7 @@ impl std::fmt::Display for Bake {
         write!(
             f,
             "baked {} into one {}×{}×{} grid ({}): resampling error relL2 σt {:.2e}, σs {:.2e}",
-            self.volumes.join(", "),
+            name_list(&self.volumes),
             self.dims.x,
             self.dims.y,
             self.dims.z,
@@ -162,7 +162,9 @@ pub fn build(scene: &Scene, stem: &str, options: &ExportOptions) -> Result<Expor
     scene.validate()?;
     let mut out = Builder { stem, grids: Vec::new(), warnings: Vec::new(), bakes: Vec::new(), media: Vec::new() };
     out.scene_warnings(scene);
-    let members: Vec<Member> = scene.volumes.iter().enumerate().filter_map(|(i, v)| out.member(scene, i, v)).collect();
+    out.material_warnings(scene);
+    let members: Vec<Member> =
+        scene.volumes.iter().enumerate().filter_map(|(i, v)| Builder::member(scene, i, v)).collect();
     for group in overlap_groups(&members) {
         match group.as_slice() {
             [one] => out.single(scene, &members[*one]),
@@ -258,9 +260,11 @@ impl Obb {
 }
 
 /// Connected groups of members whose support boxes overlap, each in scene order.
+///
+/// Sweep and prune along x (pairs whose world bounds overlap), then the exact box test only for
+/// pairs not already known to share a group: near-linear for scattered volumes, and bounded by
+/// the number of overlapping bounds for a dense cloud of particles.
 fn overlap_groups(members: &[Member]) -> Vec<Vec<usize>> {
-    let boxes: Vec<Obb> = members.iter().map(Member::support).collect();
-    let mut root: Vec<usize> = (0..members.len()).collect();
     fn find(root: &mut [usize], mut i: usize) -> usize {
         while root[i] != i {
             root[i] = root[root[i]];
@@ -268,23 +272,52 @@ fn overlap_groups(members: &[Member]) -> Vec<Vec<usize>> {
         }
         i
     }
-    for a in 0..boxes.len() {
-        for b in a + 1..boxes.len() {
-            if boxes[a].overlaps(&boxes[b]) {
-                let (ra, rb) = (find(&mut root, a), find(&mut root, b));
+    let boxes: Vec<Obb> = members.iter().map(Member::support).collect();
+    let bounds: Vec<(Vec3, Vec3)> = boxes
+        .iter()
+        .map(|b| {
+            let r = Vec3::new(b.radius_along(Vec3::X), b.radius_along(Vec3::Y), b.radius_along(Vec3::Z)) * (1.0 + 1e-4);
+            (b.centre - r, b.centre + r)
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..boxes.len()).collect();
+    order.sort_by(|&a, &b| bounds[a].0.x.total_cmp(&bounds[b].0.x));
+    let mut root: Vec<usize> = (0..members.len()).collect();
+    for (k, &a) in order.iter().enumerate() {
+        for &b in &order[k + 1..] {
+            if bounds[b].0.x > bounds[a].1.x {
+                break;
+            }
+            let (lo, hi) = (bounds[a].0.max(bounds[b].0), bounds[a].1.min(bounds[b].1));
+            if lo.y > hi.y || lo.z > hi.z {
+                continue;
+            }
+            let (ra, rb) = (find(&mut root, a), find(&mut root, b));
+            if ra != rb && boxes[a].overlaps(&boxes[b]) {
                 root[ra.max(rb)] = ra.min(rb);
             }
         }
     }
+    // Every root is its group's smallest index, so groups come out in scene order.
+    let mut slot = vec![usize::MAX; members.len()];
     let mut groups: Vec<Vec<usize>> = Vec::new();
     for i in 0..members.len() {
         let r = find(&mut root, i);
-        match groups.iter_mut().find(|g| g[0] == r) {
-            Some(g) => g.push(i),
-            None => groups.push(vec![i]),
+        if slot[r] == usize::MAX {
+            slot[r] = groups.len();
+            groups.push(Vec::new());
         }
+        groups[slot[r]].push(i);
     }
     groups
+}
+
+/// Up to six names, then how many more: for messages about many volumes.
+fn name_list(names: &[String]) -> String {
+    match names.len() {
+        0..=6 => names.join(", "),
+        n => format!("{}, … and {} more ({n} volumes)", names[..5].join(", "), n - 5),
+    }
 }
 
 /// A phase lobe weight: one value, or a grid file on the medium's lattice.
@@ -367,48 +400,52 @@ impl Builder<'_> {
         }
     }
 
-    /// The member for volume `i`, warning about what of its material cannot be expressed;
-    /// `None` for non-absorbing emissive volumes, which have nothing Mitsuba can show.
-    fn member(&mut self, scene: &Scene, i: usize, v: &Volume) -> Option<Member> {
-        let m: &Material = scene.material_of(v);
-        let who = format!("volume {:?} (material {:?})", v.name, m.name);
-        if m.attenuation.is_some() {
-            self.warn(format!(
-                "{who}: attenuation curve dropped: Mitsuba's shadows use σt itself, not a remapped density"
-            ));
-        }
-        let emits = m.emission != Vec3::ZERO;
-        let (albedo, lobes) = match &m.kind {
-            MaterialKind::Phase { albedo, phase } => {
-                if emits {
-                    self.warn(format!(
-                        "{who}: emission {} dropped: Mitsuba 3.9.1's heterogeneous medium does not emit",
-                        m.emission
-                    ));
+    /// One warning per material and thing it does that Mitsuba cannot express, naming the
+    /// volumes that use it.
+    fn material_warnings(&mut self, scene: &Scene) {
+        for (k, m) in scene.materials.iter().enumerate() {
+            let names: Vec<String> = scene.volumes.iter().filter(|v| v.material == k).map(|v| v.name.clone()).collect();
+            if names.is_empty() {
+                continue;
+            }
+            let who = format!("material {:?} (volumes {})", m.name, name_list(&names));
+            if m.attenuation.is_some() {
+                self.warn(format!(
+                    "{who}: attenuation curve dropped: Mitsuba's shadows use σt itself, not a remapped density"
+                ));
+            }
+            let what = match m.kind {
+                MaterialKind::Phase { .. } if m.emission != Vec3::ZERO => {
+                    format!("emission {} dropped: Mitsuba 3.9.1's heterogeneous medium does not emit", m.emission)
                 }
-                (*albedo, lobes(phase))
-            }
-            MaterialKind::Phong { .. } => {
-                self.warn(format!(
-                    "{who}: Phong voxel shading (Kd, Ks, shininess) cannot be expressed by a Mitsuba medium: \
-                     exported as absorbing only (albedo 0), so it still shadows and hides what is behind it"
-                ));
+                MaterialKind::Phase { .. } => continue,
+                MaterialKind::Phong { .. } => "Phong voxel shading (Kd, Ks, shininess) cannot be expressed by a \
+                     Mitsuba medium: exported as absorbing only (albedo 0), so it still shadows and hides what is \
+                     behind it"
+                    .into(),
+                MaterialKind::AbsorbingEmissive | MaterialKind::Temperature { .. } => {
+                    "emission dropped (Mitsuba 3.9.1's heterogeneous medium does not emit): exported as absorbing \
+                     only (albedo 0)"
+                        .into()
+                }
+                MaterialKind::Emissive => "emissive, non-absorbing volumes left out: Mitsuba 3.9.1's heterogeneous \
+                     medium does not emit, and these neither absorb nor scatter"
+                    .into(),
+            };
+            self.warn(format!("{who}: {what}"));
+        }
+    }
+
+    /// What volume `i` contributes; `None` for non-absorbing emissive volumes, which have
+    /// nothing Mitsuba can show ([`Self::material_warnings`] says so).
+    fn member(scene: &Scene, i: usize, v: &Volume) -> Option<Member> {
+        let m: &Material = scene.material_of(v);
+        let (albedo, lobes) = match &m.kind {
+            MaterialKind::Phase { albedo, phase } => (*albedo, lobes(phase)),
+            MaterialKind::Phong { .. } | MaterialKind::AbsorbingEmissive | MaterialKind::Temperature { .. } => {
                 (Vec3::ZERO, vec![(Lobe::Isotropic, 1.0)])
             }
-            MaterialKind::AbsorbingEmissive | MaterialKind::Temperature { .. } => {
-                self.warn(format!(
-                    "{who}: emission dropped (Mitsuba 3.9.1's heterogeneous medium does not emit): exported as \
-                     absorbing only (albedo 0)"
-                ));
-                (Vec3::ZERO, vec![(Lobe::Isotropic, 1.0)])
-            }
-            MaterialKind::Emissive => {
-                self.warn(format!(
-                    "{who}: emissive, non-absorbing volume left out: Mitsuba 3.9.1's heterogeneous medium does \
-                     not emit, and this volume neither absorbs nor scatters"
-                ));
-                return None;
-            }
+            MaterialKind::Emissive => return None,
         };
         Some(Member {
             index: i,
@@ -468,9 +505,9 @@ impl Builder<'_> {
         if cells > options.max_baked_cells {
             return Err(MitsubaError::Refused(format!(
                 "volumes {} overlap and must be baked into one grid, which at the finest cell size of the group \
-                 needs {}×{}×{} = {cells} cells, more than the limit of {}; raise the limit, or move the \
-                 volumes apart",
-                names.join(", "),
+                 needs {}×{}×{} = {cells} cells, more than the limit of {}; raise the limit (`kasumi export --max-baked-cells`), \
+                 or move the volumes apart",
+                name_list(&names),
                 lat.dims.x,
                 lat.dims.y,
                 lat.dims.z,
@@ -511,7 +548,7 @@ impl Builder<'_> {
         let uniform_phase = scatterers.iter().all(|m| m.lobes == scatterers[0].lobes);
         let albedo_cells: Vec<Vec3> =
             if uniform_albedo { vec![group[0].albedo; n] } else { lat.fill(&sigma_t, |i| sigma_s[i], Vec3::ZERO) };
-        let label = format!("volumes {} (baked)", names.join(", "));
+        let label = format!("volumes {} (baked)", name_list(&names));
         let albedo = if uniform_albedo {
             Weight3::Const(group[0].albedo)
         } else {

@@ -85,7 +85,8 @@ fn what_mitsuba_cannot_express_is_named() {
     }
     let e = build(&scene);
     let all = e.warnings.join("\n");
-    for needle in ["ambient", "background", "emission", "attenuation curve", "Phong", "non-absorbing volume left out"] {
+    for needle in ["ambient", "background", "emission", "attenuation curve", "Phong", "non-absorbing volumes left out"]
+    {
         assert!(all.contains(needle), "no warning about {needle}:\n{all}");
     }
     // The Phong volume still absorbs; the non-absorbing emissive one is gone.
@@ -129,8 +130,7 @@ fn overlapping_volumes_on_one_lattice_bake_exactly() {
     assert!(e.warnings.iter().any(|w| w.contains("baked a, b")), "{:?}", e.warnings);
     let sigma_t = &e.grids.iter().find(|(n, _)| n.ends_with("sigma_t.vol")).expect("σt grid").1;
     let total: f32 = sigma_t.data.iter().sum();
-    let per_volume: f32 =
-        procedural::gaussian_blob(UVec3::splat(8), 0.3, 1.0).unwrap().density().iter().sum();
+    let per_volume: f32 = procedural::gaussian_blob(UVec3::splat(8), 0.3, 1.0).unwrap().density().iter().sum();
     assert!((total - per_volume * (2.0 + 3.0 * 0.5)).abs() < 1e-3 * total, "{total} vs {per_volume}");
 }
 
@@ -182,4 +182,17 @@ fn files_are_written_beside_the_scene() {
     let back = kasumi_core::io::vol::VolGrid::read(&dir.join("cube_grid0.vol")).expect("vol");
     assert_eq!(back, e.grids[0].1);
     std::fs::remove_dir_all(&dir).expect("clean up");
+}
+
+#[test]
+fn thousands_of_overlapping_particles_bake_with_a_short_message() {
+    let scene = test_scenes::many_boxes(5000, 32, 32);
+    let options = ExportOptions { max_baked_cells: 1 << 22, ..ExportOptions::default() };
+    let message = match mitsuba::build(&scene, "t", &options) {
+        Ok(e) => e.warnings.join("\n"),
+        Err(e) => e.to_string(),
+    };
+    println!("{message}");
+    assert!(message.contains("puff0, puff1") && message.contains("more"), "{message}");
+    assert!(message.len() < 400, "{message}");
 }

@@ -19,7 +19,7 @@ use crate::stages::{Compositor, SplatStages};
 use crate::state::ViewerState;
 
 /// Timed frames per script.
-pub const FRAMES: usize = 24;
+pub const FRAMES: usize = 12;
 
 /// Median and spread of one script's frame times.
 #[derive(Clone, Copy, Debug, PartialEq)]

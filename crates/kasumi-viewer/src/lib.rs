@@ -83,6 +83,9 @@ pub enum ViewerError {
 /// Opens the viewer (or runs the benchmark when `opts.bench`), returning when the window is
 /// closed.
 pub fn run(opts: ViewerOptions) -> Result<(), ViewerError> {
+    if !opts.bench {
+        check_display()?;
+    }
     let loaded = scene_io::load(opts.scene.as_deref())?;
     if opts.bench {
         let state = ViewerState::new(loaded.scene, loaded.path)?;

@@ -18,8 +18,8 @@ use crate::app::{ViewerApp, median};
 use crate::light_gizmo::{self, GizmoFrame};
 use crate::scene_io;
 use crate::stages::Compositor;
-use kasumi_core::compositor::CpuCompositor;
 use crate::state::{Method, ViewerState};
+use kasumi_core::compositor::CpuCompositor;
 
 /// Text fields of the file section.
 #[derive(Clone, Debug, Default)]

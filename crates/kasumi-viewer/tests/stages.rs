@@ -1,10 +1,10 @@
 //! The viewer's incremental stages and its headless benchmark, without a window.
 
 use glam::Vec3;
+use kasumi_core::compositor::CpuCompositor;
 use kasumi_core::metrics::rel_l2;
 use kasumi_core::pipeline::{SplatSettings, render_splat};
 use kasumi_core::test_scenes;
-use kasumi_core::compositor::CpuCompositor;
 use kasumi_viewer::stages::{Compositor, SplatStages};
 use kasumi_viewer::{ViewerState, bench, scene_io};
 

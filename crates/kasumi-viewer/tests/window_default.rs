@@ -22,7 +22,8 @@ fn view_region_matches_a_direct_render_of_the_default_scene() {
     let loaded = scene_io::load(None).expect("the default scene loads");
     let mut state = ViewerState::new(loaded.scene, None).expect("valid");
     state.show_overlays = false;
-    let opts = ViewerOptions { window_size: [560.0, 300.0], screenshot: Some(shot.clone()), ..ViewerOptions::default() };
+    let opts =
+        ViewerOptions { window_size: [780.0, 320.0], screenshot: Some(shot.clone()), ..ViewerOptions::default() };
     if let Err(e) = run_state(state.clone(), loaded.file, &opts) {
         common::window_failed_or_skip(test, &e);
         return;
@@ -33,7 +34,12 @@ fn view_region_matches_a_direct_render_of_the_default_scene() {
     let direct_tm = common::tone_mapped(&direct, scene.background, scene.film.exposure);
     let flip = common::flip(&view, &direct_tm);
     let coverage = common::coverage(&direct);
-    println!("{test}: {}×{} view, cloud covers {:.0}%, FLIP mean {flip:.4}", view.width(), view.height(), 100.0 * coverage);
+    println!(
+        "{test}: {}×{} view, cloud covers {:.0}%, FLIP mean {flip:.2e}",
+        view.width(),
+        view.height(),
+        100.0 * coverage
+    );
     assert!(coverage > 0.05, "the cloud covers only {:.1}% of the view", 100.0 * coverage);
     assert!(flip <= common::FLIP_BOUND, "FLIP mean {flip:.4} > {}", common::FLIP_BOUND);
 }

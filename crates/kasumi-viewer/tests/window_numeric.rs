@@ -24,12 +24,17 @@ fn numeric_edits_match_a_direct_render_of_the_saved_scene() {
     state.show_overlays = false;
     let before = state.scene.camera;
     state
-        .set_camera(Vec3::new(-22.0, 20.0, 22.0), Vec3::new(0.0, 12.5, 0.0), Projection::Perspective { fov_y_deg: 42.0 })
+        .set_camera(
+            Vec3::new(-22.0, 20.0, 22.0),
+            Vec3::new(0.0, 12.5, 0.0),
+            Projection::Perspective { fov_y_deg: 42.0 },
+        )
         .expect("valid camera");
     // Light from the lower left behind the camera: a clearly different picture.
     state.set_light_towards(0, Vec3::new(-0.7, 0.3, 0.6)).expect("directional light");
     assert_ne!(state.scene.camera, before);
-    let opts = ViewerOptions { window_size: [540.0, 320.0], screenshot: Some(shot.clone()), ..ViewerOptions::default() };
+    let opts =
+        ViewerOptions { window_size: [760.0, 340.0], screenshot: Some(shot.clone()), ..ViewerOptions::default() };
     if let Err(e) = run_state(state.clone(), loaded.file.clone(), &opts) {
         common::window_failed_or_skip(test, &e);
         return;
@@ -42,7 +47,7 @@ fn numeric_edits_match_a_direct_render_of_the_saved_scene() {
     let (direct, _) = render_splat(&scene, &SplatSettings::default()).expect("direct render");
     let direct_tm = common::tone_mapped(&direct, scene.background, scene.film.exposure);
     let flip = common::flip(&view, &direct_tm);
-    println!("{test}: {}×{} view, FLIP mean {flip:.4} against the saved scene", view.width(), view.height());
+    println!("{test}: {}×{} view, FLIP mean {flip:.2e} against the saved scene", view.width(), view.height());
     assert!(common::coverage(&direct) > 0.05, "the cloud is not in view");
     assert!(flip <= common::FLIP_BOUND, "FLIP mean {flip:.4} > {}", common::FLIP_BOUND);
 }

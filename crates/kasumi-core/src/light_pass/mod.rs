@@ -315,7 +315,11 @@ impl Pass<'_> {
             let slab = &items[start..end];
             let deposits: Vec<Vec<(u8, IVec2, f32)>> = slab
                 .par_chunks(64)
-                .map(|chunk| chunk.iter().flat_map(|it| self.deposits(it, planes)).collect())
+                .map(|chunk| {
+                    let mut out = Vec::new();
+                    chunk.iter().for_each(|it| self.deposit(it, planes, &mut out));
+                    out
+                })
                 .collect();
             for (face, t, tau) in deposits.into_iter().flatten() {
                 planes[face as usize].deposit(t, tau);
@@ -334,16 +338,15 @@ impl Pass<'_> {
         out
     }
 
-    /// What one voxel lays into the buffers: `(face, texel, γ·ρ'·F)`.
-    fn deposits(&self, it: &Item, planes: &[Plane]) -> Vec<(u8, IVec2, f32)> {
+    /// Appends what one voxel lays into the buffers to `out`: `(face, texel, γ·ρ'·F)`.
+    fn deposit(&self, it: &Item, planes: &[Plane], out: &mut Vec<(u8, IVec2, f32)>) {
         let s = &self.sources[it.volume as usize];
         let v = &self.scene.volumes[it.volume as usize];
         let m = self.scene.material_of(v);
         let cell = self.lit.occupancy(v.grid).cells()[it.rank as usize] as usize;
         let sigma = s.gamma * m.attenuate(v.density_scale * self.scene.grid_of(v).density()[cell]);
-        let mut out = Vec::new();
         if sigma <= 0.0 {
-            return out;
+            return;
         }
         let x = self.centre(it.volume as usize, it.rank as usize);
         for (fi, (face, plane)) in self.frame.faces.iter().zip(planes).enumerate() {
@@ -359,7 +362,6 @@ impl Pass<'_> {
                 }
             }
         }
-        out
     }
 
     /// `B + S/2` at a lit voxel's centre.

@@ -4,10 +4,11 @@
 //! Built top-down by median split: each node's items are partitioned at the median centroid
 //! along the longest axis of their centroid bounds (`select_nth_unstable`, O(n) per level,
 //! O(n log n) in all), down to leaves of at most [`LEAF_SIZE`] items. Median splits keep the
-//! tree balanced whatever the overlap (depth ⌈log₂(n / 4)⌉ + 1), and the tree has fewer than
-//! `2n / LEAF_SIZE · 2` nodes of 32 bytes plus one `u32` per item: memory linear in the
-//! number of boxes (about 20 bytes a box). Nodes are stored depth first, so a node's left child
-//! is the next node and only the right child's index is kept.
+//! tree balanced whatever the overlap (depth ⌈log₂(n / 4)⌉ + 1). Every leaf holds at least two
+//! items (for n ≥ 2), so there are fewer than n nodes of 32 bytes; with each box's index and a
+//! copy of its bounds in leaf order (28 bytes) that is under 60 bytes a box: memory linear in
+//! the number of boxes. Nodes are stored depth first, so a node's left child is the next node
+//! and only the right child's index is kept.
 
 use glam::Vec3;
 
@@ -32,6 +33,9 @@ struct Node {
 pub struct Bvh {
     nodes: Vec<Node>,
     items: Vec<u32>,
+    /// `bounds[k]` is the box of `items[k]`, stored in leaf order so leaves test their items
+    /// without an indirection.
+    bounds: Vec<Aabb>,
 }
 
 impl Bvh {
@@ -43,13 +47,16 @@ impl Bvh {
         if !items.is_empty() {
             build_node(boxes, &mut items, 0, &mut nodes);
         }
-        Self { nodes, items }
+        let bounds = items.iter().map(|&i| boxes[i as usize]).collect();
+        Self { nodes, items, bounds }
     }
 
     /// Bytes held by the hierarchy.
     #[must_use]
     pub fn memory_bytes(&self) -> usize {
-        self.nodes.capacity() * size_of::<Node>() + self.items.capacity() * size_of::<u32>()
+        self.nodes.capacity() * size_of::<Node>()
+            + self.items.capacity() * size_of::<u32>()
+            + self.bounds.capacity() * size_of::<Aabb>()
     }
 
     /// Calls `hit(i)` for every box `i` whose bounds the ray `o + t·d` crosses within
@@ -71,8 +78,12 @@ impl Bvh {
                 continue;
             }
             if node.count > 0 {
-                let first = node.first as usize;
-                self.items[first..first + node.count as usize].iter().for_each(|&i| hit(i));
+                let range = node.first as usize..(node.first + node.count) as usize;
+                for (&i, b) in self.items[range.clone()].iter().zip(&self.bounds[range]) {
+                    if b.intersect(o, inv_d, t_min, t_max).is_some() {
+                        hit(i);
+                    }
+                }
             } else {
                 // Right child below the left one (index + 1, depth-first order), so the left
                 // subtree is visited first.

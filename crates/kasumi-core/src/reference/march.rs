@@ -163,10 +163,7 @@ impl<'a> Marcher<'a> {
         let step = self.settings.step;
         let min_transmittance = self.settings.min_transmittance;
         for_each_segment(eye, |a, b, hits, active, _| {
-            let h = step * active.iter().map(|&i| hits[i as usize].h).fold(f32::INFINITY, f32::min);
-
-            let n = ((b - a) / h).ceil().max(1.0) as u32;
-            let dt = (b - a) / n as f32;
+            let (n, dt) = steps(a, b, step, hits, active);
             for j in 0..n {
                 let t = a + (j as f32 + 0.5) * dt;
                 let x = ray.origin + t * ray.dir;
@@ -247,11 +244,18 @@ impl<'a> Marcher<'a> {
                     })
                     .sum()
             };
-            for_each_piece(a, b, hits, active, &self.volumes, crossers, |p, q| {
-                let (mid, half) = (0.5 * (p + q), 0.5 * (q - p));
-                depth += half * (sigma(mid - GAUSS2 * half) + sigma(mid + GAUSS2 * half));
-                depth < OPAQUE_DEPTH
-            })
+            match self.settings.shadow_step {
+                None => for_each_piece(a, b, hits, active, &self.volumes, crossers, |p, q| {
+                    let (mid, half) = (0.5 * (p + q), 0.5 * (q - p));
+                    depth += half * (sigma(mid - GAUSS2 * half) + sigma(mid + GAUSS2 * half));
+                    depth < OPAQUE_DEPTH
+                }),
+                Some(step) => {
+                    let (n, dt) = steps(a, b, step, hits, active);
+                    depth += (0..n).map(|j| sigma(a + (j as f32 + 0.5) * dt)).sum::<f32>() * dt;
+                    depth < OPAQUE_DEPTH
+                }
+            }
         });
         if depth < OPAQUE_DEPTH { (-depth).exp() } else { 0.0 }
     }
@@ -303,6 +307,14 @@ fn for_each_segment(rs: &mut RayScratch, mut f: impl FnMut(f32, f32, &[Hit], &[u
             active.swap_remove(k);
         }
     }
+}
+
+/// The number and length of the equal steps that cut `[a, b]` into pieces of at most
+/// `step` times the finest active cell size along the ray.
+fn steps(a: f32, b: f32, step: f32, hits: &[Hit], active: &[u32]) -> (u32, f32) {
+    let h = step * active.iter().map(|&i| hits[i as usize].h).fold(f32::INFINITY, f32::min);
+    let n = ((b - a) / h).ceil().max(1.0) as u32;
+    (n, (b - a) / n as f32)
 }
 
 /// Splits `[a, b]` at every crossing of the ray with a plane through cell centres of an

@@ -41,11 +41,18 @@
 //!
 //! At each step with a lit absorbing volume, a shadow ray towards every light (to infinity
 //! for a directional light, to the light for a point light) gathers its own intervals
-//! (absorbing volumes only) and sums `σ't = Σk γk·ρ'k` with the midpoint rule at
-//! `shadow_step · min_k hk`, `ρ'k = trilinear(ck(density_scale · values))`
-//! ([`Grid::sample_mapped_density`] with [`crate::scene::Material::attenuate`]);
-//! `Ti = e^{−∫σ't}`. Non-absorbing emissive volumes are in neither σt nor σ't. Phong normals
-//! are `Transform::normal_to_world(grid.normal_local(u))`.
+//! (absorbing volumes only) and integrates `σ't = Σk γk·ρ'k`,
+//! `ρ'k = trilinear(ck(density_scale · values))` ([`Grid::sample_mapped_density`] with
+//! [`crate::scene::Material::attenuate`]), *exactly*: each segment is split further at every
+//! crossing of the ray with a plane through cell centres of an active grid, where the
+//! trilinear fields have their kinks; between two crossings each field is a cubic polynomial
+//! in `t`, which two-point Gauss–Legendre integrates exactly. `Ti = e^{−∫σ't}` is therefore
+//! exact up to f32 rounding and there is no shadow step to tune (a midpoint rule at one
+//! sample per cell, tried first, was off by up to 1.4% on [`crate::test_scenes::thin_voxels`]).
+//! With `shadow_step: Some(f)` the shadow ray is instead sampled at the midpoints of equal
+//! steps of `f · min_k hk` per segment, for scenes with heavy overlap where the exact split
+//! costs O(overlap²) per cell. Non-absorbing emissive volumes are in neither σt nor σ't. Phong normals are
+//! `Transform::normal_to_world(grid.normal_local(u))`.
 //!
 //! ## Parallelism and determinism
 //!
@@ -78,6 +85,12 @@ pub struct ReferenceSettings {
     pub spp: u32,
     /// Eye-ray step as a fraction of the finest active cell size along the ray (> 0).
     pub step: f32,
+    /// Shadow quadrature: `None` (the default) integrates shadow rays exactly, split at every
+    /// cell-centre plane of every active grid; `Some(f)` uses the midpoint rule at steps of
+    /// `f` times the finest active cell size along the shadow ray instead — cheaper where
+    /// many volumes overlap (the exact split costs O(overlap²) per cell), but no longer
+    /// exact.
+    pub shadow_step: Option<f32>,
     /// The eye march stops once the transmittance falls below this (in `[0, 1)`).
     pub min_transmittance: f32,
     /// Side of the square tiles rendered in parallel, pixels (≥ 1).
@@ -85,16 +98,16 @@ pub struct ReferenceSettings {
 }
 
 impl Default for ReferenceSettings {
-    /// 4 × 4 rays per pixel, half-cell eye steps, one-cell shadow steps: halving both steps
-    /// and doubling `spp` changes the test scenes by less than 0.5% relL2 (the convergence
-    /// test; see docs/reference.md for the measured differences).
+    /// 4 × 4 rays per pixel and eye steps of a quarter cell (shadows are exact): halving the
+    /// step and doubling `spp` changes every test scene by less than 0.5% relL2 (the
+    /// convergence test; docs/reference.md lists the measured differences).
     fn default() -> Self {
-        Self { spp: 4, step: 0.25, min_transmittance: 1e-5, tile_size: 16 }
+        Self { spp: 4, step: 0.25, shadow_step: None, min_transmittance: 1e-5, tile_size: 16 }
     }
 }
 
 impl ReferenceSettings {
-    /// The next level of refinement: half the steps, twice the rays per pixel per axis.
+    /// The next level of refinement: half the eye step, twice the rays per pixel per axis.
     #[must_use]
     pub fn refined(&self) -> Self {
         Self { spp: 2 * self.spp, step: 0.5 * self.step, ..*self }
@@ -110,6 +123,9 @@ impl ReferenceSettings {
             }
         };
         positive("step", self.step)?;
+        if let Some(f) = self.shadow_step {
+            positive("shadow_step", f)?;
+        }
         if self.spp == 0 {
             return Err(ModelError::new("settings.spp", "must be ≥ 1"));
         }

@@ -104,12 +104,7 @@ pub fn ball(
                     continue;
                 }
                 let p = centre + axes * (u * half);
-                stream.splats.push(Splat {
-                    centre: p.into(),
-                    frame,
-                    sigma: sigma(r),
-                    colour: colour(r, u).into(),
-                });
+                stream.splats.push(Splat { centre: p.into(), frame, sigma: sigma(r), colour: colour(r, u).into() });
             }
         }
     }
@@ -138,8 +133,12 @@ pub fn assert_close(name: &str, gpu: &Image, cpu: &Image, flip_max: f64, rel_max
         let dir = out_dir();
         write_png(&dir.join(format!("{name}-actual.png")), gpu, 0.0);
         write_png(&dir.join(format!("{name}-expected.png")), cpu, 0.0);
-        let diff: Vec<Vec4> =
-            gpu.pixels().iter().zip(cpu.pixels()).map(|(a, b)| ((*a - *b).abs() * 16.0).truncate().extend(1.0)).collect();
+        let diff: Vec<Vec4> = gpu
+            .pixels()
+            .iter()
+            .zip(cpu.pixels())
+            .map(|(a, b)| ((*a - *b).abs() * 16.0).truncate().extend(1.0))
+            .collect();
         let diff = Image::from_pixels(gpu.width(), gpu.height(), diff).expect("same size");
         write_png(&dir.join(format!("{name}-difference.png")), &diff, 0.0);
         panic!(
