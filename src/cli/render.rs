@@ -1,9 +1,9 @@
 //! `kasumi render SCENE -o OUT`: renders a scene file to PNG or EXR, headless.
 //!
 //! - `--method splat` (default): the paper's method made to converge (light pass → lit volumes
-//!   → view sort → compositor), composited on the CPU (`--backend cpu`, default) or with wgpu
-//!   (`--backend gpu`: an adapter with `FLOAT32_BLENDABLE`, e.g. lavapipe; `KASUMI_ADAPTER`
-//!   picks one by name). `--paper-mode` switches to the paper's per-box light pass and clamped
+//!   → view sort → compositor), composited with wgpu when an adapter with `FLOAT32_BLENDABLE`
+//!   exists (e.g. lavapipe; `KASUMI_ADAPTER` picks one by name), else on the CPU with a warning;
+//!   `--backend cpu|gpu` forces one (`gpu` fails without an adapter). `--paper-mode` switches to the paper's per-box light pass and clamped
 //!   straight-alpha blending (outside the accuracy goals).
 //! - `--method reference`: the CPU reference ray marcher, with a progress bar.
 //!
@@ -20,12 +20,8 @@ use clap::ValueEnum;
 use kasumi_core::Scene;
 use kasumi_core::image::Image;
 use kasumi_core::io::image_io::{self, ImageFormat, ToneMap};
-use kasumi_core::light_pass;
-use kasumi_core::lit::LitScene;
 use kasumi_core::pipeline::{self, SplatSettings};
 use kasumi_core::reference::{self, ReferenceSettings};
-use kasumi_core::splat::SplatStream;
-use kasumi_core::view_pass::ViewPass;
 
 use super::progress::Bar;
 use super::stats::{Stats, peak_memory_bytes};
@@ -46,9 +42,9 @@ pub struct Args {
     /// Rendering method.
     #[arg(long, value_enum, default_value_t = Method::Splat)]
     pub method: Method,
-    /// Where the splat method composites.
-    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
-    pub backend: Backend,
+    /// Where the splat method composites (default: wgpu when an adapter exists, else the CPU).
+    #[arg(long, value_enum)]
+    pub backend: Option<Backend>,
     /// The paper's look: per-box light pass and clamped straight-alpha blending (splat only).
     #[arg(long)]
     pub paper_mode: bool,
@@ -118,7 +114,7 @@ fn run(args: Args) -> Result<()> {
     let mut stats = Stats {
         scene: args.scene.display().to_string(),
         method: args.method.name().into(),
-        backend: args.backend.name().into(),
+        backend: args.backend.unwrap_or(Backend::Cpu).name().into(),
         paper_mode: args.paper_mode,
         ..Stats::default()
     };
@@ -164,7 +160,7 @@ fn run(args: Args) -> Result<()> {
 /// Refuses contradictory options and unwritable outputs before any work is done.
 fn check_args(args: &Args) -> Result<()> {
     ImageFormat::from_path(&args.output)?;
-    if args.method == Method::Reference && args.backend == Backend::Gpu {
+    if args.method == Method::Reference && args.backend == Some(Backend::Gpu) {
         bail!("the reference renderer runs on the CPU only: drop --backend gpu, or use --method splat");
     }
     if args.method == Method::Reference && args.paper_mode {
@@ -201,40 +197,44 @@ fn render_reference(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Ima
 fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> {
     let settings = if args.paper_mode { SplatSettings::paper() } else { SplatSettings::default() };
     let context = || format!("{}: the splat render failed", args.scene.display());
-    match args.backend {
-        Backend::Cpu => {
+    let t = Instant::now();
+    let gpu = match args.backend {
+        Some(Backend::Cpu) => None,
+        Some(Backend::Gpu) => Some(
+            kasumi_gpu::GpuContext::new(&kasumi_gpu::AdapterRequest::from_env())
+                .context("no GPU adapter for --backend gpu; use --backend cpu (same image, CPU compositor)")?,
+        ),
+        None => match kasumi_gpu::GpuContext::new(&kasumi_gpu::AdapterRequest::from_env()) {
+            Ok(gpu) => Some(gpu),
+            Err(e) => {
+                eprintln!("kasumi: warning: {e}; compositing on the CPU instead (same image)");
+                None
+            }
+        },
+    };
+    let (image, times) = match gpu {
+        None => {
+            stats.backend = Backend::Cpu.name().into();
             stats.adapter = cpu_adapter();
-            let (image, times) = pipeline::render_splat(scene, &settings).with_context(context)?;
-            stats.stage_seconds.insert("light_pass".into(), times.light_pass);
-            stats.stage_seconds.insert("view_pass".into(), times.view_pass);
-            stats.stage_seconds.insert("composite".into(), times.composite);
-            Ok(image)
+            pipeline::render_splat(scene, &settings).with_context(context)?
         }
-        Backend::Gpu => {
-            scene.validate().with_context(context)?;
-            let t = Instant::now();
-            let gpu = kasumi_gpu::GpuContext::new(&kasumi_gpu::AdapterRequest::from_env())
-                .context("no GPU adapter for --backend gpu; use --backend cpu (same image, CPU compositor)")?;
+        Some(gpu) => {
+            stats.backend = Backend::Gpu.name().into();
             stats.adapter = gpu.adapter_name();
             let mut renderer = kasumi_gpu::HeadlessRenderer::new(gpu);
             stats.stage_seconds.insert("gpu_setup".into(), t.elapsed().as_secs_f64());
-
-            // The same stages as `pipeline::render_splat`, with the wgpu compositor at the end.
-            let t = Instant::now();
-            let mut lit = LitScene::new(scene);
-            light_pass::run(scene, &settings.light, &mut lit).with_context(context)?;
-            stats.stage_seconds.insert("light_pass".into(), t.elapsed().as_secs_f64());
-            let t = Instant::now();
-            let view = scene.view();
-            let mut stream = SplatStream::default();
-            ViewPass::new().run(scene, &lit, &view, &mut stream);
-            stats.stage_seconds.insert("view_pass".into(), t.elapsed().as_secs_f64());
+            // The same stages as the CPU path, with the wgpu compositor at the end.
+            let (view, stream, mut times) = pipeline::splat_stream(scene, &settings).with_context(context)?;
             let t = Instant::now();
             let image = renderer.render(&view, &stream, settings.compositing).with_context(context)?;
-            stats.stage_seconds.insert("composite".into(), t.elapsed().as_secs_f64());
-            Ok(image)
+            times.composite = t.elapsed().as_secs_f64();
+            (image, times)
         }
-    }
+    };
+    stats.stage_seconds.insert("light_pass".into(), times.light_pass);
+    stats.stage_seconds.insert("view_pass".into(), times.view_pass);
+    stats.stage_seconds.insert("composite".into(), times.composite);
+    Ok(image)
 }
 
 fn cpu_adapter() -> String {

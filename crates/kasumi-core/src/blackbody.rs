@@ -22,9 +22,33 @@ fn planck(lambda_nm: f32, kelvin: f32) -> f32 {
     1.0 / (l.powi(5) * ((C2 / (l * kelvin)).exp() - 1.0))
 }
 
+/// Table range and step of [`chromaticity_rgb`], kelvin.
+const TABLE_MIN: f32 = 400.0;
+const TABLE_MAX: f32 = 40_000.0;
+const TABLE_STEP: f32 = 25.0;
+
 /// Linear Rec.709 colour of a blackbody at `kelvin`, scaled to unit luminance (Y = 1).
+///
+/// Interpolated linearly in a table of [`chromaticity_rgb_exact`] built on first use (the
+/// renderers call this per sample; the spectral integral costs ~80 exponentials). The
+/// chromaticity varies slowly: the table stays within 10⁻³ of the largest channel (a test).
+/// Temperatures outside 400–40,000 K take the colour at the nearer end.
 #[must_use]
 pub fn chromaticity_rgb(kelvin: f32) -> Vec3 {
+    static TABLE: std::sync::OnceLock<Vec<Vec3>> = std::sync::OnceLock::new();
+    let table = TABLE.get_or_init(|| {
+        let n = ((TABLE_MAX - TABLE_MIN) / TABLE_STEP) as usize + 1;
+        (0..n).map(|i| chromaticity_rgb_exact(TABLE_MIN + i as f32 * TABLE_STEP)).collect()
+    });
+    let x = ((kelvin.clamp(TABLE_MIN, TABLE_MAX) - TABLE_MIN) / TABLE_STEP).min((table.len() - 1) as f32);
+    let i = (x as usize).min(table.len() - 2);
+    let f = x - i as f32;
+    table[i].lerp(table[i + 1], f)
+}
+
+/// [`chromaticity_rgb`] by the spectral integral itself (380–780 nm in 5 nm steps).
+#[must_use]
+pub fn chromaticity_rgb_exact(kelvin: f32) -> Vec3 {
     let kelvin = kelvin.max(100.0);
     let mut xyz = Vec3::ZERO;
     let mut l = 380.0;
@@ -55,5 +79,13 @@ mod tests {
         assert!(cool.z > cool.x, "{cool}");
         let d65ish = chromaticity_rgb(6504.0);
         assert!((d65ish.x / d65ish.z - 1.0).abs() < 0.15, "{d65ish}");
+    }
+
+    #[test]
+    fn table_matches_the_integral() {
+        for k in [500.0, 812.3, 1000.0, 1234.5, 1800.0, 2500.0, 6504.0, 15000.0] {
+            let (t, e) = (chromaticity_rgb(k), chromaticity_rgb_exact(k));
+            assert!((t - e).abs().max_element() < 1e-3 * e.max_element().max(1.0), "{k} K: {t} vs {e}");
+        }
     }
 }

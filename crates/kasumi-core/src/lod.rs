@@ -176,7 +176,8 @@ impl MipChain {
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LodSettings {
-    /// Largest drawn cell in pixels (and in shadow texels): 1 draws no cell larger than a pixel.
+    /// Largest drawn cell edge in pixels (and in shadow texels). The default 0.5 adds 0.3% relL2
+    /// on 1,500 sub-pixel spheres for a 2.1× speed-up, 1 adds 4.7% for 10.6× (`tests/lod.rs`).
     pub bias: f32,
     /// Coarsest level used.
     pub max_level: u32,
@@ -186,7 +187,7 @@ pub struct LodSettings {
 
 impl Default for LodSettings {
     fn default() -> Self {
-        Self { bias: 1.0, max_level: 4, max_tau: 0.5 }
+        Self { bias: 0.5, max_level: 4, max_tau: 0.5 }
     }
 }
 
@@ -293,8 +294,8 @@ impl Lod {
         &self.chains[grid]
     }
 
-    /// The level of volume `i` of `scene` for `view`: the coarsest whose cells are at most
-    /// `bias` pixels at the nearest depth of its support and whose optical depth per cell stays
+    /// The level of volume `i` of `scene` for `view`: the coarsest whose cells (their longest
+    /// edge: coarsening is isotropic) are at most `bias` pixels at the nearest depth of its support and whose optical depth per cell stays
     /// within `max_tau`.
     #[must_use]
     pub fn level(&self, scene: &Scene, view: &View, settings: &LodSettings, i: usize) -> u32 {
@@ -309,7 +310,7 @@ impl Lod {
         let pixel = if view.orthographic || nearest > 0.0 { view.pixel_world_size(nearest) } else { 0.0 };
         let gamma = scene.material_of(v).gamma;
         let tau = tau_per_cell(chain, gamma, v.density_scale, edges.max_element());
-        view_level(pixel, edges.min_element(), settings.bias, settings.max_level).min(tau_level(&tau, settings.max_tau))
+        view_level(pixel, edges.max_element(), settings.bias, settings.max_level).min(tau_level(&tau, settings.max_tau))
     }
 
     /// `scene` with every volume's grid replaced by its chosen level (grids are the used

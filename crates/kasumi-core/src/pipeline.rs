@@ -10,7 +10,8 @@ use crate::error::ModelError;
 use crate::image::Image;
 use crate::light_pass::{self, LightPassSettings};
 use crate::lit::LitScene;
-use crate::scene::Scene;
+use crate::lod::{Lod, LodSettings};
+use crate::scene::{Scene, View};
 use crate::splat::{Compositing, SplatStream};
 use crate::view_pass::ViewPass;
 
@@ -23,11 +24,20 @@ pub struct SplatSettings {
     pub compositing: Compositing,
     /// CPU compositor tile edge in pixels.
     pub tile: u32,
+    /// Level of detail ([`crate::lod`]): every instance drawn, in both passes, at the level its
+    /// screen footprint and optical depth per cell allow; `None` draws level 0.
+    #[serde(default)]
+    pub lod: Option<LodSettings>,
 }
 
 impl Default for SplatSettings {
     fn default() -> Self {
-        Self { light: LightPassSettings::default(), compositing: Compositing::Physical, tile: DEFAULT_TILE }
+        Self {
+            light: LightPassSettings::default(),
+            compositing: Compositing::Physical,
+            tile: DEFAULT_TILE,
+            lod: Some(LodSettings::default()),
+        }
     }
 }
 
@@ -65,22 +75,38 @@ impl StageTimes {
 /// Renders `scene` with the splat method on the CPU. The scene is validated first; errors name
 /// the offending scene or settings field.
 pub fn render_splat(scene: &Scene, settings: &SplatSettings) -> Result<(Image, StageTimes), ModelError> {
-    scene.validate()?;
-    let mut times = StageTimes::default();
-    let t = Instant::now();
-    let mut lit = LitScene::new(scene);
-    light_pass::run(scene, &settings.light, &mut lit)?;
-    times.light_pass = t.elapsed().as_secs_f64();
-
-    let t = Instant::now();
-    let view = scene.view();
-    let mut stream = SplatStream::default();
-    ViewPass::new().run(scene, &lit, &view, &mut stream);
-    times.view_pass = t.elapsed().as_secs_f64();
-
+    let (view, stream, mut times) = splat_stream(scene, settings)?;
     let t = Instant::now();
     let mut image = Image::new(view.width, view.height);
     CpuCompositor::new(settings.tile).composite(&view, &stream, settings.compositing, &mut image);
     times.composite = t.elapsed().as_secs_f64();
     Ok((image, times))
+}
+
+/// Every stage before compositing (validation, level of detail, light pass, view pass): the
+/// view and the sorted, shaded stream that a compositor — this crate's or kasumi-gpu's —
+/// draws. `composite` is left at zero in the returned times.
+pub fn splat_stream(scene: &Scene, settings: &SplatSettings) -> Result<(View, SplatStream, StageTimes), ModelError> {
+    scene.validate()?;
+    let mut times = StageTimes::default();
+    let t = Instant::now();
+    let view = scene.view();
+    // The mip chains and the level choice count as light pass time.
+    let coarse;
+    let scene = match &settings.lod {
+        Some(lod) => {
+            coarse = Lod::new(scene, lod)?.apply(scene, &view, lod).0;
+            &coarse
+        }
+        None => scene,
+    };
+    let mut lit = LitScene::new(scene);
+    light_pass::run(scene, &settings.light, &mut lit)?;
+    times.light_pass = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let mut stream = SplatStream::default();
+    ViewPass::new().run(scene, &lit, &view, &mut stream);
+    times.view_pass = t.elapsed().as_secs_f64();
+    Ok((view, stream, times))
 }

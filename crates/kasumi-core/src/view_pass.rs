@@ -11,7 +11,8 @@
 //! `u32` so that unsigned order is *descending* depth, and sorted with a stable LSD radix sort
 //! (4 passes of 8 bits). Ties (equal `f32` depth) keep the generation order: volumes in scene
 //! order, cells in linear order (`x` fastest). Splats whose whole kernel support lies behind a
-//! perspective camera are left out (they add nothing: integration starts at the eye).
+//! perspective camera are left out (they add nothing: integration starts at the eye), and so
+//! are whole instances whose support lies outside the view frustum ([`crate::lod::outside_view`]).
 //!
 //! [`ViewPass`] keeps its scratch buffers and writes into a caller's `&mut SplatStream`, so a
 //! viewer calling it every frame allocates nothing once the buffers have grown.
@@ -54,6 +55,10 @@ fn drawn(scene: &Scene, i: usize) -> bool {
     v.density_scale > 0.0 && m.gamma > 0.0 && (m.absorbs() || m.emission != Vec3::ZERO)
 }
 
+/// Margin of the view-frustum culling in pixels: wider than the one-pixel dilation of
+/// sub-pixel splats, so culling never removes a splat that touches the image.
+const CULL_MARGIN_PX: f32 = 2.0;
+
 /// Key of a splat left out of the stream: above every depth key (`depth_key` of any finite
 /// depth is below it), so culled splats sort last.
 const CULLED: u32 = u32::MAX;
@@ -90,7 +95,8 @@ impl ViewPass {
         self.offsets.push(0);
         let mut total = 0;
         for i in 0..scene.volumes.len() {
-            if drawn(scene, i) {
+            // Instances wholly outside the frustum add nothing; they still cast shadows.
+            if drawn(scene, i) && !crate::lod::outside_view(view, &scene.volume_bounds(i), CULL_MARGIN_PX) {
                 total += lit.occupancy(scene.volumes[i].grid).len();
             }
             self.offsets.push(total);

@@ -139,3 +139,62 @@ fn splat_images_of_coarser_levels() {
     assert!(errors[0] < 0.05, "density level 1: {}", errors[0]);
     assert!(errors[0] < errors[1], "level 2 must be further than level 1: {errors:?}");
 }
+
+#[test]
+fn lod_on_many_sub_pixel_spheres() {
+    use kasumi_core::lod::{Lod, LodSettings};
+    use kasumi_core::progress::NoProgress;
+    use kasumi_core::reference::{self, ReferenceSettings};
+    // 1,500 spheres of 8³ cells, each cell 0.1–0.3 px: LOD draws them 1–3 levels coarser.
+    let s = test_scenes::many_boxes(1500, 96, 72);
+    let settings = ReferenceSettings { spp: 2, ..ReferenceSettings::default() };
+    let reference = reference::render(&s, &settings, &NoProgress).unwrap();
+    let off = SplatSettings { lod: None, ..SplatSettings::default() };
+    let (img_off, t_off) = render_splat(&s, &off).unwrap();
+    let e_off = rel_l2(&img_off, &reference).unwrap();
+    println!("| LOD | instances per level | relL2 vs reference | relL2 vs LOD off | splat time (s) |");
+    println!("|---|---|---|---|---|");
+    println!("| off | - | {:.2}% | - | {:.3} |", 100.0 * e_off, t_off.total());
+    let mut added = Vec::new();
+    for bias in [0.5, 1.0, 2.0] {
+        let lod = LodSettings { bias, ..LodSettings::default() };
+        let (_, stats) = Lod::new(&s, &lod).unwrap().apply(&s, &s.view(), &lod);
+        let (img, t) = render_splat(&s, &SplatSettings { lod: Some(lod), ..SplatSettings::default() }).unwrap();
+        let e = rel_l2(&img, &reference).unwrap();
+        println!(
+            "| bias {bias} | {:?} | {:.2}% | {:.2}% | {:.3} |",
+            stats.per_level,
+            100.0 * e,
+            100.0 * rel_l2(&img, &img_off).unwrap(),
+            t.total()
+        );
+        assert!(stats.per_level[0] < s.volumes.len() / 2, "most spheres are sub-pixel: {:?}", stats.per_level);
+        added.push(e - e_off);
+    }
+    assert!(added.windows(2).all(|w| w[0] <= w[1] + 1e-3), "error must grow with the bias: {added:?}");
+    // The default bias (0.5) must stay close to LOD off; bias 1 is the faster, coarser choice.
+    assert!(added[0] < 0.01, "bias 0.5 adds {:.2}%", 100.0 * added[0]);
+    assert!(added[1] < 0.06, "bias 1 adds {:.2}%", 100.0 * added[1]);
+}
+
+/// At the default bias the core test scenes (cells of a pixel or more) are drawn at level 0, so
+/// LOD on by default leaves their measured errors (`splat_reference`) unchanged.
+#[test]
+fn default_lod_keeps_the_core_scenes_at_level_0() {
+    use kasumi_core::lod::{Lod, LodSettings};
+    let lod = LodSettings::default();
+    for (name, s) in [
+        ("homogeneous_cube", test_scenes::homogeneous_cube(128, 128)),
+        ("hg_medium", test_scenes::hg_medium(128, 128)),
+        ("overlapping_spheres", test_scenes::overlapping_spheres(128, 128)),
+        ("emissive_in_scattering", test_scenes::emissive_in_scattering(128, 128)),
+        ("point_light", test_scenes::point_light(128, 128)),
+        ("phong_sphere", test_scenes::phong_sphere(128, 128)),
+        ("thin_voxels", test_scenes::thin_voxels(128, 128)),
+        ("asymmetric_two_lights", test_scenes::asymmetric_two_lights(128, 128)),
+        ("analytic 64³", analytic(procedural::asymmetric_field(UVec3::splat(64), 1.0).unwrap(), 112)),
+    ] {
+        let (_, stats) = Lod::new(&s, &lod).unwrap().apply(&s, &s.view(), &lod);
+        assert_eq!(stats.per_level[0], s.volumes.len(), "{name}: {:?}", stats.per_level);
+    }
+}

@@ -5,7 +5,10 @@
 //!
 //! `KASUMI_LOD_PARTICLES=10000 cargo test --release -p kasumi-scenes --test lod_cloud -- --ignored --nocapture`
 //!
-//! (`KASUMI_LOD_PARTICLES`, default 10,000, is the particle count; the templates stay 16³.)
+//! Environment: `KASUMI_LOD_PARTICLES` (default 10,000) the particle count,
+//! `KASUMI_LOD_RES` (default 16) the template resolution, `KASUMI_LOD_SPP` (default 2) the
+//! reference's rays per pixel per axis, `KASUMI_LOD_BIASES` (default `2,1`) the LOD biases run
+//! before LOD off.
 
 use std::path::Path;
 use std::time::Instant;
@@ -30,14 +33,14 @@ fn peak_rss() -> Option<usize> {
     line.split_whitespace().nth(1)?.parse::<usize>().ok().map(|kb| kb * 1024)
 }
 
-/// `assets/cloud.ron` with `particles` particles.
-fn cloud(particles: u32) -> Scene {
+/// `assets/cloud.ron` with `particles` particles on templates of `resolution³`.
+fn cloud(particles: u32, resolution: u32) -> Scene {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/cloud.ron");
     let mut s = kasumi_scenes::file::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     s.grids.clear();
     s.materials.clear();
     s.volumes.clear();
-    Params { particles, ..Params::default() }.append_to(&mut s).unwrap();
+    Params { particles, template_resolution: resolution, ..Params::default() }.append_to(&mut s).unwrap();
     s
 }
 
@@ -127,32 +130,44 @@ fn run(s: &Scene, lod: Option<LodSettings>) -> Run {
 #[test]
 #[ignore = "minutes: the instanced cloud at 500×424 and a reference on nine tiles"]
 fn lod_on_the_instanced_cloud() {
-    let particles = std::env::var("KASUMI_LOD_PARTICLES").ok().and_then(|v| v.parse().ok()).unwrap_or(10_000);
-    let s = cloud(particles);
+    let env = |name: &str, default: u32| std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default);
+    let (particles, resolution, spp) =
+        (env("KASUMI_LOD_PARTICLES", 10_000), env("KASUMI_LOD_RES", 16), env("KASUMI_LOD_SPP", 2));
+    let biases: Vec<f32> = std::env::var("KASUMI_LOD_BIASES")
+        .unwrap_or_else(|_| "2,1".into())
+        .split(',')
+        .map(|b| b.trim().parse().unwrap_or_else(|_| panic!("KASUMI_LOD_BIASES: {b:?} is not a number")))
+        .collect();
+    let s = cloud(particles, resolution);
     let tiles = tiles(&s);
     let t = Instant::now();
-    let settings = ReferenceSettings { spp: 2, ..ReferenceSettings::default() };
+    let settings = ReferenceSettings { spp, ..ReferenceSettings::default() };
     let reference = reference::render_tiles(&s, &settings, &tiles, &NoProgress).unwrap();
-    println!("reference on 9 tiles (2×2 rays per pixel): {:.1} s", t.elapsed().as_secs_f64());
+    println!("reference on 9 tiles ({spp}×{spp} rays per pixel): {:.1} s", t.elapsed().as_secs_f64());
     let r = strip(&reference, &tiles);
-    println!("cloud: {particles} particles, {} instanced voxels, {}×{}", s.voxel_count(), s.film.width, s.film.height);
     println!(
-        "| LOD | instances per level | splats | lod (s) | light (s) | view (s) | composite (s) | total (s) | relL2 vs LOD off | relL2 vs reference (tiles) | Ti records (MiB) | splat stream (MiB) | peak RSS so far (MiB) |"
+        "cloud: {particles} particles on {resolution}³ templates, {} instanced voxels, {}×{}",
+        s.voxel_count(),
+        s.film.width,
+        s.film.height
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!(
+        "| LOD | instances per level | splats | lod (s) | light (s) | view (s) | composite (s) | total (s) | relL2 vs reference (tiles) | Ti records (MiB) | splat stream (MiB) | peak RSS so far (MiB) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     // LOD on first: the peak RSS is monotone, so only the first row's is its own.
-    let configs = [
-        ("bias 2", Some(LodSettings { bias: 2.0, ..LodSettings::default() })),
-        ("bias 1", Some(LodSettings::default())),
-        ("off", None),
-    ];
-    let runs: Vec<(&str, Run)> = configs
+    let mut configs: Vec<(String, Option<LodSettings>)> = biases
+        .iter()
+        .map(|&bias| (format!("bias {bias}"), Some(LodSettings { bias, ..LodSettings::default() })))
+        .collect();
+    configs.push(("off".into(), None));
+    let runs: Vec<(String, Run)> = configs
         .into_iter()
         .map(|(name, l)| {
             let run = run(&s, l);
             let rss = peak_rss().map_or(f64::NAN, |b| b as f64 / 1048576.0);
             println!(
-                "| {name} | {:?} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | - | {:.2}% | {:.1} | {:.1} | {rss:.0} |",
+                "| {name} | {:?} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2}% | {:.1} | {:.1} | {rss:.0} |",
                 run.per_level,
                 run.splats,
                 run.lod,
@@ -167,9 +182,9 @@ fn lod_on_the_instanced_cloud() {
             (name, run)
         })
         .collect();
-    let off = &runs[2].1.image;
-    for (name, run) in &runs[..2] {
-        println!("{name}: relL2 vs LOD off (whole image) {:.2}%", 100.0 * rel_l2(&run.image, off).unwrap());
+    let (off, on) = runs.split_last().map(|(off, on)| (&off.1, on)).unwrap();
+    for (name, run) in on {
+        println!("{name}: relL2 vs LOD off (whole image) {:.2}%", 100.0 * rel_l2(&run.image, &off.image).unwrap());
+        assert!(run.splats <= off.splats, "LOD must not draw more splats");
     }
-    assert!(runs[0].1.splats <= runs[2].1.splats, "LOD must not draw more splats");
 }

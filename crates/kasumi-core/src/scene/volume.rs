@@ -221,18 +221,28 @@ where
             continue;
         }
         let wz = if dz == 0 { 1.0 - f.z } else { f.z };
+        // Zero weights are common (cell centres, faces): skip their fetches, which may be costly.
+        if wz == 0.0 {
+            continue;
+        }
         for dy in 0..2 {
             let y = by + dy;
             if y < 0 || y >= ny {
                 continue;
             }
             let wy = if dy == 0 { 1.0 - f.y } else { f.y };
+            if wy == 0.0 {
+                continue;
+            }
             for dx in 0..2 {
                 let x = bx + dx;
                 if x < 0 || x >= nx {
                     continue;
                 }
                 let wx = if dx == 0 { 1.0 - f.x } else { f.x };
+                if wx == 0.0 {
+                    continue;
+                }
                 acc = acc + fetch(((z * ny + y) * nx + x) as usize) * (wx * wy * wz);
             }
         }
