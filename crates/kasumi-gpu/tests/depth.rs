@@ -19,6 +19,60 @@ fn cloud(stream: &mut SplatStream, centre: Vec3, colour: Vec3) {
     ball(stream, 10, 0.05, centre, Quat::from_rotation_y(0.3), |r| 12.0 * (1.0 - r * r), move |_, _| colour);
 }
 
+/// The engine's frame: its own colour target and depth buffer.
+struct Frame {
+    colour: wgpu::Texture,
+    colour_view: wgpu::TextureView,
+    depth_view: wgpu::TextureView,
+    format: wgpu::TextureFormat,
+}
+
+impl Frame {
+    fn new(device: &wgpu::Device, view: &kasumi_core::scene::View, format: wgpu::TextureFormat) -> Self {
+        let colour = opaque::target(device, view.width, view.height, format);
+        let depth = opaque::target(device, view.width, view.height, opaque::DEPTH_FORMAT);
+        let colour_view = colour.create_view(&wgpu::TextureViewDescriptor::default());
+        let depth_view = depth.create_view(&wgpu::TextureViewDescriptor::default());
+        Self { colour, colour_view, depth_view, format }
+    }
+
+    /// kasumi set up as an engine does: into this frame's format, reading its depth buffer.
+    fn depth_tested(
+        &self,
+        engine: &kasumi_gpu::GpuContext,
+        view: &kasumi_core::scene::View,
+        clip: glam::Mat4,
+        stream: &SplatStream,
+    ) -> SplatRenderer {
+        let desc = TargetDesc {
+            format: self.format,
+            blend: wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING,
+            engine_depth: true,
+        };
+        let mut kasumi = SplatRenderer::new(&engine.device, &desc);
+        let depth_in = EngineDepth { view: &self.depth_view, clip_from_world: clip };
+        kasumi.prepare(&engine.device, &engine.queue, view, Some(depth_in), stream).expect("prepare");
+        kasumi
+    }
+
+    /// The engine's quad, then kasumi (if any) in the same encoder; the frame read back.
+    fn draw(
+        &self,
+        engine: &kasumi_gpu::GpuContext,
+        quad: &opaque::OpaqueQuad,
+        kasumi: Option<&SplatRenderer>,
+    ) -> kasumi_core::Image {
+        let (device, queue) = (&engine.device, &engine.queue);
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
+        quad.record(&mut encoder, &self.colour_view, &self.depth_view);
+        if let Some(k) = kasumi {
+            k.record(&mut encoder, &self.colour_view);
+        }
+        queue.submit([encoder.finish()]);
+        read_back(device, queue, &self.colour, self.format).expect("read back")
+    }
+}
+
 #[test]
 fn opaque_geometry_hides_volumes_behind_it() {
     // The engine's own device (here also opened through kasumi's adapter choice).
@@ -46,25 +100,12 @@ fn opaque_geometry_hides_volumes_behind_it() {
         [Vec3::new(-1.6, -1.3, 0.0), Vec3::new(0.0, -1.3, 0.0), Vec3::new(-1.6, 1.3, 0.0), Vec3::new(0.0, 1.3, 0.0)],
         plane_colour,
     );
-    let colour = opaque::target(device, view.width, view.height, format);
-    let depth = opaque::target(device, view.width, view.height, opaque::DEPTH_FORMAT);
-    let colour_view = colour.create_view(&wgpu::TextureViewDescriptor::default());
-    let depth_view = depth.create_view(&wgpu::TextureViewDescriptor::default());
-    let desc = TargetDesc { format, blend: wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING, engine_depth: true };
-    let mut kasumi = SplatRenderer::new(device, &desc);
-    let depth_in = EngineDepth { view: &depth_view, clip_from_world: clip };
-    kasumi.prepare(device, queue, &view, Some(depth_in), &all).expect("prepare");
-    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
-    quad.record(&mut encoder, &colour_view, &depth_view);
-    kasumi.record(&mut encoder, &colour_view);
-    queue.submit([encoder.finish()]);
-    let with_depth = read_back(device, queue, &colour, format).expect("read back");
+    let frame = Frame::new(device, &view, format);
+    let kasumi = frame.depth_tested(&engine, &view, clip, &all);
+    let with_depth = frame.draw(&engine, &quad, Some(&kasumi));
 
     // The same without the hidden cloud and without depth, composited over the quad.
-    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
-    quad.record(&mut encoder, &colour_view, &depth_view);
-    queue.submit([encoder.finish()]);
-    let plane = read_back(device, queue, &colour, format).expect("read back");
+    let plane = frame.draw(&engine, &quad, None);
     let vol = gpu_render(&view, &visible, Compositing::Physical).expect("an adapter, as above");
     let expected: Vec<Vec4> = vol.pixels().iter().zip(plane.pixels()).map(|(v, p)| *v + (1.0 - v.w) * *p).collect();
     let expected = kasumi_core::Image::from_pixels(view.width, view.height, expected).expect("size");
@@ -79,13 +120,10 @@ fn opaque_geometry_hides_volumes_behind_it() {
     assert_eq!(px(behind), plane_colour, "the cloud behind the quad leaks through");
     assert!((px(in_front) - plane_colour).truncate().length() > 0.1, "the cloud in front is missing");
     // And the hidden cloud does show without the depth test (the test can fail).
-    let mut no_depth = SplatRenderer::new(device, &TargetDesc { engine_depth: false, ..desc });
+    let desc = TargetDesc { format, blend: wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING, engine_depth: false };
+    let mut no_depth = SplatRenderer::new(device, &desc);
     no_depth.prepare(device, queue, &view, None, &all).expect("prepare");
-    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
-    quad.record(&mut encoder, &colour_view, &depth_view);
-    no_depth.record(&mut encoder, &colour_view);
-    queue.submit([encoder.finish()]);
-    let leaky = read_back(device, queue, &colour, format).expect("read back");
+    let leaky = frame.draw(&engine, &quad, Some(&no_depth));
     let (p, _) = view.project(behind).expect("in front of the camera");
     assert_ne!(leaky.get(p.x as u32, p.y as u32), plane_colour);
 }
@@ -93,7 +131,7 @@ fn opaque_geometry_hides_volumes_behind_it() {
 #[test]
 fn a_surface_through_a_splat_keeps_exactly_the_half_in_front() {
     let Some(engine) = context() else { return };
-    let (device, queue) = (&engine.device, &engine.queue);
+    let device = &engine.device;
     // Orthographic along −z; 33 px wide so the splat at the origin projects onto a pixel centre.
     let view = orthographic(Vec3::new(0.0, 0.0, 3.0), 2.0, 33, 33);
     let clip = clip_from_world(&view, 0.1, 10.0);
@@ -108,19 +146,9 @@ fn a_surface_through_a_splat_keeps_exactly_the_half_in_front() {
     let corners =
         [Vec3::new(-2.0, -2.0, 0.0), Vec3::new(2.0, -2.0, 0.0), Vec3::new(-2.0, 2.0, 0.0), Vec3::new(2.0, 2.0, 0.0)];
     let quad = opaque::OpaqueQuad::new(device, format, clip, corners, plane_colour);
-    let colour = opaque::target(device, view.width, view.height, format);
-    let depth = opaque::target(device, view.width, view.height, opaque::DEPTH_FORMAT);
-    let colour_view = colour.create_view(&wgpu::TextureViewDescriptor::default());
-    let depth_view = depth.create_view(&wgpu::TextureViewDescriptor::default());
-    let desc = TargetDesc { format, blend: wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING, engine_depth: true };
-    let mut kasumi = SplatRenderer::new(device, &desc);
-    let depth_in = EngineDepth { view: &depth_view, clip_from_world: clip };
-    kasumi.prepare(device, queue, &view, Some(depth_in), &stream).expect("prepare");
-    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
-    quad.record(&mut encoder, &colour_view, &depth_view);
-    kasumi.record(&mut encoder, &colour_view);
-    queue.submit([encoder.finish()]);
-    let img = read_back(device, queue, &colour, format).expect("read back");
+    let frame = Frame::new(device, &view, format);
+    let kasumi = frame.depth_tested(&engine, &view, clip, &stream);
+    let img = frame.draw(&engine, &quad, Some(&kasumi));
     // Along the axis through the centre F = h; the front half is h/2.
     let expected = 1.0 - (-sigma * h / 2.0).exp();
     let got = img.get(16, 16).x;
