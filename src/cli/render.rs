@@ -20,7 +20,8 @@ use clap::ValueEnum;
 use kasumi_core::Scene;
 use kasumi_core::image::Image;
 use kasumi_core::io::image_io::{self, ImageFormat, ToneMap};
-use kasumi_core::pipeline::{self, SplatSettings};
+use kasumi_core::light_pass::LightPassSettings;
+use kasumi_core::pipeline::{self, Quality, SplatSettings};
 use kasumi_core::reference::{self, ReferenceSettings};
 
 use super::progress::Bar;
@@ -51,6 +52,10 @@ pub struct Args {
     /// Write timings, sizes and peak memory as JSON to this file.
     #[arg(long, value_name = "STATS.json")]
     pub stats: Option<PathBuf>,
+    /// Splat: speed against error, `low`, `medium` or `high` (the default settings), or a
+    /// target relL2 such as `0.01` (the cheapest level whose budget is within it; docs/lod.md).
+    #[arg(long, value_parser = parse_quality)]
+    pub quality: Option<Quality>,
     /// Reference: eye rays per pixel per axis (default 4, i.e. 16 rays a pixel).
     #[arg(long)]
     pub spp: Option<u32>,
@@ -106,6 +111,20 @@ pub fn parse_size(s: &str) -> Result<[u32; 2], String> {
         _ => Err(format!("{v:?} in {s:?} must be a whole number of pixels in 1..=16384")),
     };
     Ok([side(w)?, side(h)?])
+}
+
+/// Parses `low`, `medium`, `high` or a target relL2 in `(0, 1)`.
+pub fn parse_quality(s: &str) -> Result<Quality, String> {
+    if let Some(q) = Quality::ALL.into_iter().find(|q| q.name().eq_ignore_ascii_case(s.trim())) {
+        return Ok(q);
+    }
+    let target: f64 =
+        s.trim().parse().map_err(|_| format!("{s:?} is not low, medium, high or a relL2 such as 0.01"))?;
+    if !(target > 0.0 && target < 1.0) {
+        return Err(format!("target relL2 {target} must be in (0, 1), e.g. 0.01 for 1%"));
+    }
+    Quality::for_target(target)
+        .ok_or_else(|| format!("no level meets {target}: the finest, high, has a budget of {}", Quality::High.budget()))
 }
 
 fn run(args: Args) -> Result<()> {
@@ -166,6 +185,9 @@ fn check_args(args: &Args) -> Result<()> {
     if args.method == Method::Reference && args.paper_mode {
         bail!("--paper-mode changes the splat method only: use it with --method splat");
     }
+    if args.method == Method::Reference && args.quality.is_some() {
+        bail!("--quality sets the splat method's level of detail: use it with --method splat");
+    }
     if args.method == Method::Splat && (args.spp.is_some() || args.step.is_some()) {
         bail!("--spp and --step set the reference renderer's quality: use them with --method reference");
     }
@@ -195,7 +217,25 @@ fn render_reference(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Ima
 }
 
 fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> {
-    let settings = if args.paper_mode { SplatSettings::paper() } else { SplatSettings::default() };
+    let mut settings = if args.paper_mode { SplatSettings::paper() } else { SplatSettings::default() };
+    if let Some(q) = args.quality {
+        let chosen = q.settings();
+        // The level's detail, shadow resolution and culling; --paper-mode's ordering and blending stay.
+        settings = SplatSettings {
+            light: LightPassSettings { mode: settings.light.mode, ..chosen.light },
+            compositing: settings.compositing,
+            ..chosen
+        };
+        let p = q.point();
+        eprintln!(
+            "kasumi: quality {} (adds at most {}% relL2 on the sweep scenes): LOD bias {} px, {} shadow texels per cell, occlusion culling {}",
+            q.name(),
+            100.0 * q.budget(),
+            p.bias,
+            p.texels_per_cell,
+            p.occlusion.map_or("off".to_string(), |e| format!("at ε = {e}"))
+        );
+    }
     let context = || format!("{}: the splat render failed", args.scene.display());
     let t = Instant::now();
     let gpu = match args.backend {
@@ -251,5 +291,15 @@ mod tests {
         assert_eq!(parse_size("12×34"), Ok([12, 34]));
         assert!(parse_size("800").unwrap_err().contains("is not WxH"));
         assert!(parse_size("0x10").unwrap_err().contains("1..=16384"));
+    }
+
+    #[test]
+    fn qualities_parse_by_name_or_target() {
+        use kasumi_core::pipeline::Quality;
+        assert_eq!(super::parse_quality("Medium"), Ok(Quality::Medium));
+        assert_eq!(super::parse_quality("0.05"), Ok(Quality::Low));
+        assert_eq!(super::parse_quality("0.01"), Ok(Quality::High));
+        assert!(super::parse_quality("0.0001").unwrap_err().contains("high"));
+        assert!(super::parse_quality("fast").unwrap_err().contains("is not low"));
     }
 }

@@ -47,6 +47,7 @@ pub mod light_pass;
 pub mod lit;
 pub mod lod;
 pub mod metrics;
+pub mod occlusion;
 pub mod pipeline;
 pub mod procedural;
 pub mod progress;

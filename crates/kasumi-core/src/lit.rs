@@ -125,6 +125,12 @@ impl LitScene {
         &self.occupancy[grid]
     }
 
+    /// Occupancy of grid `grid`, shared.
+    #[must_use]
+    pub fn occupancy_shared(&self, grid: usize) -> &Arc<Occupancy> {
+        &self.occupancy[grid]
+    }
+
     /// Number of lights the records hold.
     #[must_use]
     pub fn light_count(&self) -> usize {
@@ -159,13 +165,22 @@ impl LitScene {
     /// non-empty ones); 1 where no non-empty cell is near.
     #[must_use]
     pub fn sample_transmittance(&self, scene: &Scene, volume: usize, u: Vec3, light: usize) -> f32 {
+        let mut out = vec![1.0; self.light_count];
+        self.sample_transmittances(scene, volume, u, &mut out);
+        out[light]
+    }
+
+    /// [`Self::sample_transmittance`] of every light at once into `out` (one per light): the
+    /// eight cells are looked up once.
+    pub fn sample_transmittances(&self, scene: &Scene, volume: usize, u: Vec3, out: &mut [f32]) {
         let v = &scene.volumes[volume];
         let dims = scene.grid_of(v).dims();
         let occ = &self.occupancy[v.grid];
         let g = u * dims.as_vec3() - 0.5;
         let base = g.floor();
         let f = g - base;
-        let (mut acc, mut wsum) = (0.0f32, 0.0f32);
+        out.fill(0.0);
+        let mut wsum = 0.0f32;
         for corner in 0..8u32 {
             let d = UVec3::new(corner & 1, (corner >> 1) & 1, (corner >> 2) & 1);
             let c = base + d.as_vec3();
@@ -178,11 +193,51 @@ impl LitScene {
             if let Some(rank) = occ.rank_of(index)
                 && w > 0.0
             {
-                acc += w * self.transmittance(volume, rank, light);
+                for (l, o) in out.iter_mut().enumerate() {
+                    *o += w * self.transmittance(volume, rank, l);
+                }
                 wsum += w;
             }
         }
-        if wsum > 0.0 { acc / wsum } else { 1.0 }
+        if wsum > 0.0 {
+            out.iter_mut().for_each(|o| *o /= wsum);
+        } else {
+            out.fill(1.0);
+        }
+    }
+
+    /// The density-weighted mean transmittance of every light over the non-empty cells
+    /// `lo ..< hi` (clipped to the grid) of lit volume `volume` into `out`: what a coarser
+    /// cell made of those cells receives. False (and `out` untouched) when they are all empty.
+    pub fn average_transmittances(&self, scene: &Scene, volume: usize, lo: UVec3, hi: UVec3, out: &mut [f32]) -> bool {
+        let v = &scene.volumes[volume];
+        let grid = scene.grid_of(v);
+        let dims = grid.dims();
+        let occ = &self.occupancy[v.grid];
+        let hi = hi.min(dims);
+        let mut wsum = 0.0f32;
+        out.fill(0.0);
+        for z in lo.z..hi.z {
+            for y in lo.y..hi.y {
+                for x in lo.x..hi.x {
+                    let index = (z * dims.y + y) * dims.x + x;
+                    let w = grid.density()[index as usize];
+                    if w <= 0.0 {
+                        continue;
+                    }
+                    let Some(rank) = occ.rank_of(index) else { continue };
+                    for (l, o) in out.iter_mut().enumerate() {
+                        *o += w * self.transmittance(volume, rank, l);
+                    }
+                    wsum += w;
+                }
+            }
+        }
+        if wsum <= 0.0 {
+            return false;
+        }
+        out.iter_mut().for_each(|o| *o /= wsum);
+        true
     }
 
     /// Bytes held by the per-instance records (the occupancies are shared and not counted).

@@ -35,14 +35,19 @@
 //!   `bias` pixels at the instance's nearest depth, `floor(log2(bias · pixel / cell))`,
 //!   clamped: no cell much smaller than a pixel is drawn, and none larger than `bias` pixels.
 //! - **Light** ([`light_level`]): the same from the light-space footprint (shadow-buffer
-//!   texel over cell), and never so coarse that the optical depth across one cell exceeds
-//!   `max_tau` (DESIGN.md §3: the half-step self-shadow is first-order only; keep τ ≲ 0.5).
+//!   texel over cell, with `light_bias`, 1 texel by default), and never so coarse that the
+//!   optical depth across one cell exceeds `max_tau` (DESIGN.md §3: the half-step self-shadow
+//!   is first-order only; keep τ ≲ 0.5).
 //!
-//! [`Lod::apply`] draws each instance at `min(view level, optical-depth level)` in *both*
-//! passes (one level per instance keeps the light pass's records at the cells the view pass
-//! draws). Instances whose support lies wholly outside the view frustum
-//! ([`outside_view`]) are dropped from the view pass by the view pass itself; they still cast
-//! shadows.
+//! With [`LightLevels::Separate`] (the default) the light pass draws each instance at its
+//! light level ([`Lod::apply_light`], from [`crate::light_pass::texels_at_volumes`]), which
+//! does not depend on the camera, and the view pass draws it at `min(view level, τ level)`
+//! ([`Lod::apply`]), reading `Ti` by position across the two levels
+//! ([`crate::view_pass::ViewPass::run_with_light`]): a camera move never reruns the light
+//! pass. [`LightLevels::SameAsView`] keeps one level per instance in both passes (the light
+//! pass's records are then exactly the cells the view pass draws). Instances whose support
+//! lies wholly outside the view frustum ([`outside_view`]) are dropped from the view pass by
+//! the view pass itself; they still cast shadows. docs/lod.md has the measurements.
 //!
 //! Sources: Williams 1983, "Pyramidal parametrics" (mip maps); Ota et al. 2002 §6 (3D textures
 //! make level of detail easy).
@@ -172,22 +177,53 @@ impl MipChain {
     }
 }
 
+/// Which level the light pass draws each instance at.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum LightLevels {
+    /// From the light-space footprint ([`light_level`]), independent of the camera; the view
+    /// pass reads `Ti` by position from that level (the default: a camera move never reruns
+    /// the light pass).
+    #[default]
+    Separate,
+    /// The view level in both passes (the first session's scheme: a camera move that changes a
+    /// level invalidates the light pass).
+    SameAsView,
+}
+
 /// Level-of-detail settings.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LodSettings {
-    /// Largest drawn cell edge in pixels (and in shadow texels). The default 0.5 adds 0.3% relL2
-    /// on 1,500 sub-pixel spheres for a 2.1× speed-up, 1 adds 4.7% for 10.6× (`tests/lod.rs`).
+    /// Largest drawn cell edge in pixels. The default 0.5 adds 0.3% relL2 on 1,500 sub-pixel
+    /// spheres for a 2.1× speed-up, 1 adds 4.7% for 10.6× (`tests/lod.rs`).
     pub bias: f32,
     /// Coarsest level used.
     pub max_level: u32,
     /// Largest optical depth across one cell allowed by coarsening (DESIGN.md §3: ≲ 0.5).
     pub max_tau: f32,
+    /// Largest cell edge of the light pass in shadow-buffer texels (with
+    /// [`LightLevels::Separate`]). 1 by default: the buffer resolves nothing finer, and cells
+    /// much smaller than a texel are only point-sampled by the texel rays.
+    #[serde(default = "default_light_bias")]
+    pub light_bias: f32,
+    /// How the light pass's level is chosen.
+    #[serde(default)]
+    pub light_levels: LightLevels,
+}
+
+fn default_light_bias() -> f32 {
+    1.0
 }
 
 impl Default for LodSettings {
     fn default() -> Self {
-        Self { bias: 0.5, max_level: 4, max_tau: 0.5 }
+        Self {
+            bias: 0.5,
+            max_level: 4,
+            max_tau: 0.5,
+            light_bias: default_light_bias(),
+            light_levels: LightLevels::Separate,
+        }
     }
 }
 
@@ -211,10 +247,10 @@ pub fn tau_level(tau_per_cell: &[f32], max_tau: f32) -> u32 {
 }
 
 /// The light pass's level from the light-space footprint: [`view_level`] with the shadow
-/// texel for the pixel, never coarser than [`tau_level`].
+/// texel for the pixel and `light_bias` for the bias, never coarser than [`tau_level`].
 #[must_use]
 pub fn light_level(texel: f32, cell: f32, tau_per_cell: &[f32], settings: &LodSettings) -> u32 {
-    view_level(texel, cell, settings.bias, settings.max_level).min(tau_level(tau_per_cell, settings.max_tau))
+    view_level(texel, cell, settings.light_bias, settings.max_level).min(tau_level(tau_per_cell, settings.max_tau))
 }
 
 /// True when the box `bounds` lies wholly outside the view frustum grown by `margin_px`
@@ -294,29 +330,52 @@ impl Lod {
         &self.chains[grid]
     }
 
-    /// The level of volume `i` of `scene` for `view`: the coarsest whose cells (their longest
-    /// edge: coarsening is isotropic) are at most `bias` pixels at the nearest depth of its support and whose optical depth per cell stays
-    /// within `max_tau`.
-    #[must_use]
-    pub fn level(&self, scene: &Scene, view: &View, settings: &LodSettings, i: usize) -> u32 {
+    /// Longest world cell edge of volume `i` at level 0, and the optical depth per cell of
+    /// each level of its chain.
+    fn cell_and_tau(&self, scene: &Scene, i: usize) -> (f32, Vec<f32>) {
         let v = &scene.volumes[i];
         let chain = &self.chains[v.grid];
-        let edges = v.transform.scale / chain.levels()[0].dims().as_vec3();
+        let cell = (v.transform.scale / chain.levels()[0].dims().as_vec3()).max_element();
+        (cell, tau_per_cell(chain, scene.material_of(v).gamma, v.density_scale, cell))
+    }
+
+    /// The level of volume `i` of `scene` for `view`: the coarsest whose cells (their longest
+    /// edge: coarsening is isotropic) are at most `bias` pixels at the nearest depth of its
+    /// support and whose optical depth per cell stays within `max_tau`.
+    #[must_use]
+    pub fn level(&self, scene: &Scene, view: &View, settings: &LodSettings, i: usize) -> u32 {
         let bounds = scene.volume_bounds(i);
-        let centre = bounds.centre();
         let radius = 0.5 * (bounds.max - bounds.min).length();
-        let nearest = (centre - view.position).dot(view.forward) - radius;
+        let nearest = (bounds.centre() - view.position).dot(view.forward) - radius;
         // A support reaching the camera plane gets the finest level.
         let pixel = if view.orthographic || nearest > 0.0 { view.pixel_world_size(nearest) } else { 0.0 };
-        let gamma = scene.material_of(v).gamma;
-        let tau = tau_per_cell(chain, gamma, v.density_scale, edges.max_element());
-        view_level(pixel, edges.max_element(), settings.bias, settings.max_level).min(tau_level(&tau, settings.max_tau))
+        let (cell, tau) = self.cell_and_tau(scene, i);
+        view_level(pixel, cell, settings.bias, settings.max_level).min(tau_level(&tau, settings.max_tau))
+    }
+
+    /// The light pass's level of volume `i` of `scene` whose shadow-buffer texel at the volume
+    /// is `texel` world units ([`crate::light_pass::texels_at_volumes`]): [`light_level`].
+    #[must_use]
+    pub fn light_level(&self, scene: &Scene, settings: &LodSettings, texel: f32, i: usize) -> u32 {
+        let (cell, tau) = self.cell_and_tau(scene, i);
+        light_level(texel, cell, &tau, settings)
     }
 
     /// `scene` with every volume's grid replaced by its chosen level (grids are the used
     /// (template, level) pairs, shared by the instances that use them), and what was chosen.
     #[must_use]
     pub fn apply(&self, scene: &Scene, view: &View, settings: &LodSettings) -> (Scene, LodStats) {
+        self.apply_levels(scene, settings, |i| self.level(scene, view, settings, i))
+    }
+
+    /// [`Lod::apply`] for the light pass: every volume at [`Lod::light_level`] for the texels
+    /// `texels[i]` of [`crate::light_pass::texels_at_volumes`]; independent of the camera.
+    #[must_use]
+    pub fn apply_light(&self, scene: &Scene, settings: &LodSettings, texels: &[f32]) -> (Scene, LodStats) {
+        self.apply_levels(scene, settings, |i| self.light_level(scene, settings, texels[i], i))
+    }
+
+    fn apply_levels(&self, scene: &Scene, settings: &LodSettings, level: impl Fn(usize) -> u32) -> (Scene, LodStats) {
         let mut out = scene.clone();
         out.grids.clear();
         let mut slot: Vec<Vec<Option<usize>>> = self.chains.iter().map(|c| vec![None; c.levels().len()]).collect();
@@ -324,7 +383,7 @@ impl Lod {
         stats.chain_voxels = self.chains.iter().map(MipChain::voxel_count).sum();
         for i in 0..scene.volumes.len() {
             let g = scene.volumes[i].grid;
-            let level = (self.level(scene, view, settings, i) as usize).min(self.chains[g].levels().len() - 1);
+            let level = (level(i) as usize).min(self.chains[g].levels().len() - 1);
             stats.per_level[level] += 1;
             let index = *slot[g][level].get_or_insert_with(|| {
                 out.grids.push(self.chains[g].levels()[level].clone());

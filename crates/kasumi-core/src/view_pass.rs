@@ -1,7 +1,7 @@
 //! The view pass: every non-empty voxel of every volume, shaded for the current view and
 //! sorted back to front into a [`SplatStream`].
 //!
-//! Per voxel it evaluates `J` with [`shading::source`] for the current `ωv` (towards the eye,
+//! Per voxel it evaluates `J` with [`crate::shading::source`] for the current `ωv` (towards the eye,
 //! or `−forward` for an orthographic camera), with `Li·Ti` from the lights' unshadowed
 //! `Li` at the voxel and the light pass's `Ti` ([`LitScene`]); so a camera move or zoom
 //! needs this pass only, never the light pass. Absorbing voxels carry `σ = γ·ρ` and `J`;
@@ -14,14 +14,34 @@
 //! perspective camera are left out (they add nothing: integration starts at the eye), and so
 //! are whole instances whose support lies outside the view frustum ([`crate::lod::outside_view`]).
 //!
+//! **Levels of the light pass.** [`ViewPass::run_with_light`] draws the volumes of one scene
+//! (each instance at its view level, [`crate::lod::Lod::apply`]) with the `Ti` of a light pass
+//! run on another (the same instances at their light levels, [`crate::lod::Lod::apply_light`]).
+//! Where an instance has the same grid in both, the voxel reads its own record, exactly as
+//! [`ViewPass::run`]. Where the light level is coarser, `Ti` is sampled by position,
+//! trilinearly in the instance's unit cube over the coarse records
+//! ([`LitScene::sample_transmittances`], the convention of [`crate::scene::Grid`] sampling).
+//! Where it is finer, the voxel takes the density-weighted mean of the records of the fine
+//! cells it is made of ([`LitScene::average_transmittances`]: the mip chain's children
+//! `2^k·c ..< 2^k·(c + 1)`), which is what the coarse cell's mass receives.
+//!
 //! [`ViewPass`] keeps its scratch buffers and writes into a caller's `&mut SplatStream`, so a
-//! viewer calling it every frame allocates nothing once the buffers have grown.
+//! viewer calling it every frame allocates nothing once the buffers have grown. When the
+//! stream has no buffer yet (a one-shot render), the shaded splats are permuted into sorted
+//! order in place and become the stream, so only one scene-sized splat buffer exists at a
+//! time (docs/lod.md §4); when it has one, the sorted splats are gathered into it in parallel.
+//!
+//! **Occlusion culling** ([`ViewPass::set_occlusion`], [`crate::occlusion`]) walks the sorted
+//! voxels front to back and leaves out those behind layers already opaque from the eye.
+
+use std::sync::Arc;
 
 use glam::{Mat3, UVec3, Vec3};
 use rayon::prelude::*;
 
-use crate::lit::{LitScene, cell_coords};
-use crate::scene::{Scene, View, volume::cell_centre};
+use crate::lit::{LitScene, Occupancy, cell_coords};
+use crate::occlusion::{Candidate, Occlusion, OcclusionSettings, block_cells, dual_minima};
+use crate::scene::{Grid, Scene, View, volume::cell_centre};
 use crate::shading::{LightSample, emission_at, source};
 use crate::splat::{Splat, SplatFrame, SplatStream};
 
@@ -38,6 +58,56 @@ pub struct ViewPass {
     order: Vec<u32>,
     keys_tmp: Vec<u32>,
     order_tmp: Vec<u32>,
+    /// Occupancies of drawn grids that the light pass's scene does not hold.
+    occupancies: Vec<(Arc<Grid>, Arc<Occupancy>)>,
+    /// Per volume, where its `Ti` comes from.
+    lookups: Vec<Lookup>,
+    /// Occlusion culling, when on ([`Self::set_occlusion`]).
+    occlusion: Option<OcclusionSettings>,
+    culler: Occlusion,
+    /// Dual-block density minima of the drawn grids per block size ([`dual_minima`]), kept
+    /// between runs.
+    duals: Vec<(Arc<Grid>, u32, Arc<Vec<f32>>)>,
+    /// Per volume, its block size and the index of its minima in `duals`.
+    blocks: Vec<(u32, usize)>,
+    keep: Vec<bool>,
+}
+
+/// Where a voxel's `Ti` comes from, relative to the grid the light pass ran on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Lookup {
+    /// The same grid: the voxel's own record.
+    Same,
+    /// The light grid is `k` mip levels finer: the density-weighted mean of the children.
+    Finer(u32),
+    /// Anything else (coarser): trilinear by position.
+    ByPosition,
+}
+
+/// How many halvings `⌈n/2⌉` turn `fine` into `coarse` ([`crate::lod::MipChain`] levels), if
+/// any do.
+fn levels_between(fine: UVec3, coarse: UVec3) -> Option<u32> {
+    let mut d = fine;
+    for k in 1..32 {
+        if d == UVec3::ONE {
+            return None;
+        }
+        d = (d + 1) / 2;
+        if d == coarse {
+            return Some(k);
+        }
+    }
+    None
+}
+
+impl Lookup {
+    fn of(view_grid: &Arc<Grid>, light_grid: &Arc<Grid>) -> Self {
+        if Arc::ptr_eq(view_grid, light_grid) {
+            Self::Same
+        } else {
+            levels_between(light_grid.dims(), view_grid.dims()).map_or(Self::ByPosition, Self::Finer)
+        }
+    }
 }
 
 /// The cell frame of volume `v`: its cell edge vectors in the world.
@@ -87,8 +157,32 @@ impl ViewPass {
     }
 
     /// Shades and sorts every drawn voxel of `scene` for `view` into `out` (its frames are the
-    /// volumes' cell frames, indexed by volume; its splats farthest first).
+    /// volumes' cell frames, indexed by volume; its splats farthest first), with the light
+    /// pass's `lit` computed on `scene` itself.
     pub fn run(&mut self, scene: &Scene, lit: &LitScene, view: &View, out: &mut SplatStream) {
+        self.run_with_light(scene, scene, lit, view, out);
+    }
+
+    /// [`Self::run`] with `lit` computed on `light_scene`: the same volumes, each possibly at
+    /// another level of its mip chain ([`crate::lod::Lod::apply_light`]); see the module docs
+    /// for how `Ti` is carried across levels.
+    pub fn run_with_light(
+        &mut self,
+        scene: &Scene,
+        light_scene: &Scene,
+        lit: &LitScene,
+        view: &View,
+        out: &mut SplatStream,
+    ) {
+        let occupancy = self.occupancies(scene, light_scene, lit);
+        self.lookups.clear();
+        self.lookups.extend(
+            scene
+                .volumes
+                .iter()
+                .zip(&light_scene.volumes)
+                .map(|(v, lv)| Lookup::of(&scene.grids[v.grid], &light_scene.grids[lv.grid])),
+        );
         out.frames.clear();
         out.frames.extend((0..scene.volumes.len()).map(|i| cell_frame(scene, i)));
         self.offsets.clear();
@@ -97,7 +191,7 @@ impl ViewPass {
         for i in 0..scene.volumes.len() {
             // Instances wholly outside the frustum add nothing; they still cast shadows.
             if drawn(scene, i) && !crate::lod::outside_view(view, &scene.volume_bounds(i), CULL_MARGIN_PX) {
-                total += lit.occupancy(scene.volumes[i].grid).len();
+                total += occupancy[scene.volumes[i].grid].len();
             }
             self.offsets.push(total);
         }
@@ -106,9 +200,10 @@ impl ViewPass {
         let offsets = &self.offsets;
         let frames = &out.frames;
         let lights = scene.lights.len();
+        let ctx = Shading { scene, light_scene, lit, view, occupancy: &occupancy, lookups: &self.lookups };
         self.unsorted.par_chunks_mut(BLOCK).zip(self.keys.par_chunks_mut(BLOCK)).enumerate().for_each_init(
-            || Vec::with_capacity(lights),
-            |samples, (b, (splats, keys))| {
+            || (Vec::with_capacity(lights), vec![1.0; lights]),
+            |(samples, ti), (b, (splats, keys))| {
                 let first = b * BLOCK;
                 // The volume holding global voxel `first`: the last offset ≤ first, skipping empty ranges.
                 let mut vi = offsets.partition_point(|&o| o <= first) - 1;
@@ -117,7 +212,7 @@ impl ViewPass {
                     while offsets[vi + 1] <= g {
                         vi += 1;
                     }
-                    *splat = shade(scene, lit, view, vi, g - offsets[vi], samples);
+                    *splat = ctx.shade(vi, g - offsets[vi], samples, ti);
                     let z = (Vec3::from(splat.centre) - view.position).dot(view.forward);
                     *key = if behind(view, &frames[vi], z) { CULLED } else { depth_key(z) };
                 }
@@ -126,8 +221,117 @@ impl ViewPass {
         self.sort();
         // Culled splats sort last; the stream ends before them.
         let kept = self.keys.partition_point(|&k| k != CULLED);
-        out.splats.clear();
-        out.splats.par_extend(self.order[..kept].par_iter().map(|&i| self.unsorted[i as usize]));
+        if let Some(settings) = self.occlusion {
+            self.cull_occluded(scene, view, &occupancy, &out.frames, &settings, kept);
+        }
+        if out.splats.capacity() >= kept {
+            // The caller's stream already holds a scene-sized buffer (a viewer's next frame):
+            // gather into it in parallel.
+            out.splats.clear();
+            out.splats.par_extend(self.order[..kept].par_iter().map(|&i| self.unsorted[i as usize]));
+        } else {
+            // Never allocate a second scene-sized splat buffer: the shaded splats become the
+            // stream, permuted into sorted order in place (serial), and the stream's old
+            // buffer is kept as the next run's scratch.
+            std::mem::swap(&mut self.unsorted, &mut out.splats);
+            gather_in_place(&mut out.splats, &mut self.order);
+            out.splats.truncate(kept);
+        }
+        if self.occlusion.is_some() {
+            // `keep` runs front to back.
+            let mut keep = self.keep.iter().rev();
+            out.splats.retain(|_| keep.next().copied().unwrap_or(true));
+        }
+    }
+
+    /// Turns occlusion culling ([`crate::occlusion`]) on or off for the next runs.
+    pub fn set_occlusion(&mut self, settings: Option<OcclusionSettings>) {
+        self.occlusion = settings;
+    }
+
+    /// Voxels the latest run left out as occluded (0 with occlusion culling off).
+    #[must_use]
+    pub fn occluded(&self) -> usize {
+        if self.occlusion.is_some() { self.culler.culled } else { 0 }
+    }
+
+    /// Runs the culling pass over the first `kept` sorted voxels, front to back, into `keep`.
+    fn cull_occluded(
+        &mut self,
+        scene: &Scene,
+        view: &View,
+        occupancy: &[Arc<Occupancy>],
+        frames: &[SplatFrame],
+        settings: &OcclusionSettings,
+        kept: usize,
+    ) {
+        // Per volume a block size from its cells' size on screen at its centre.
+        let mut duals: Vec<(Arc<Grid>, u32, Arc<Vec<f32>>)> = Vec::new();
+        self.blocks.clear();
+        for (i, v) in scene.volumes.iter().enumerate() {
+            let z = (v.transform.to_world(Vec3::splat(0.5)) - view.position).dot(view.forward);
+            let px = frames[i].min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
+            let block = block_cells(px, settings.texel_px);
+            let g = &scene.grids[v.grid];
+            let slot = match duals.iter().position(|(k, b, _)| *b == block && Arc::ptr_eq(k, g)) {
+                Some(j) => j,
+                None => {
+                    let d = match self.duals.iter().find(|(k, b, _)| *b == block && Arc::ptr_eq(k, g)) {
+                        Some((_, _, d)) => d.clone(),
+                        None => Arc::new(dual_minima(g, occupancy[v.grid].cells(), block)),
+                    };
+                    duals.push((g.clone(), block, d));
+                    duals.len() - 1
+                }
+            };
+            self.blocks.push((block, slot));
+        }
+        self.duals = duals;
+        let (offsets, unsorted, duals, blocks) = (&self.offsets, &self.unsorted, &self.duals, &self.blocks);
+        let candidates = self.order[..kept].iter().rev().map(|&i| {
+            let i = i as usize;
+            let splat = &unsorted[i];
+            let vi = splat.frame as usize;
+            let v = &scene.volumes[vi];
+            let rank = i - offsets[vi];
+            let dims = scene.grid_of(v).dims();
+            let cell = occupancy[v.grid].cells()[rank];
+            let m = scene.material_of(v);
+            let (block, slot) = blocks[vi];
+            let c = cell_coords(dims, cell);
+            let extent = ((c + block).min(dims - 1) - c.min(dims - 1)).as_vec3();
+            Candidate {
+                volume: splat.frame,
+                centre: Vec3::from(splat.centre),
+                dual_lo: cell_centre(dims, c),
+                dual_size: extent / dims.as_vec3(),
+                sigma_min: if m.absorbs() { m.gamma * v.density_scale * duals[slot].2[rank] } else { 0.0 },
+            }
+        });
+        self.culler.cull(scene, view, frames, settings, candidates, &mut self.keep);
+    }
+
+    /// The occupancy of every grid of `scene`: the light pass's where `light_scene` holds the
+    /// same grid, else this pass's own (kept between runs while the grid stays the same).
+    fn occupancies(&mut self, scene: &Scene, light_scene: &Scene, lit: &LitScene) -> Vec<Arc<Occupancy>> {
+        let mut kept = Vec::new();
+        let occupancy = scene
+            .grids
+            .iter()
+            .map(|g| {
+                if let Some(j) = light_scene.grids.iter().position(|l| Arc::ptr_eq(l, g)) {
+                    return lit.occupancy_shared(j).clone();
+                }
+                let occ = match self.occupancies.iter().find(|(k, _)| Arc::ptr_eq(k, g)) {
+                    Some((_, o)) => o.clone(),
+                    None => Arc::new(Occupancy::of(g)),
+                };
+                kept.push((g.clone(), occ.clone()));
+                occ
+            })
+            .collect();
+        self.occupancies = kept;
+        occupancy
     }
 
     /// Stable LSD radix sort of `0..n` by `keys`, into `order`.
@@ -161,31 +365,107 @@ impl ViewPass {
     }
 }
 
-/// The splat of the rank-`rank` cell of volume `vi`, shaded for `view`.
-fn shade(scene: &Scene, lit: &LitScene, view: &View, vi: usize, rank: usize, samples: &mut Vec<LightSample>) -> Splat {
-    let v = &scene.volumes[vi];
-    let grid = scene.grid_of(v);
-    let m = scene.material_of(v);
-    let dims: UVec3 = grid.dims();
-    let cell = lit.occupancy(v.grid).cells()[rank];
-    let u = cell_centre(dims, cell_coords(dims, cell));
-    let x = v.transform.to_world(u);
-    let rho = v.density_scale * grid.density()[cell as usize];
-    let ie = emission_at(m, grid, u);
-    let omega_v = if view.orthographic { -view.forward } else { (view.position - x).normalize_or(-view.forward) };
-    samples.clear();
-    if lit.is_lit(vi) {
-        samples.extend(scene.lights.iter().enumerate().map(|(l, light)| LightSample {
-            towards: light.towards(x).0,
-            radiance: light.incident(x) * lit.transmittance(vi, rank, l),
-        }));
+/// `a[j] ← a[order[j]]` for every `j`, following the permutation's cycles; `order` is used
+/// up (every entry becomes `u32::MAX`).
+fn gather_in_place<T: Copy>(a: &mut [T], order: &mut [u32]) {
+    for start in 0..a.len() {
+        if order[start] == u32::MAX {
+            continue;
+        }
+        let first = a[start];
+        let mut j = start;
+        loop {
+            let src = order[j] as usize;
+            order[j] = u32::MAX;
+            if src == start {
+                a[j] = first;
+                break;
+            }
+            a[j] = a[src];
+            j = src;
+        }
     }
-    let normal = if matches!(m.kind, crate::scene::MaterialKind::Phong { .. }) {
-        v.transform.normal_to_world(grid.normal_local(u))
-    } else {
-        Vec3::ZERO
-    };
-    let j = source(m, scene.ambient, ie, normal, omega_v, samples);
-    let (sigma, colour) = if m.absorbs() { (m.gamma * rho, j) } else { (0.0, m.gamma * rho * j) };
-    Splat { centre: x.to_array(), frame: vi as u32, sigma, colour: colour.to_array() }
+}
+
+/// What shading one voxel reads.
+struct Shading<'a> {
+    scene: &'a Scene,
+    light_scene: &'a Scene,
+    lit: &'a LitScene,
+    view: &'a View,
+    /// Per grid of `scene`.
+    occupancy: &'a [Arc<Occupancy>],
+    /// Per volume.
+    lookups: &'a [Lookup],
+}
+
+impl Shading<'_> {
+    /// The splat of the rank-`rank` cell of volume `vi`, shaded for the view; `ti` is scratch
+    /// for one transmittance per light.
+    fn shade(&self, vi: usize, rank: usize, samples: &mut Vec<LightSample>, ti: &mut [f32]) -> Splat {
+        let (scene, view) = (self.scene, self.view);
+        let v = &scene.volumes[vi];
+        let grid = scene.grid_of(v);
+        let m = scene.material_of(v);
+        let dims: UVec3 = grid.dims();
+        let cell = self.occupancy[v.grid].cells()[rank];
+        let c = cell_coords(dims, cell);
+        let u = cell_centre(dims, c);
+        let x = v.transform.to_world(u);
+        let rho = v.density_scale * grid.density()[cell as usize];
+        let ie = emission_at(m, grid, u);
+        let omega_v = if view.orthographic { -view.forward } else { (view.position - x).normalize_or(-view.forward) };
+        samples.clear();
+        if self.lit.is_lit(vi) {
+            self.transmittances(vi, rank, c, u, ti);
+            samples.extend(
+                scene
+                    .lights
+                    .iter()
+                    .zip(ti.iter())
+                    .map(|(light, &t)| LightSample { towards: light.towards(x).0, radiance: light.incident(x) * t }),
+            );
+        }
+        let normal = if matches!(m.kind, crate::scene::MaterialKind::Phong { .. }) {
+            v.transform.normal_to_world(grid.normal_local(u))
+        } else {
+            Vec3::ZERO
+        };
+        let j = source(m, scene.ambient, ie, normal, omega_v, samples);
+        let (sigma, colour) = if m.absorbs() { (m.gamma * rho, j) } else { (0.0, m.gamma * rho * j) };
+        Splat { centre: x.to_array(), frame: vi as u32, sigma, colour: colour.to_array() }
+    }
+
+    /// `Ti` of every light at the voxel of rank `rank`, coordinates `c` and unit-cube centre
+    /// `u` of volume `vi`, from the light pass's level (module docs).
+    fn transmittances(&self, vi: usize, rank: usize, c: UVec3, u: Vec3, ti: &mut [f32]) {
+        match self.lookups[vi] {
+            Lookup::Same => {
+                for (l, t) in ti.iter_mut().enumerate() {
+                    *t = self.lit.transmittance(vi, rank, l);
+                }
+            }
+            Lookup::Finer(k) => {
+                if !self.lit.average_transmittances(self.light_scene, vi, c << k, (c + 1) << k, ti) {
+                    self.lit.sample_transmittances(self.light_scene, vi, u, ti);
+                }
+            }
+            Lookup::ByPosition => self.lit.sample_transmittances(self.light_scene, vi, u, ti),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::gather_in_place;
+
+    #[test]
+    fn gathering_in_place_applies_the_permutation() {
+        let order = [3u32, 0, 4, 1, 2, 6, 5];
+        let mut a: Vec<u32> = (10..17).collect();
+        let mut o = order;
+        gather_in_place(&mut a, &mut o);
+        assert_eq!(a, order.map(|i| 10 + i));
+        assert!(o.iter().all(|&i| i == u32::MAX));
+    }
 }

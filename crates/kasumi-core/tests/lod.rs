@@ -10,7 +10,7 @@ use kasumi_core::lod::{MipChain, MipFilter, downsample};
 use kasumi_core::metrics::rel_l2;
 use kasumi_core::pipeline::{SplatSettings, render_splat};
 use kasumi_core::scene::{Camera, Grid, Light, Material, MaterialKind, Phase, Projection, Transform};
-use kasumi_core::{Scene, procedural, test_scenes};
+use kasumi_core::{Image, Scene, procedural, test_scenes};
 
 /// Optical depth per unit density along the ray `o + t·d` (unit-cube units, `|d| = 1`)
 /// through the trilinear field of `g`, midpoint rule with `steps` steps over `[0, len]`.
@@ -142,7 +142,7 @@ fn splat_images_of_coarser_levels() {
 
 #[test]
 fn lod_on_many_sub_pixel_spheres() {
-    use kasumi_core::lod::{Lod, LodSettings};
+    use kasumi_core::lod::{LightLevels, Lod, LodSettings};
     use kasumi_core::progress::NoProgress;
     use kasumi_core::reference::{self, ReferenceSettings};
     // 1,500 spheres of 8³ cells, each cell 0.1–0.3 px: LOD draws them 1–3 levels coarser.
@@ -157,19 +157,26 @@ fn lod_on_many_sub_pixel_spheres() {
     println!("| off | - | {:.2}% | - | {:.3} |", 100.0 * e_off, t_off.total());
     let mut added = Vec::new();
     for bias in [0.5, 1.0, 2.0] {
-        let lod = LodSettings { bias, ..LodSettings::default() };
-        let (_, stats) = Lod::new(&s, &lod).unwrap().apply(&s, &s.view(), &lod);
-        let (img, t) = render_splat(&s, &SplatSettings { lod: Some(lod), ..SplatSettings::default() }).unwrap();
-        let e = rel_l2(&img, &reference).unwrap();
-        println!(
-            "| bias {bias} | {:?} | {:.2}% | {:.2}% | {:.3} |",
-            stats.per_level,
-            100.0 * e,
-            100.0 * rel_l2(&img, &img_off).unwrap(),
-            t.total()
-        );
-        assert!(stats.per_level[0] < s.volumes.len() / 2, "most spheres are sub-pixel: {:?}", stats.per_level);
-        added.push(e - e_off);
+        let mut errors = Vec::new();
+        for light_levels in [LightLevels::Separate, LightLevels::SameAsView] {
+            let lod = LodSettings { bias, light_levels, ..LodSettings::default() };
+            let (_, stats) = Lod::new(&s, &lod).unwrap().apply(&s, &s.view(), &lod);
+            let (img, t) = render_splat(&s, &SplatSettings { lod: Some(lod), ..SplatSettings::default() }).unwrap();
+            let e = rel_l2(&img, &reference).unwrap();
+            println!(
+                "| bias {bias}, light {light_levels:?} | {:?} | {:.2}% | {:.2}% | {:.3} (light {:.3}) |",
+                stats.per_level,
+                100.0 * e,
+                100.0 * rel_l2(&img, &img_off).unwrap(),
+                t.total(),
+                t.light_pass
+            );
+            assert!(stats.per_level[0] < s.volumes.len() / 2, "most spheres are sub-pixel: {:?}", stats.per_level);
+            errors.push(e);
+        }
+        // Reading Ti from level 0 instead of the view level adds little (here it removes some).
+        assert!(errors[0] < errors[1] + 0.005, "bias {bias}: separate {errors:?}");
+        added.push(errors[0] - e_off);
     }
     assert!(added.windows(2).all(|w| w[0] <= w[1] + 1e-3), "error must grow with the bias: {added:?}");
     // The default bias (0.5) must stay close to LOD off; bias 1 is the faster, coarser choice.
@@ -197,4 +204,304 @@ fn default_lod_keeps_the_core_scenes_at_level_0() {
         let (_, stats) = Lod::new(&s, &lod).unwrap().apply(&s, &s.view(), &lod);
         assert_eq!(stats.per_level[0], s.volumes.len(), "{name}: {:?}", stats.per_level);
     }
+}
+
+/// `splat_stream` with the light pass at the view level (`LightLevels::SameAsView`) is the
+/// first session's pipeline, splat for splat: levels applied once, light pass and view pass on
+/// the same coarse scene.
+#[test]
+fn same_level_in_both_passes_is_the_single_level_pipeline() {
+    use kasumi_core::light_pass;
+    use kasumi_core::lit::LitScene;
+    use kasumi_core::lod::{LightLevels, Lod, LodSettings};
+    use kasumi_core::pipeline::splat_stream;
+    use kasumi_core::splat::SplatStream;
+    use kasumi_core::view_pass::ViewPass;
+    for (name, s) in
+        [("many_boxes", test_scenes::many_boxes(300, 96, 72)), ("point_light", test_scenes::point_light(48, 48))]
+    {
+        let lod = LodSettings { light_levels: LightLevels::SameAsView, bias: 1.0, ..LodSettings::default() };
+        let settings = SplatSettings { lod: Some(lod), ..SplatSettings::default() };
+        let (view, stream, _) = splat_stream(&s, &settings).unwrap();
+        let (coarse, stats) = Lod::new(&s, &lod).unwrap().apply(&s, &view, &lod);
+        let mut lit = LitScene::new(&coarse);
+        light_pass::run(&coarse, &settings.light, &mut lit).unwrap();
+        let mut old = SplatStream::default();
+        ViewPass::new().run(&coarse, &lit, &view, &mut old);
+        assert!(!old.splats.is_empty(), "{name}");
+        assert_eq!(stream, old, "{name} (levels {:?})", stats.per_level);
+    }
+}
+
+/// With separate levels the light pass does not read the camera: two views give the same
+/// light stage, and a view whose levels equal the light levels draws exactly the records.
+#[test]
+fn separate_light_levels_do_not_depend_on_the_camera() {
+    use kasumi_core::lod::{Lod, LodSettings};
+    use kasumi_core::pipeline::light_stage;
+    let s = test_scenes::many_boxes(1500, 96, 72);
+    let lod = LodSettings::default();
+    let settings = SplatSettings { lod: Some(lod), ..SplatSettings::default() };
+    let chains = Lod::new(&s, &lod).unwrap();
+    let mut far = s.clone();
+    // A smaller film: every pixel covers more of the scene (the camera may be orthographic).
+    (far.film.width, far.film.height) = (24, 18);
+    let a = light_stage(&s, Some(&chains), &settings, &s.view()).unwrap();
+    let b = light_stage(&far, Some(&chains), &settings, &far.view()).unwrap();
+    assert_eq!(a.lit, b.lit);
+    assert_eq!(a.scene.grids, b.scene.grids);
+    // The far camera draws coarser levels than the near one; the light pass keeps its own.
+    let coarse = |x: &Scene| {
+        let (_, stats) = chains.apply(x, &x.view(), &lod);
+        x.volumes.len() - stats.per_level[0]
+    };
+    assert!(coarse(&far) > coarse(&s), "the coarse view must coarsen more instances");
+}
+
+/// The error of separate light levels against one level in both passes on the core scenes:
+/// coarser shadow texels (`texels_per_cell` < 1) coarsen the light pass's level (cells of at
+/// most one texel) while the view stays at level 0, against the reference. The table of
+/// docs/lod.md §1: `cargo test --release --workspace --test lod light_levels_on_the_core -- --nocapture`.
+#[test]
+fn light_levels_on_the_core_scenes() {
+    use kasumi_core::light_pass::{BufferResolution, LightPassSettings};
+    use kasumi_core::lod::{LightLevels, LodSettings};
+    use kasumi_core::progress::NoProgress;
+    use kasumi_core::reference::{self, ReferenceSettings};
+    println!(
+        "| scene | texels per cell | relL2 same level | relL2 separate | separate vs same | light pass same / separate (s) |"
+    );
+    println!("|---|---|---|---|---|---|");
+    let size = 64;
+    for (name, s) in [
+        ("hg_medium", test_scenes::hg_medium(size, size)),
+        ("overlapping_spheres", test_scenes::overlapping_spheres(size, size)),
+        ("point_light", test_scenes::point_light(size, size)),
+        ("asymmetric_two_lights", test_scenes::asymmetric_two_lights(size, size)),
+    ] {
+        let reference =
+            reference::render(&s, &ReferenceSettings { spp: 2, ..ReferenceSettings::default() }, &NoProgress).unwrap();
+        for tpc in [1.0, 0.5, 0.25] {
+            let light = LightPassSettings {
+                resolution: BufferResolution::Auto { texels_per_cell: tpc },
+                ..LightPassSettings::default()
+            };
+            let run = |light_levels| {
+                let lod = LodSettings { light_levels, ..LodSettings::default() };
+                render_splat(&s, &SplatSettings { light, lod: Some(lod), ..SplatSettings::default() }).unwrap()
+            };
+            let (same, t_same) = run(LightLevels::SameAsView);
+            let (separate, t_sep) = run(LightLevels::Separate);
+            let (e_same, e_sep) = (rel_l2(&same, &reference).unwrap(), rel_l2(&separate, &reference).unwrap());
+            let between = rel_l2(&separate, &same).unwrap();
+            println!(
+                "| {name} | {tpc} | {:.2}% | {:.2}% | {:.2}% | {:.3} / {:.3} |",
+                100.0 * e_same,
+                100.0 * e_sep,
+                100.0 * between,
+                t_same.light_pass,
+                t_sep.light_pass
+            );
+            if tpc == 1.0 {
+                assert_eq!(between, 0.0, "{name}: level 0 in both passes must be today's image");
+            }
+            assert!(e_sep < e_same + 0.03, "{name} at {tpc} texels per cell: {e_sep} vs {e_same}");
+        }
+    }
+}
+
+/// The scenes of the quality sweep: four core scenes at 64×64, the sub-pixel spheres and a
+/// small cloud (`assets/default.ron`'s camera and sun, 1,500 particles on 8³ templates,
+/// 160×120), each with its reference.
+fn sweep_scenes() -> Vec<(&'static str, Scene, Image)> {
+    use kasumi_core::progress::NoProgress;
+    use kasumi_core::reference::{self, ReferenceSettings};
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/default.ron");
+    let mut cloud = kasumi_scenes::file::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    cloud.grids.clear();
+    cloud.materials.clear();
+    cloud.volumes.clear();
+    kasumi_scenes::cloud::Params { particles: 1500, template_resolution: 8, ..Default::default() }
+        .append_to(&mut cloud)
+        .unwrap();
+    (cloud.film.width, cloud.film.height) = (160, 120);
+    [
+        ("hg_medium", test_scenes::hg_medium(64, 64)),
+        ("overlapping_spheres", test_scenes::overlapping_spheres(64, 64)),
+        ("point_light", test_scenes::point_light(64, 64)),
+        ("asymmetric_two_lights", test_scenes::asymmetric_two_lights(64, 64)),
+        ("many_boxes 1500", test_scenes::many_boxes(1500, 96, 72)),
+        ("cloud 1500 × 8³", cloud),
+    ]
+    .into_iter()
+    .map(|(name, s)| {
+        let t = std::time::Instant::now();
+        let r =
+            reference::render(&s, &ReferenceSettings { spp: 2, ..ReferenceSettings::default() }, &NoProgress).unwrap();
+        println!("reference {name}: {:.1} s", t.elapsed().as_secs_f64());
+        (name, s, r)
+    })
+    .collect()
+}
+
+/// The measured sweep behind `Quality` (docs/lod.md §3): every `SweepPoint` on every sweep
+/// scene, relL2 against the reference and splat time (light + view + composite, CPU), and per
+/// quality level the cheapest point meeting its budget:
+/// `cargo test --release --workspace --test lod quality_sweep -- --ignored --nocapture`.
+#[test]
+#[ignore = "minutes: 18 settings on six scenes and their references"]
+fn quality_sweep() {
+    use kasumi_core::pipeline::{Quality, SweepPoint};
+    let scenes = sweep_scenes();
+    let points = SweepPoint::all();
+    let mut rows = Vec::new();
+    println!(
+        "| bias | texels per cell | occlusion ε | {} | max added | time (s) |",
+        scenes.iter().map(|s| s.0).collect::<Vec<_>>().join(" | ")
+    );
+    println!("|---|---|---|{}---|---|", "---|".repeat(scenes.len()));
+    let mut finest: Option<Vec<f64>> = None;
+    for p in &points {
+        let (mut errors, mut time) = (Vec::new(), 0.0);
+        for (_, s, r) in &scenes {
+            let (img, t) = render_splat(s, &p.settings()).unwrap();
+            errors.push(rel_l2(&img, r).unwrap());
+            time += t.total();
+        }
+        let base = finest.get_or_insert_with(|| errors.clone());
+        let added = errors.iter().zip(base.iter()).map(|(e, b)| e - b).fold(0.0, f64::max);
+        println!(
+            "| {} | {} | {} | {} | {:.2}% | {:.2} |",
+            p.bias,
+            p.texels_per_cell,
+            p.occlusion.map_or("off".to_string(), |e| e.to_string()),
+            errors.iter().map(|e| format!("{:.2}%", 100.0 * e)).collect::<Vec<_>>().join(" | "),
+            100.0 * added,
+            time
+        );
+        rows.push((*p, added, time));
+    }
+    for q in Quality::ALL {
+        let best = rows.iter().filter(|r| r.1 <= q.budget()).min_by(|a, b| a.2.total_cmp(&b.2)).unwrap();
+        println!(
+            "{}: budget {:.1}% → cheapest {:?} ({:.2}% added, {:.2} s); mapped to {:?}",
+            q.name(),
+            100.0 * q.budget(),
+            best.0,
+            100.0 * best.1,
+            best.2,
+            q.point()
+        );
+        let mapped = rows.iter().find(|r| r.0 == q.point()).unwrap();
+        assert!(mapped.1 <= q.budget(), "{}: the mapped point adds {:.2}%", q.name(), 100.0 * mapped.1);
+    }
+}
+
+/// The quality mapping meets its budgets on a small scene (one of the sweep's): each level's
+/// settings add at most its budget of relL2 against the reference over the finest settings.
+#[test]
+fn quality_levels_meet_their_budgets_on_the_sub_pixel_spheres() {
+    use kasumi_core::pipeline::Quality;
+    use kasumi_core::progress::NoProgress;
+    use kasumi_core::reference::{self, ReferenceSettings};
+    let s = test_scenes::many_boxes(1500, 96, 72);
+    let reference =
+        reference::render(&s, &ReferenceSettings { spp: 2, ..ReferenceSettings::default() }, &NoProgress).unwrap();
+    let (finest, _) = render_splat(&s, &Quality::High.settings()).unwrap();
+    let e_finest = rel_l2(&finest, &reference).unwrap();
+    for q in Quality::ALL {
+        let (img, t) = render_splat(&s, &q.settings()).unwrap();
+        let added = rel_l2(&img, &reference).unwrap() - e_finest;
+        println!("{}: +{:.2}% relL2, {:.3} s", q.name(), 100.0 * added, t.total());
+        assert!(added <= q.budget(), "{}: adds {:.2}% > {:.2}%", q.name(), 100.0 * added, 100.0 * q.budget());
+    }
+    assert_eq!(Quality::for_target(0.04), Some(Quality::Medium));
+    assert_eq!(Quality::for_target(0.015), Some(Quality::High));
+    assert_eq!(Quality::for_target(0.001), None);
+    assert_eq!(Quality::High.settings(), SplatSettings::default());
+}
+
+/// Peak resident bytes per stage (Linux `VmHWM`, reset between stages through
+/// `/proc/self/clear_refs`) on the cloud generator, divided by the instanced voxels of all
+/// grids and levels: `KASUMI_MEM_PARTICLES=10000 cargo test --release --workspace --test lod
+/// memory_per_stage -- --ignored --nocapture` (docs/lod.md §4).
+#[test]
+#[ignore = "a minute: a 10,000-particle cloud through the light and view passes"]
+fn memory_per_stage() {
+    use kasumi_core::lod::{Lod, LodSettings};
+    use kasumi_core::pipeline::{light_stage, view_stage};
+    use kasumi_core::splat::SplatStream;
+    use kasumi_core::view_pass::ViewPass;
+    fn status(key: &str) -> usize {
+        let s = std::fs::read_to_string("/proc/self/status").expect("Linux /proc/self/status");
+        let line = s.lines().find(|l| l.starts_with(key)).expect("a VmHWM/VmRSS line");
+        line.split_whitespace().nth(1).and_then(|v| v.parse::<usize>().ok()).expect("kB") * 1024
+    }
+    let reset = || std::fs::write("/proc/self/clear_refs", "5").expect("/proc/self/clear_refs");
+    let particles = std::env::var("KASUMI_MEM_PARTICLES").ok().and_then(|v| v.parse().ok()).unwrap_or(10_000u32);
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/default.ron");
+    let mut s = kasumi_scenes::file::load(&path).unwrap();
+    s.grids.clear();
+    s.materials.clear();
+    s.volumes.clear();
+    kasumi_scenes::cloud::Params { particles, template_resolution: 8, ..Default::default() }.append_to(&mut s).unwrap();
+    let voxels = s.voxel_count();
+    let settings = SplatSettings::default();
+    let view = s.view();
+    let base = status("VmRSS:");
+    reset();
+    let lod = Lod::new(&s, &LodSettings::default()).unwrap();
+    let light = light_stage(&s, Some(&lod), &settings, &view).unwrap();
+    let light_peak = status("VmHWM:");
+    reset();
+    let mut stream = SplatStream::default();
+    view_stage(&s, Some(&lod), &settings, &light, &view, &mut ViewPass::new(), &mut stream);
+    let view_peak = status("VmHWM:");
+    let after = status("VmRSS:");
+    // A second frame with the same buffers (a viewer's steady state): shading scratch and
+    // stream are both scene-sized then.
+    let mut pass = ViewPass::new();
+    view_stage(&s, Some(&lod), &settings, &light, &view, &mut pass, &mut stream);
+    reset();
+    view_stage(&s, Some(&lod), &settings, &light, &view, &mut pass, &mut stream);
+    let frame_peak = status("VmHWM:");
+    let per = |b: usize| b as f64 / voxels as f64;
+    println!(
+        "cloud {particles} × 8³: {voxels} instanced voxels, {} splats, Ti records {} B",
+        stream.splats.len(),
+        light.lit.record_bytes()
+    );
+    println!("| stage | peak RSS (MiB) | above the scene (B per voxel) |");
+    println!("|---|---|---|");
+    println!("| scene loaded | {:.1} | - |", base as f64 / 1048576.0);
+    println!("| light pass | {:.1} | {:.1} |", light_peak as f64 / 1048576.0, per(light_peak - base));
+    println!("| view pass | {:.1} | {:.1} |", view_peak as f64 / 1048576.0, per(view_peak - base));
+    println!("| after (stream + records) | {:.1} | {:.1} |", after as f64 / 1048576.0, per(after - base));
+    println!("| next frame, buffers reused | {:.1} | {:.1} |", frame_peak as f64 / 1048576.0, per(frame_peak - base));
+    assert!(view_peak >= after);
+}
+
+/// The light-space footprint: one directional texel for every instance (a cell edge at one
+/// texel per cell), and for a point light a texel that grows with the distance, so far
+/// instances get coarser light levels and near ones stay at level 0.
+#[test]
+fn light_texels_follow_the_light_space_footprint() {
+    use kasumi_core::light_pass::{LightPassSettings, texels_at_volumes};
+    use kasumi_core::lod::{Lod, LodSettings};
+    let mut s = test_scenes::many_boxes(200, 64, 48);
+    let settings = LightPassSettings::default();
+    let texels = texels_at_volumes(&s, &settings).unwrap();
+    let min_cell = s.volumes.iter().map(|v| v.transform.scale.min_element() / 8.0).fold(f32::INFINITY, f32::min);
+    assert!(texels.iter().all(|&t| (t - texels[0]).abs() < 1e-6), "directional: one texel");
+    assert!((texels[0] - min_cell).abs() < 0.02 * min_cell, "{} vs the smallest cell {min_cell}", texels[0]);
+    // A point light at the cloud's edge: texels grow with the distance.
+    s.lights = vec![Light::Point { position: Vec3::new(-2.0, 0.0, 0.0), intensity: Vec3::splat(5.0) }];
+    let texels = texels_at_volumes(&s, &settings).unwrap();
+    let dist = |i: usize| (s.volume_bounds(i).centre() - Vec3::new(-2.0, 0.0, 0.0)).length();
+    let (near, far) = (0..s.volumes.len())
+        .fold((0, 0), |(n, f), i| (if dist(i) < dist(n) { i } else { n }, if dist(i) > dist(f) { i } else { f }));
+    assert!(texels[far] > 1.5 * texels[near], "far {} vs near {}", texels[far], texels[near]);
+    let lod = LodSettings { light_bias: 4.0, ..LodSettings::default() };
+    let chains = Lod::new(&s, &lod).unwrap();
+    assert!(chains.light_level(&s, &lod, texels[far], far) >= chains.light_level(&s, &lod, texels[near], near));
 }

@@ -168,6 +168,90 @@ struct Pass<'a> {
     slab: f32,
 }
 
+/// The volumes a pass visits (lit, or absorbing and so casting shadows, and not empty), or
+/// none when nothing is lit.
+fn active(scene: &Scene, sources: &[Source], occupied: impl Fn(usize) -> bool) -> Vec<usize> {
+    let active: Vec<usize> =
+        (0..scene.volumes.len()).filter(|&i| (sources[i].lit || sources[i].gamma > 0.0) && occupied(i)).collect();
+    // Only lit volumes need a pass; shadows of absorbing ones matter only if something is lit.
+    if active.iter().any(|&i| sources[i].lit) { active } else { Vec::new() }
+}
+
+/// Smallest world cell edge of the volumes `active`.
+fn min_cell(sources: &[Source], active: &[usize]) -> f32 {
+    active.iter().flat_map(|&i| sources[i].cell.map(Vec3::length)).fold(f32::INFINITY, f32::min)
+}
+
+/// The frame of every light of `scene` covering the volumes `active`.
+fn frames(scene: &Scene, settings: &LightPassSettings, sources: &[Source], active: &[usize]) -> Vec<LightFrame> {
+    let min_cell = min_cell(sources, active);
+    let (texel, fixed) = match settings.resolution {
+        BufferResolution::Auto { texels_per_cell } => (min_cell / texels_per_cell, None),
+        BufferResolution::Texels(n) => (min_cell, Some(n)),
+    };
+    let boxes: Vec<(Vec3, [Vec3; 3])> = active.iter().map(|&i| support_box(scene, i)).collect();
+    scene
+        .lights
+        .iter()
+        .map(|light| match *light {
+            Light::Directional { direction, .. } => {
+                LightFrame::directional(direction, &boxes, texel, fixed, settings.max_side)
+            }
+            Light::Point { position, .. } => LightFrame::point(position, &boxes, texel, fixed, settings.max_side),
+        })
+        .collect()
+}
+
+impl LightPassSettings {
+    /// These settings for `coarse`, a copy of `fine` with some volumes at coarser levels
+    /// ([`crate::lod::Lod::apply_light`]): with [`BufferResolution::Auto`] the texel stays the
+    /// one `fine` gets, so coarser cells never coarsen the shadow buffer as well.
+    #[must_use]
+    pub fn for_coarser(&self, fine: &Scene, coarse: &Scene) -> Self {
+        let BufferResolution::Auto { texels_per_cell } = self.resolution else { return *self };
+        let cells = |s: &Scene| {
+            let sources: Vec<Source> = s.volumes.iter().map(|v| source(s, v)).collect();
+            let active = active(s, &sources, |i| s.grid_of(&s.volumes[i]).max_density() > 0.0);
+            min_cell(&sources, &active)
+        };
+        let ratio = cells(coarse) / cells(fine);
+        if !(ratio.is_finite() && ratio > 0.0) {
+            return *self;
+        }
+        Self { resolution: BufferResolution::Auto { texels_per_cell: texels_per_cell * ratio }, ..*self }
+    }
+}
+
+/// The world edge of a shadow-buffer texel at each volume of `scene` (the finest over the
+/// lights; for a point light the angular texel times the distance to the volume's nearest
+/// point), as the pass at `settings` would lay them out; `f32::INFINITY` for volumes no pass
+/// visits. This is the light-space footprint [`crate::lod::Lod::apply_light`] chooses levels
+/// from; it does not depend on the camera.
+pub fn texels_at_volumes(scene: &Scene, settings: &LightPassSettings) -> Result<Vec<f32>, ModelError> {
+    settings.validate()?;
+    let sources: Vec<Source> = scene.volumes.iter().map(|v| source(scene, v)).collect();
+    let active = active(scene, &sources, |i| scene.grid_of(&scene.volumes[i]).max_density() > 0.0);
+    let mut texels = vec![f32::INFINITY; scene.volumes.len()];
+    if active.is_empty() {
+        return Ok(texels);
+    }
+    let frames = frames(scene, settings, &sources, &active);
+    for &i in &active {
+        let b = scene.volume_bounds(i);
+        for (light, frame) in scene.lights.iter().zip(&frames) {
+            let t = match *light {
+                Light::Directional { .. } => frame.faces[0].texel,
+                Light::Point { position, .. } => {
+                    let near = (position.clamp(b.min, b.max) - position).length();
+                    frame.faces[0].texel * near
+                }
+            };
+            texels[i] = texels[i].min(t);
+        }
+    }
+    Ok(texels)
+}
+
 /// Runs the light pass for every light and stores the transmittances in `lit` (made by
 /// [`LitScene::new`] for the same scene).
 pub fn run(scene: &Scene, settings: &LightPassSettings, lit: &mut LitScene) -> Result<(), ModelError> {
@@ -183,31 +267,13 @@ pub fn run(scene: &Scene, settings: &LightPassSettings, lit: &mut LitScene) -> R
         ));
     }
     let sources: Vec<Source> = scene.volumes.iter().map(|v| source(scene, v)).collect();
-    let active: Vec<usize> = (0..scene.volumes.len())
-        .filter(|&i| (sources[i].lit || sources[i].gamma > 0.0) && !lit.occupancy(scene.volumes[i].grid).is_empty())
-        .collect();
-    // Only lit volumes need a pass; shadows of absorbing ones matter only if something is lit.
-    if !active.iter().any(|&i| sources[i].lit) {
+    let active = active(scene, &sources, |i| !lit.occupancy(scene.volumes[i].grid).is_empty());
+    if active.is_empty() {
         return Ok(());
     }
-    let min_cell = active.iter().flat_map(|&i| sources[i].cell.map(Vec3::length)).fold(f32::INFINITY, f32::min);
-    let texel = match settings.resolution {
-        BufferResolution::Auto { texels_per_cell } => min_cell / texels_per_cell,
-        BufferResolution::Texels(_) => min_cell,
-    };
-    let fixed = match settings.resolution {
-        BufferResolution::Texels(n) => Some(n),
-        BufferResolution::Auto { .. } => None,
-    };
-    let boxes: Vec<(Vec3, [Vec3; 3])> = active.iter().map(|&i| support_box(scene, i)).collect();
-    for (l, light) in scene.lights.iter().enumerate() {
-        let frame = match *light {
-            Light::Directional { direction, .. } => {
-                LightFrame::directional(direction, &boxes, texel, fixed, settings.max_side)
-            }
-            Light::Point { position, .. } => LightFrame::point(position, &boxes, texel, fixed, settings.max_side),
-        };
-        let pass = Pass { scene, lit, sources: &sources, frame, slab: min_cell * settings.slab_cells };
+    let slab = min_cell(&sources, &active) * settings.slab_cells;
+    for (l, frame) in frames(scene, settings, &sources, &active).into_iter().enumerate() {
+        let pass = Pass { scene, lit, sources: &sources, frame, slab };
         let results = match settings.mode {
             LightPassMode::Slabs => pass.global(&active),
             LightPassMode::PaperBoxes => pass.per_box(&active),

@@ -1,0 +1,133 @@
+//! Occlusion culling on clouds: splats before and after, time saved and the error added.
+//! `cargo test --release --workspace --test occlusion -- --nocapture` (the cloud sizes of
+//! docs/lod.md §2 with `--ignored`).
+
+use std::path::Path;
+use std::time::Instant;
+
+use kasumi_core::compositor::CpuCompositor;
+use kasumi_core::metrics::rel_l2;
+use kasumi_core::occlusion::OcclusionSettings;
+use kasumi_core::pipeline::{SplatSettings, splat_stream};
+use kasumi_core::{Image, Scene};
+
+fn default_cloud() -> Scene {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/default.ron");
+    kasumi_scenes::file::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+struct Run {
+    image: Image,
+    splats: usize,
+    view: f64,
+    composite: f64,
+}
+
+fn run(s: &Scene, occlusion: Option<OcclusionSettings>) -> Run {
+    let settings = SplatSettings { occlusion, ..SplatSettings::default() };
+    let (view, stream, times) = splat_stream(s, &settings).unwrap();
+    let t = Instant::now();
+    let mut image = Image::new(view.width, view.height);
+    CpuCompositor::default().composite(&view, &stream, settings.compositing, &mut image);
+    Run { image, splats: stream.splats.len(), view: times.view_pass, composite: t.elapsed().as_secs_f64() }
+}
+
+fn table(name: &str, s: &Scene, settings: &[OcclusionSettings]) -> Vec<(f64, usize, usize)> {
+    let off = run(s, None);
+    let opaque = off.image.pixels().iter().filter(|p| p.w > 0.999).count();
+    println!("{name}: {} of {} pixels have T < 1e-3", opaque, off.image.pixels().len());
+    println!("| scene | ε | texel px | splats | view pass (s) | composite (s) | relL2 vs off |");
+    println!("|---|---|---|---|---|---|---|");
+    println!("| {name} | off | - | {} | {:.3} | {:.3} | - |", off.splats, off.view, off.composite);
+    settings
+        .iter()
+        .map(|o| {
+            let r = run(s, Some(*o));
+            let e = rel_l2(&r.image, &off.image).unwrap();
+            println!(
+                "| {name} | {} | {} | {} ({:.1}%) | {:.3} | {:.3} | {:.3}% |",
+                o.epsilon,
+                o.texel_px,
+                r.splats,
+                100.0 * r.splats as f64 / off.splats as f64,
+                r.view,
+                r.composite,
+                100.0 * e
+            );
+            (e, r.splats, off.splats)
+        })
+        .collect()
+}
+
+/// Culling keeps the bound of `kasumi_core::occlusion`: on opaque media every pixel moves by at
+/// most `ε·Jmax` (and alpha by at most `ε`), and the voxels behind are dropped.
+#[test]
+fn culling_keeps_its_bound_on_opaque_media() {
+    // (scene, extinction factor, least fraction culled at one-pixel texels)
+    for (name, mut s, gamma_factor, min_culled) in [
+        ("homogeneous_cube", kasumi_core::test_scenes::homogeneous_cube(64, 64), 10.0, 0.25),
+        ("hg_medium", kasumi_core::test_scenes::hg_medium(64, 64), 10.0, 0.25),
+        ("overlapping_spheres", kasumi_core::test_scenes::overlapping_spheres(64, 64), 20.0, 0.0),
+    ] {
+        for m in &mut s.materials {
+            m.gamma *= gamma_factor;
+        }
+        let (_, stream, _) = splat_stream(&s, &SplatSettings::default()).unwrap();
+        let j_max = stream.splats.iter().map(|p| p.colour.iter().copied().fold(0.0, f32::max)).fold(0.0, f32::max);
+        let off = run(&s, None);
+        for texel_px in [1, 2, 4] {
+            let o = OcclusionSettings { epsilon: 1e-3, texel_px };
+            let on = run(&s, Some(o));
+            let worst = on
+                .image
+                .pixels()
+                .iter()
+                .zip(off.image.pixels())
+                .map(|(a, b)| ((*a - *b).truncate().abs().max_element(), (a.w - b.w).abs()))
+                .fold((0.0f32, 0.0f32), |m, d| (m.0.max(d.0), m.1.max(d.1)));
+            println!(
+                "{name}, texel {texel_px}: {} of {} splats kept, max |ΔL| {:.2e} (ε·Jmax {:.2e}), max |Δα| {:.2e}",
+                on.splats,
+                off.splats,
+                worst.0,
+                o.epsilon * j_max,
+                worst.1
+            );
+            assert!(worst.0 <= 1.01 * o.epsilon * j_max + 1e-6, "{name} texel {texel_px}: ΔL {worst:?}");
+            assert!(worst.1 <= 1.01 * o.epsilon + 1e-6, "{name} texel {texel_px}: Δα {worst:?}");
+            if texel_px == 1 {
+                let culled = 1.0 - on.splats as f64 / off.splats as f64;
+                assert!(culled >= min_culled, "{name}: {culled} culled");
+            }
+        }
+    }
+}
+
+/// `assets/default.ron` with its cloud replaced by `particles` particles on `resolution³`
+/// templates (the generator's default overlap).
+fn cloud(particles: u32, resolution: u32) -> Scene {
+    let mut s = default_cloud();
+    s.grids.clear();
+    s.materials.clear();
+    s.volumes.clear();
+    kasumi_scenes::cloud::Params { particles, template_resolution: resolution, ..Default::default() }
+        .append_to(&mut s)
+        .unwrap();
+    s
+}
+
+#[test]
+#[ignore = "minutes: CPU compositing of three clouds three times each"]
+fn occlusion_culling_on_clouds() {
+    let settings: Vec<OcclusionSettings> =
+        [(1e-3, 1), (1e-3, 2)].map(|(epsilon, texel_px)| OcclusionSettings { epsilon, texel_px }).to_vec();
+    for (name, s) in [
+        ("default.ron".to_string(), default_cloud()),
+        ("cloud 1500 × 8³".to_string(), cloud(1500, 8)),
+        ("cloud 10000 × 8³".to_string(), cloud(10_000, 8)),
+    ] {
+        for (e, _, _) in table(&name, &s, &settings) {
+            assert!(e < 0.002, "{name}: culling adds {:.3}% relL2", 100.0 * e);
+        }
+    }
+}
