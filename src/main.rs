@@ -15,6 +15,7 @@ const SUBCOMMANDS: &[cli::Subcommand] = &[
     cli::compare::SUBCOMMAND,
     cli::export::SUBCOMMAND,
     cli::table::SUBCOMMAND,
+    cli::bench::SUBCOMMAND,
     cli::view::SUBCOMMAND,
 ];
 

@@ -4,6 +4,7 @@
 //! and a `SUBCOMMAND` built with [`subcommand!`]; `main.rs` lists the `SUBCOMMAND`s. Running
 //! `kasumi` with no subcommand opens the viewer ([`view`]).
 
+pub mod bench;
 pub mod compare;
 pub mod export;
 pub mod progress;

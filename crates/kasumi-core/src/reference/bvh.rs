@@ -62,6 +62,15 @@ impl Bvh {
     /// Calls `hit(i)` for every box `i` whose bounds the ray `o + t·d` crosses within
     /// `[t_min, t_max]`, in a deterministic order.
     pub fn for_each_hit(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32, mut hit: impl FnMut(u32)) {
+        self.try_for_each_hit(o, d, t_min, t_max, |i| {
+            hit(i);
+            true
+        });
+    }
+
+    /// [`Self::for_each_hit`] until `hit` returns false: the query then stops (a shadow ray
+    /// that is already opaque needs no more boxes).
+    pub fn try_for_each_hit(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32, mut hit: impl FnMut(u32) -> bool) {
         if self.nodes.is_empty() {
             return;
         }
@@ -80,8 +89,8 @@ impl Bvh {
             if node.count > 0 {
                 let range = node.first as usize..(node.first + node.count) as usize;
                 for (&i, b) in self.items[range.clone()].iter().zip(&self.bounds[range]) {
-                    if b.intersect(o, inv_d, t_min, t_max).is_some() {
-                        hit(i);
+                    if b.intersect(o, inv_d, t_min, t_max).is_some() && !hit(i) {
+                        return;
                     }
                 }
             } else {

@@ -8,8 +8,10 @@ use super::bvh::{Bvh, safe_recip};
 use crate::scene::{Aabb, Grid, Material, MaterialKind, Ray, Scene, Transform, View};
 use crate::shading::{self, LightSample};
 
-/// Shadow optical depth beyond which the transmittance counts as zero (e^−40 ≈ 4·10⁻¹⁸).
-const OPAQUE_DEPTH: f32 = 40.0;
+/// Shadow optical depth beyond which the transmittance counts as zero (e^−16.2 ≈ 9·10⁻⁸: the
+/// light it drops is below 10⁻⁷ of the light's radiance, far under the eye march's own
+/// `min_transmittance` cut of 10⁻⁵).
+const OPAQUE_DEPTH: f32 = 16.2;
 
 /// What the marcher needs of one volume, resolved once per render.
 struct VolumeInfo<'a> {
@@ -52,7 +54,6 @@ struct RayScratch {
     hits: Vec<Hit>,
     events: Vec<Event>,
     active: Vec<u32>,
-    crossers: Vec<Crosser>,
 }
 
 /// The crossings of a ray with the planes through the cell centres of one grid axis, where
@@ -162,7 +163,7 @@ impl<'a> Marcher<'a> {
         let mut transmittance = 1.0f32;
         let step = self.settings.step;
         let min_transmittance = self.settings.min_transmittance;
-        for_each_segment(eye, |a, b, hits, active, _| {
+        for_each_segment(eye, |a, b, hits, active| {
             let (n, dt) = steps(a, b, step, hits, active);
             for j in 0..n {
                 let t = a + (j as f32 + 0.5) * dt;
@@ -224,40 +225,76 @@ impl<'a> Marcher<'a> {
     /// (∞ for a directional light), through the attenuation-mapped densities of the
     /// absorbing volumes.
     fn transmittance(&self, x: Vec3, dir: Vec3, distance: f32, rs: &mut RayScratch) -> f32 {
+        let depth = match self.settings.shadow_step {
+            None => self.exact_depth(x, dir, distance),
+            Some(step) => self.stepped_depth(x, dir, distance, step, rs),
+        };
+        if depth < OPAQUE_DEPTH { (-depth).exp() } else { 0.0 }
+    }
+
+    /// The exact shadow optical depth `Σk ∫ σ'k dt`. The integral of the sum is the sum of the
+    /// integrals, so each volume is integrated on its own, split only at its own cell-centre
+    /// planes: O(cells crossed) per volume, where splitting the merged ray at the kinks of
+    /// every active volume costs O(overlap) per piece, O(overlap²) per cell. No interval
+    /// sort is needed either, and the volumes come in BVH order: the depth only grows, so the
+    /// ray stops as soon as it reaches [`OPAQUE_DEPTH`], whichever volumes got it there.
+    fn exact_depth(&self, x: Vec3, dir: Vec3, distance: f32) -> f32 {
+        let mut depth = 0.0f32;
+        self.bvh.try_for_each_hit(x, dir, 0.0, distance, |i| {
+            if let Some(hit) = self.passage(i, x, dir, 0.0, distance, true) {
+                let dims = self.volumes[hit.volume as usize].dims;
+                for_each_piece(&hit, dims, |p, q| {
+                    let (mid, half) = (0.5 * (p + q), 0.5 * (q - p));
+                    depth += half
+                        * (self.shadow_sigma(&hit, mid - GAUSS2 * half) + self.shadow_sigma(&hit, mid + GAUSS2 * half));
+                });
+            }
+            depth < OPAQUE_DEPTH
+        });
+        depth
+    }
+
+    /// The shadow optical depth by the midpoint rule at steps of `step` times the finest
+    /// active cell along the ray, per segment of constant active set (`shadow_step: Some`).
+    fn stepped_depth(&self, x: Vec3, dir: Vec3, distance: f32, step: f32, rs: &mut RayScratch) -> f32 {
         self.collect(x, dir, 0.0, distance, true, rs);
         let mut depth = 0.0f32;
-        for_each_segment(rs, |a, b, hits, active, crossers| {
-            let sigma = |t: f32| -> f32 {
-                active
-                    .iter()
-                    .map(|&i| {
-                        let hit = hits[i as usize];
-                        let v = &self.volumes[hit.volume as usize];
-                        let u = hit.o_u + t * hit.d_u;
-                        let m = v.material;
-                        let rho = if m.attenuation.is_some() {
-                            v.grid.sample_mapped_density(u, |rho| m.attenuate(v.density_scale * rho))
-                        } else {
-                            v.density_scale * density_at(v.grid, u)
-                        };
-                        m.gamma * rho
-                    })
-                    .sum()
-            };
-            match self.settings.shadow_step {
-                None => for_each_piece(a, b, hits, active, &self.volumes, crossers, |p, q| {
-                    let (mid, half) = (0.5 * (p + q), 0.5 * (q - p));
-                    depth += half * (sigma(mid - GAUSS2 * half) + sigma(mid + GAUSS2 * half));
-                    depth < OPAQUE_DEPTH
-                }),
-                Some(step) => {
-                    let (n, dt) = steps(a, b, step, hits, active);
-                    depth += (0..n).map(|j| sigma(a + (j as f32 + 0.5) * dt)).sum::<f32>() * dt;
-                    depth < OPAQUE_DEPTH
-                }
-            }
+        for_each_segment(rs, |a, b, hits, active| {
+            let (n, dt) = steps(a, b, step, hits, active);
+            let sigma = |t: f32| active.iter().map(|&i| self.shadow_sigma(&hits[i as usize], t)).sum::<f32>();
+            depth += (0..n).map(|j| sigma(a + (j as f32 + 0.5) * dt)).sum::<f32>() * dt;
+            depth < OPAQUE_DEPTH
         });
-        if depth < OPAQUE_DEPTH { (-depth).exp() } else { 0.0 }
+        depth
+    }
+
+    /// The attenuation-mapped extinction `γ·ρ'` of one passage's volume at `t`.
+    fn shadow_sigma(&self, hit: &Hit, t: f32) -> f32 {
+        let v = &self.volumes[hit.volume as usize];
+        let u = hit.o_u + t * hit.d_u;
+        let m = v.material;
+        let rho = if m.attenuation.is_some() {
+            v.grid.sample_mapped_density(u, |rho| m.attenuate(v.density_scale * rho))
+        } else {
+            v.density_scale * density_at(v.grid, u)
+        };
+        m.gamma * rho
+    }
+
+    /// The passage of the ray `o + t·d`, `t ∈ [t_min, t_max]`, through volume `i`'s support,
+    /// if it crosses it (and, with `absorbing_only`, the volume absorbs).
+    fn passage(&self, i: u32, o: Vec3, d: Vec3, t_min: f32, t_max: f32, absorbing_only: bool) -> Option<Hit> {
+        let v = &self.volumes[i as usize];
+        if absorbing_only && !v.absorbs {
+            return None;
+        }
+        // The placement is affine, so the ray's parameter is the same in unit-cube space.
+        let o_u = v.transform.to_local(o);
+        let d_u = v.transform.dir_to_local(d);
+        let support = Aabb { min: -v.pad, max: Vec3::ONE + v.pad };
+        let (t0, t1) = support.intersect(o_u, safe_recip(d_u), t_min, t_max)?;
+        let h = 1.0 / (d_u.abs() * v.dims).max_element();
+        (t1 > t0).then_some(Hit { t0, t1, volume: i, o_u, d_u, h })
     }
 
     /// Gathers the passages of the ray `o + t·d`, `t ∈ [t_min, t_max]`, through the volumes'
@@ -267,20 +304,7 @@ impl<'a> Marcher<'a> {
         rs.events.clear();
         rs.active.clear();
         self.bvh.for_each_hit(o, d, t_min, t_max, |i| {
-            let v = &self.volumes[i as usize];
-            if absorbing_only && !v.absorbs {
-                return;
-            }
-            // The placement is affine, so the ray's parameter is the same in unit-cube space.
-            let o_u = v.transform.to_local(o);
-            let d_u = v.transform.dir_to_local(d);
-            let support = Aabb { min: -v.pad, max: Vec3::ONE + v.pad };
-            if let Some((t0, t1)) = support.intersect(o_u, safe_recip(d_u), t_min, t_max)
-                && t1 > t0
-            {
-                let h = 1.0 / (d_u.abs() * v.dims).max_element();
-                rs.hits.push(Hit { t0, t1, volume: i, o_u, d_u, h });
-            }
+            rs.hits.extend(self.passage(i, o, d, t_min, t_max, absorbing_only));
         });
         for (k, hit) in rs.hits.iter().enumerate() {
             rs.events.push(Event { t: hit.t0, hit: k as u32, enter: true });
@@ -290,14 +314,14 @@ impl<'a> Marcher<'a> {
     }
 }
 
-/// Calls `f(a, b, hits, active, crossers)` for each maximal interval `[a, b]` of positive
-/// length over which the set of active passages is constant and not empty, in order along the
-/// ray, until `f` returns false (`crossers` is scratch space for [`for_each_piece`]).
-fn for_each_segment(rs: &mut RayScratch, mut f: impl FnMut(f32, f32, &[Hit], &[u32], &mut Vec<Crosser>) -> bool) {
-    let RayScratch { hits, events, active, crossers } = rs;
+/// Calls `f(a, b, hits, active)` for each maximal interval `[a, b]` of positive length over
+/// which the set of active passages is constant and not empty, in order along the ray, until
+/// `f` returns false.
+fn for_each_segment(rs: &mut RayScratch, mut f: impl FnMut(f32, f32, &[Hit], &[u32]) -> bool) {
+    let RayScratch { hits, events, active } = rs;
     let mut prev = f32::NEG_INFINITY;
     for e in events.iter() {
-        if !active.is_empty() && e.t > prev && !f(prev, e.t, hits, active, crossers) {
+        if !active.is_empty() && e.t > prev && !f(prev, e.t, hits, active) {
             return;
         }
         prev = e.t;
@@ -317,34 +341,26 @@ fn steps(a: f32, b: f32, step: f32, hits: &[Hit], active: &[u32]) -> (u32, f32) 
     (n, (b - a) / n as f32)
 }
 
-/// Splits `[a, b]` at every crossing of the ray with a plane through cell centres of an
-/// active volume (where its trilinear field has kinks) and calls `f(p, q)` for each piece in
-/// order until it returns false; returns false when stopped. Between two crossings every
-/// active field is a cubic polynomial in `t`.
-fn for_each_piece(
-    a: f32,
-    b: f32,
-    hits: &[Hit],
-    active: &[u32],
-    volumes: &[VolumeInfo<'_>],
-    crossers: &mut Vec<Crosser>,
-    mut f: impl FnMut(f32, f32) -> bool,
-) -> bool {
-    crossers.clear();
-    for &i in active {
-        let hit = hits[i as usize];
-        let n = volumes[hit.volume as usize].dims;
-        for axis in 0..3 {
-            let k = hit.d_u[axis] * n[axis];
-            if k.abs() < 1e-12 {
-                continue;
-            }
-            let g0 = hit.o_u[axis] * n[axis] - 0.5;
-            let ga = g0 + a * k;
-            let (m, dm) = if k > 0.0 { (ga.floor() + 1.0, 1.0) } else { (ga.ceil() - 1.0, -1.0) };
-            crossers.push(Crosser { g0, inv_k: 1.0 / k, m, dm });
+/// Splits the passage `[hit.t0, hit.t1]` at every crossing of the ray with a plane through
+/// the cell centres of its volume (`dims` cells per axis), where the trilinear field has its
+/// kinks, and calls `f(p, q)` for each piece in order: between two crossings the field is a
+/// cubic polynomial in `t`.
+fn for_each_piece(hit: &Hit, dims: Vec3, mut f: impl FnMut(f32, f32)) {
+    let (a, b) = (hit.t0, hit.t1);
+    let mut crossers = [Crosser { g0: 0.0, inv_k: 0.0, m: 0.0, dm: 0.0 }; 3];
+    let mut count = 0;
+    for axis in 0..3 {
+        let k = hit.d_u[axis] * dims[axis];
+        if k.abs() < 1e-12 {
+            continue;
         }
+        let g0 = hit.o_u[axis] * dims[axis] - 0.5;
+        let ga = g0 + a * k;
+        let (m, dm) = if k > 0.0 { (ga.floor() + 1.0, 1.0) } else { (ga.ceil() - 1.0, -1.0) };
+        crossers[count] = Crosser { g0, inv_k: 1.0 / k, m, dm };
+        count += 1;
     }
+    let crossers = &mut crossers[..count];
     let mut p = a;
     loop {
         let q = crossers.iter().map(Crosser::t).fold(b, f32::min);
@@ -356,13 +372,11 @@ fn for_each_piece(
             }
         }
         if q > p {
-            if !f(p, q) {
-                return false;
-            }
+            f(p, q);
             p = q;
         }
         if q >= b {
-            return true;
+            return;
         }
     }
 }

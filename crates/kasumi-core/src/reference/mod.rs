@@ -49,9 +49,13 @@
 //! in `t`, which two-point Gauss–Legendre integrates exactly. `Ti = e^{−∫σ't}` is therefore
 //! exact up to f32 rounding and there is no shadow step to tune (a midpoint rule at one
 //! sample per cell, tried first, was off by up to 1.4% on [`crate::test_scenes::thin_voxels`]).
-//! With `shadow_step: Some(f)` the shadow ray is instead sampled at the midpoints of equal
-//! steps of `f · min_k hk` per segment, for scenes with heavy overlap where the exact split
-//! costs O(overlap²) per cell. Non-absorbing emissive volumes are in neither σt nor σ't. Phong normals are
+//! Because the integral of the sum is the sum of the integrals, each volume's passage is
+//! integrated on its own, split only at its own planes (O(cells crossed) per volume; splitting
+//! the merged ray at every active grid's planes cost O(overlap) per piece), with no sorting of
+//! the intervals; the volumes come in BVH order and the ray stops once its depth passes 16.2
+//! (`T < 10⁻⁷` counts as 0). With `shadow_step: Some(f)` the shadow ray is instead sampled at
+//! the midpoints of equal steps of `f · min_k hk` per segment of constant active set (not
+//! exact; kept for comparison). Non-absorbing emissive volumes are in neither σt nor σ't. Phong normals are
 //! `Transform::normal_to_world(grid.normal_local(u))`.
 //!
 //! ## Parallelism and determinism
@@ -87,9 +91,9 @@ pub struct ReferenceSettings {
     pub step: f32,
     /// Shadow quadrature: `None` (the default) integrates shadow rays exactly, split at every
     /// cell-centre plane of every active grid; `Some(f)` uses the midpoint rule at steps of
-    /// `f` times the finest active cell size along the shadow ray instead — cheaper where
-    /// many volumes overlap (the exact split costs O(overlap²) per cell), but no longer
-    /// exact.
+    /// `f` times the finest active cell size along the shadow ray instead — no longer exact,
+    /// and since the exact integral is taken volume by volume (O(cells crossed) per volume)
+    /// rarely cheaper; kept for comparison.
     pub shadow_step: Option<f32>,
     /// The eye march stops once the transmittance falls below this (in `[0, 1)`).
     pub min_transmittance: f32,

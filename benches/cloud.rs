@@ -1,0 +1,78 @@
+//! The splat pipeline end to end on a reduced cumulus: `assets/cloud.ron` with 301 of its
+//! 75,290 particles and 8³ templates (the framing, light and generator otherwise the paper's)
+//! at 250×212, half the Table 1 size. Three measurements:
+//!
+//! - `stream`: [`pipeline::splat_stream`] alone (validation, level of detail, light pass, view
+//!   pass and sort): the stages before a compositor;
+//! - `end_to_end_cpu`: that plus the CPU compositor;
+//! - `end_to_end_gpu`: that plus kasumi-gpu's headless compositor (upload, draw, readback),
+//!   when a wgpu adapter exists (lavapipe on the development machine); skipped with the reason
+//!   printed otherwise.
+//!
+//! ```text
+//! cargo bench --workspace --bench cloud
+//! ```
+//!
+//! docs/benchmarks.md has the measured numbers and the error of the same images against the
+//! reference.
+
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Duration;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use kasumi_core::compositor::CpuCompositor;
+use kasumi_core::pipeline::{self, SplatSettings};
+use kasumi_core::{Image, Scene};
+use kasumi_gpu::{AdapterRequest, GpuContext, HeadlessRenderer};
+use kasumi_scenes::generator::Generator;
+
+/// The paper's cloud with a 250th of its particles and 8³ templates, at 250×212.
+fn reduced_cloud() -> Scene {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cloud.ron");
+    let mut file = kasumi_scenes::file::read(&path).expect("assets/cloud.ron reads");
+    for g in &mut file.generators {
+        if let Generator::Cloud(p) = g {
+            p.particles = (p.particles / 250).max(1);
+            p.template_resolution = p.template_resolution.min(8);
+        }
+    }
+    let mut scene = file.build(&path).expect("assets/cloud.ron builds");
+    (scene.film.width, scene.film.height) = (250, 212);
+    scene
+}
+
+fn cloud(c: &mut Criterion) {
+    let scene = reduced_cloud();
+    let settings = SplatSettings::default();
+    let mut group = c.benchmark_group("cloud_301");
+    group.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(10));
+    group.bench_function("stream", |b| {
+        b.iter(|| black_box(pipeline::splat_stream(&scene, &settings).expect("renders")));
+    });
+    group.bench_function("end_to_end_cpu", |b| {
+        let mut compositor = CpuCompositor::new(settings.tile);
+        b.iter(|| {
+            let (view, stream, _) = pipeline::splat_stream(&scene, &settings).expect("renders");
+            let mut image = Image::new(view.width, view.height);
+            compositor.composite(&view, &stream, settings.compositing, &mut image);
+            black_box(image)
+        });
+    });
+    match GpuContext::new(&AdapterRequest::from_env()) {
+        Ok(gpu) => {
+            let mut renderer = HeadlessRenderer::new(gpu);
+            group.bench_function("end_to_end_gpu", |b| {
+                b.iter(|| {
+                    let (view, stream, _) = pipeline::splat_stream(&scene, &settings).expect("renders");
+                    black_box(renderer.render(&view, &stream, settings.compositing).expect("composites"))
+                });
+            });
+        }
+        Err(e) => eprintln!("cloud_301/end_to_end_gpu skipped: {e}"),
+    }
+    group.finish();
+}
+
+criterion_group!(benches, cloud);
+criterion_main!(benches);

@@ -1,0 +1,174 @@
+//! `kasumi bench`: the splat pipeline's speed on a scene file, for issue 7's benchmarks
+//! (docs/benchmarks.md): every Cloud generator's particle count swept (`--particles
+//! 10000,100000,1000000`: scaling), the camera orbited about its target (`--views 12`: time
+//! against the viewpoint), at the automatic level of detail or one fixed voxel level
+//! (`--level`), on the GPU compositor when an adapter exists (the same choice as
+//! `kasumi table`). Each frame is timed end to end and per stage (light pass, view pass,
+//! composite = upload + draw + readback on the GPU) with the voxels the chosen levels place,
+//! the splats drawn and the process's peak resident memory so far (`VmHWM`: monotone, so run
+//! one particle count per invocation to get each one's own peak).
+//!
+//! Errors against the reference are not measured here (a reference of these scenes takes
+//! hours); `kasumi table` measures them on its fixed tiles, at the same levels.
+
+use std::io::Write as _;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, ensure};
+use glam::{Quat, Vec3};
+use kasumi_core::lod::Lod;
+use kasumi_scenes::file;
+use kasumi_scenes::generator::Generator;
+use serde::Serialize;
+
+use super::render::{Backend, parse_size};
+use super::stats::peak_memory_bytes;
+use super::table::{Compositor, splat_settings};
+use super::{Subcommand, subcommand};
+
+/// Time the splat pipeline over particle counts and an orbit of views.
+#[derive(Clone, Debug, clap::Args)]
+pub struct Args {
+    /// Scene file (RON).
+    #[arg(long, default_value = "assets/cloud.ron")]
+    pub scene: PathBuf,
+    /// Particle counts for every Cloud generator, one run each (default: the file's).
+    #[arg(long, value_delimiter = ',')]
+    pub particles: Vec<u32>,
+    /// Template resolution for every Cloud generator (default: the file's).
+    #[arg(long)]
+    pub template_resolution: Option<u32>,
+    /// Image size WxH (default: the file's film).
+    #[arg(long, value_parser = parse_size)]
+    pub size: Option<[u32; 2]>,
+    /// Views on a horizontal circle about the camera's target (1: the file's camera only).
+    #[arg(long, default_value_t = 1)]
+    pub views: u32,
+    /// Draw every instance at this voxel level in both passes instead of the automatic
+    /// level of detail.
+    #[arg(long, value_name = "N")]
+    pub level: Option<u32>,
+    /// Where the splats are composited (default: wgpu when an adapter exists, else the CPU).
+    #[arg(long, value_enum)]
+    pub backend: Option<Backend>,
+    /// Write every frame's numbers as JSON to this file.
+    #[arg(long, value_name = "BENCH.json")]
+    pub json: Option<PathBuf>,
+}
+
+/// The `bench` subcommand.
+pub const SUBCOMMAND: Subcommand = subcommand!("bench", Args, run);
+
+/// One timed frame.
+#[derive(Clone, Debug, Serialize)]
+struct Frame {
+    particles: Option<u32>,
+    view: u32,
+    azimuth_deg: f32,
+    width: u32,
+    height: u32,
+    backend: String,
+    adapter: String,
+    level: Option<u32>,
+    volumes: usize,
+    /// Voxels the volumes place at level 0.
+    voxels: usize,
+    /// Voxels the volumes place at the levels drawn (the view pass's levels).
+    drawn_level_voxels: usize,
+    splats: usize,
+    seconds: f64,
+    light_pass: f64,
+    view_pass: f64,
+    composite: f64,
+    /// Scene data (grids and volume records), bytes.
+    scene_bytes: usize,
+    /// Peak resident memory of the process so far, bytes.
+    peak_memory_bytes: Option<u64>,
+}
+
+fn run(args: Args) -> Result<()> {
+    ensure!(args.views >= 1, "--views must be ≥ 1");
+    let settings = splat_settings(args.level);
+    let mut compositor = Compositor::new(args.backend, settings.tile)?;
+    let counts: Vec<Option<u32>> =
+        if args.particles.is_empty() { vec![None] } else { args.particles.iter().copied().map(Some).collect() };
+    let mut frames = Vec::new();
+    println!(
+        "| particles | view | azimuth | level | voxels (level 0) | voxels (drawn levels) | splats | light (s) | view (s) | composite (s) | total (s) | peak RSS (MiB) | B per drawn-level voxel |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for count in counts {
+        let mut scene_file = file::read(&args.scene)?;
+        for g in &mut scene_file.generators {
+            if let Generator::Cloud(p) = g {
+                p.particles = count.unwrap_or(p.particles);
+                p.template_resolution = args.template_resolution.unwrap_or(p.template_resolution);
+            }
+        }
+        let mut scene = scene_file.build(&args.scene)?;
+        if let Some([w, h]) = args.size {
+            (scene.film.width, scene.film.height) = (w, h);
+        }
+        let camera = scene.camera;
+        let memory = kasumi_scenes::cloud::Memory::of(&scene);
+        for k in 0..args.views {
+            let azimuth = 360.0 * k as f32 / args.views as f32;
+            let turn = Quat::from_axis_angle(camera.up.normalize_or(Vec3::Y), azimuth.to_radians());
+            scene.camera.position = camera.target + turn * (camera.position - camera.target);
+            let t = Instant::now();
+            let (_, stages, splats) = compositor.render(&scene, &settings)?;
+            let seconds = t.elapsed().as_secs_f64();
+            let drawn_level_voxels = match &settings.lod {
+                Some(lod) => Lod::new(&scene, lod)?.apply(&scene, &scene.view(), lod).0.voxel_count(),
+                None => scene.voxel_count(),
+            };
+            let f = Frame {
+                particles: count,
+                view: k,
+                azimuth_deg: azimuth,
+                width: scene.film.width,
+                height: scene.film.height,
+                backend: compositor.backend().to_owned(),
+                adapter: compositor.adapter(),
+                level: args.level,
+                volumes: scene.volumes.len(),
+                voxels: scene.voxel_count(),
+                drawn_level_voxels,
+                splats,
+                seconds,
+                light_pass: stages.light_pass,
+                view_pass: stages.view_pass,
+                composite: stages.composite,
+                scene_bytes: memory.total_bytes(),
+                peak_memory_bytes: peak_memory_bytes(),
+            };
+            let mib = f.peak_memory_bytes.map_or(f64::NAN, |b| b as f64 / 1048576.0);
+            let per_voxel = f.peak_memory_bytes.map_or(f64::NAN, |b| b as f64 / f.drawn_level_voxels as f64);
+            println!(
+                "| {} | {k} | {azimuth:.0}° | {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {mib:.0} | {per_voxel:.1} |",
+                f.volumes,
+                args.level.map_or_else(|| "auto".to_owned(), |l| l.to_string()),
+                f.voxels,
+                f.drawn_level_voxels,
+                f.splats,
+                f.light_pass,
+                f.view_pass,
+                f.composite,
+                f.seconds
+            );
+            frames.push(f);
+        }
+    }
+    if args.views > 1 {
+        let times: Vec<f64> = frames.iter().map(|f| f.seconds).collect();
+        let (lo, hi) = times.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &t| (lo.min(t), hi.max(t)));
+        println!("\norbit of {} views: max/min frame time {:.2} ({hi:.2} s / {lo:.2} s)", args.views, hi / lo);
+    }
+    if let Some(path) = &args.json {
+        let json = serde_json::to_string_pretty(&frames)?;
+        kasumi_core::io::image_io::write_atomic(path, |w| w.write_all(json.as_bytes()))
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
