@@ -1,12 +1,13 @@
-// kasumi's splat pipeline: one instanced quad per voxel splat, back to front.
+// kasumi's splat pipeline: one instanced convex polygon per voxel splat, back to front.
 //
 // A WGSL port of `kasumi_core::splat` so that the GPU and the CPU compositor agree pixel for
 // pixel (DESIGN.md §3):
-// - the vertex stage emits the quad of `kasumi_gpu::splat_quad_bounds`: the bounding rectangle
-//   of the projected support of the tent³ kernel (the parallelepiped centre ± the three cell
-//   axes), scaled about the centre for sub-pixel dilation (`dilate`), clipped to the image.
-//   Outside it every fragment is exactly zero, so it may be (and is) tighter than the CPU's
-//   `splat_pixel_bounds`;
+// - the vertex stage emits the polygon of `kasumi_gpu::splat_polygon` as a 6-vertex strip: the
+//   silhouette of the support of the tent³ kernel (the parallelepiped centre ± the three cell
+//   axes; a hexagon or parallelogram), scaled about the projected centre for sub-pixel dilation
+//   (`dilate`); supports straddling the eye plane get the whole image, and the rasteriser clips
+//   to the image. Outside it every fragment is exactly zero, so it may be (and is) much tighter
+//   than the CPU's `splat_pixel_bounds` for rotated cells;
 // - the fragment stage evaluates `splat_fragment` at the pixel centre: the exact line integral
 //   F of the tent³ kernel along the pixel's ray (`kernel::tent3_line_integral`), α = 1 − exp(−σF)
 //   and premultiplied colour α·J; emissive splats (σ = 0) give F·ε with α = 0.
@@ -55,6 +56,13 @@ const MIN_FOOTPRINT_PX: f32 = 1.0;
 // Stands in for +∞, which WGSL does not guarantee.
 const BIG: f32 = 3.0e38;
 const F32_MIN_POSITIVE: f32 = 1.17549435e-38;
+const INV_SQRT_3: f32 = 0.57735026918962576;
+// Relative growth of the silhouette about the projected centre, which covers the pixels that the
+// rasteriser's sub-pixel snapping of the vertices (1/512 px at 8 bits) would otherwise drop.
+const MARGIN: f32 = 1.0 / 128.0;
+// Supports reaching farther than this many image half-sizes from the view axis draw the whole
+// image: beyond, f32 clip coordinates lose sub-pixel precision.
+const GUARD_IMAGES: f32 = 8.0;
 
 struct Projected {
     pixel: vec2<f32>,
@@ -104,33 +112,42 @@ fn pixel_ray(p: vec2<f32>) -> Ray {
     return Ray(view.position, normalize(view.forward + sx * view.right + sy * view.up));
 }
 
-// One factor of the tent³ kernel along the line, `max(0, 1 − |p + q·t|)`; 1 for a factor that
-// is constant along the line (its value is folded into the constant of the integral).
-fn tent(p: f32, q: f32, t: f32, moves: bool) -> f32 {
-    return select(1.0, max(1.0 - abs(p + q * t), 0.0), moves);
+// One factor of the tent³ kernel along the line, `1 − |p + q·t|`, at a `t` inside every slab
+// (so it is not clamped at zero). A factor constant along the line has p = q = 0 here (its
+// value is folded into the constant of the integral), so it is exactly 1 without a select.
+fn tent(p: f32, q: f32, t: f32) -> f32 {
+    return 1.0 - abs(p + q * t);
 }
 
 // The varying factors of the kernel along the line at `t`.
-fn kernel_at(p: vec3<f32>, q: vec3<f32>, v: vec3<bool>, t: f32) -> f32 {
-    return tent(p.x, q.x, t, v.x) * tent(p.y, q.y, t, v.y) * tent(p.z, q.z, t, v.z);
+fn kernel_at(p: vec3<f32>, q: vec3<f32>, t: f32) -> f32 {
+    return tent(p.x, q.x, t) * tent(p.y, q.y, t) * tent(p.z, q.z, t);
 }
 
-// Simpson's rule on [a, b], exact for the cubic piece; an empty piece adds exactly zero.
-fn piece(p: vec3<f32>, q: vec3<f32>, v: vec3<bool>, a: f32, b: f32, fa: f32, fb: f32) -> f32 {
-    return (b - a) / 6.0 * (fa + 4.0 * kernel_at(p, q, v, 0.5 * (a + b)) + fb);
+// Two-point Gauss–Legendre on [a, b], exact for the cubic piece, at two points inside it (where
+// no factor is negative); an empty piece adds exactly zero.
+fn piece(p: vec3<f32>, q: vec3<f32>, a: f32, b: f32) -> f32 {
+    let h = 0.5 * (b - a);
+    let m = a + h;
+    let r = h * INV_SQRT_3;
+    return h * (kernel_at(p, q, m - r) + kernel_at(p, q, m + r));
 }
 
 // `kernel::tent3_line_integral`, ended at `t_max`: ∫_{t_min}^{t_max} K(p + q·t) dt, exactly.
 // Each factor is piecewise linear along the line with one kink, so the product is a cubic
-// between the entry `lo`, the exit `hi` and up to three kinks: Simpson's rule is exact on every
-// piece. Written without loops, dynamic indexing or branches after the early-out (llvmpipe runs
-// fragments eight to a SIMD register and would spill indexed arrays): kinks outside (lo, hi)
-// are set to `hi`, so their pieces are empty and add exactly zero, as the CPU's absent pieces.
-fn tent3_line_integral(p: vec3<f32>, q: vec3<f32>, t_min: f32, t_max: f32) -> f32 {
-    let v = abs(q) >= vec3<f32>(1e-12);
+// between the entry `lo`, the exit `hi` and up to three kinks: two-point Gauss–Legendre is exact
+// on every piece, with eight kernel evaluations in all (Simpson's rule, as on the CPU, needs
+// nine, and a clamp at the pieces' ends). Written without loops, dynamic indexing or branches
+// after the early-out (llvmpipe runs fragments eight to a SIMD register and would spill indexed
+// arrays): kinks outside (lo, hi) are set to `hi`, so their pieces are empty and add exactly
+// zero, as the CPU's absent pieces.
+fn tent3_line_integral(p_in: vec3<f32>, q_in: vec3<f32>, t_min: f32, t_max: f32) -> f32 {
+    let v = abs(q_in) >= vec3<f32>(1e-12);
     // Factors constant along the line (the line is parallel to that slab).
-    let fixed = select(max(vec3<f32>(1.0) - abs(p), vec3<f32>(0.0)), vec3<f32>(1.0), v);
+    let fixed = select(max(vec3<f32>(1.0) - abs(p_in), vec3<f32>(0.0)), vec3<f32>(1.0), v);
     let c = fixed.x * fixed.y * fixed.z;
+    let p = select(vec3<f32>(0.0), p_in, v);
+    let q = select(vec3<f32>(0.0), q_in, v);
     let inv = 1.0 / select(vec3<f32>(1.0), q, v);
     let a = (vec3<f32>(-1.0) - p) * inv;
     let b = (vec3<f32>(1.0) - p) * inv;
@@ -149,14 +166,7 @@ fn tent3_line_integral(p: vec3<f32>, q: vec3<f32>, t_min: f32, t_max: f32) -> f3
     let k0 = min(k.x, min(k.y, k.z));
     let k2 = max(k.x, max(k.y, k.z));
     let k1 = max(min(k.x, k.y), min(max(k.x, k.y), k.z));
-    let f_lo = kernel_at(p, q, v, lo);
-    let f0 = kernel_at(p, q, v, k0);
-    let f1 = kernel_at(p, q, v, k1);
-    let f2 = kernel_at(p, q, v, k2);
-    let f_hi = kernel_at(p, q, v, hi);
-    let sum = piece(p, q, v, lo, k0, f_lo, f0) + piece(p, q, v, k0, k1, f0, f1) + piece(p, q, v, k1, k2, f1, f2)
-        + piece(p, q, v, k2, hi, f2, f_hi);
-    return c * sum;
+    return c * (piece(p, q, lo, k0) + piece(p, q, k0, k1) + piece(p, q, k1, k2) + piece(p, q, k2, hi));
 }
 
 // Per-splat constants for the fragment stage, in the splat's kernel coordinates (M the
@@ -175,6 +185,9 @@ struct VertexOut {
     @location(4) @interpolate(flat) colour_sigma: vec4<f32>,
     // Dilation: projected centre (xy) and image-plane scale s (z); s = 1 means none.
     @location(5) @interpolate(flat) dilation: vec3<f32>,
+    // The image-plane offset (sx, sy) of `View::ray` at the kernel's pixel is affine in the
+    // fragment position (dilation included): sx = x·a + b, sy = y·c + d for (a, b, c, d).
+    @location(6) @interpolate(flat) image_plane: vec4<f32>,
 }
 
 // M·v for the frame's world → kernel rows.
@@ -186,6 +199,16 @@ fn splat_centre(s: Splat) -> vec3<f32> {
     return vec3<f32>(s.centre_x, s.centre_y, s.centre_z);
 }
 
+// The silhouette of the support as a 6-vertex triangle strip; see `kasumi_gpu::splat_polygon`,
+// its CPU mirror, for the geometry. In kernel coordinates the support is the cube [−1, 1]³ and
+// the eye is `e = M·(eye − centre)` (perspective) or at infinity against `d = M·forward`
+// (orthographic). Along axis i the eye sees the face of sign `near_i` (`e_i` beyond ±1, or
+// `d_i ≠ 0`) or neither face (`edge_on_i`). With three faces seen, the silhouette is the loop of
+// the six corners other than the nearest `near` and the farthest `−near`, each differing from
+// the next in one coordinate: flips {0}, {0,1}, {1}, {1,2}, {2}, {2,0} of `near`. A corner whose
+// unflipped axes are all edge-on becomes `near` itself, which gives the six-corner silhouette
+// of two seen faces and the four corners of one seen face (with repeated corners, whose
+// triangles are empty). Each invocation projects only its own corner.
 @vertex
 fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -> VertexOut {
     let s = splats[iid];
@@ -195,21 +218,26 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
     let a1 = frame.axes[1].xyz;
     let a2 = frame.axes[2].xyz;
 
-    var lo = vec2<f32>(BIG);
-    var hi = vec2<f32>(-BIG);
-    var whole = false;
-    for (var i = 0u; i < 8u; i++) {
-        let corner = centre + select(-a0, a0, (i & 1u) != 0u) + select(-a1, a1, (i & 2u) != 0u)
-            + select(-a2, a2, (i & 4u) != 0u);
-        let pr = project(corner);
-        if !pr.ok {
-            whole = true;
-            break;
-        }
-        lo = min(lo, pr.pixel);
-        hi = max(hi, pr.pixel);
-    }
+    var out: VertexOut;
+    out.p0 = to_kernel(frame, view.position - centre);
+    out.m_forward = to_kernel(frame, view.forward);
+    out.m_right = to_kernel(frame, view.right);
+    out.m_up = to_kernel(frame, view.up);
+    out.colour_sigma = vec4<f32>(s.colour_r, s.colour_g, s.colour_b, s.sigma);
+
+    let ortho = view.orthographic != 0u;
     let pc = project(centre);
+    // The support's nearest view depth, and a bound on its lateral reach in the image plane.
+    let depth_reach = abs(dot(a0, view.forward)) + abs(dot(a1, view.forward)) + abs(dot(a2, view.forward));
+    let z_min = pc.z - depth_reach;
+    let d = centre - view.position;
+    let radius = frame.axes[0].w + frame.axes[1].w + frame.axes[2].w;
+    let reach = (vec2<f32>(abs(dot(d, view.right)), abs(dot(d, view.up))) + radius) / select(z_min, 1.0, ortho);
+    let half_image = vec2<f32>(view.half_extent * view.width / view.height, view.half_extent);
+    // Straddling the eye plane, or reaching so far out that f32 clip coordinates would lose
+    // sub-pixel precision: the whole image (every fragment off the support is exactly zero).
+    let whole = (!ortho && z_min <= 0.0) || any(reach > GUARD_IMAGES * half_image);
+
     var dilation = vec3<f32>(0.0, 0.0, 1.0);
     if pc.ok {
         // `dilate`.
@@ -219,35 +247,37 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
             dilation = vec3<f32>(pc.pixel, px / MIN_FOOTPRINT_PX);
         }
     }
-    if whole {
-        // The support straddles the eye plane of a perspective camera: the whole image.
-        lo = vec2<f32>(0.0);
-        hi = vec2<f32>(view.width, view.height);
-    } else if dilation.z < 1.0 {
-        // The kernel seen at c + (pixel − c)·s is non-zero on the support scaled by 1/s about c.
-        lo = dilation.xy + (lo - dilation.xy) / dilation.z;
-        hi = dilation.xy + (hi - dilation.xy) / dilation.z;
-    }
-    let x0 = max(floor(lo.x), 0.0);
-    let y0 = max(floor(lo.y), 0.0);
-    let x1 = min(ceil(hi.x), view.width);
-    let y1 = min(ceil(hi.y), view.height);
-
-    var out: VertexOut;
-    out.p0 = to_kernel(frame, view.position - centre);
-    out.m_forward = to_kernel(frame, view.forward);
-    out.m_right = to_kernel(frame, view.right);
-    out.m_up = to_kernel(frame, view.up);
-    out.colour_sigma = vec4<f32>(s.colour_r, s.colour_g, s.colour_b, s.sigma);
     out.dilation = dilation;
-    if !(x0 < x1 && y0 < y1) || dilation.z <= 0.0 {
-        // Off screen, or a degenerate cell (no area): a degenerate quad, which rasterises nothing.
+    // `View::ray`'s sx = (2·x'/width − 1)·half_extent·aspect and sy = (1 − 2·y'/height)·half_extent
+    // at the kernel's pixel x' = c + (x − c)·s, folded into one multiply-add each.
+    let aspect_extent = view.half_extent * view.width / view.height;
+    let k = 2.0 * vec2<f32>(aspect_extent / view.width, view.half_extent / view.height);
+    let moved = dilation.xy * (1.0 - dilation.z) * k;
+    out.image_plane = vec4<f32>(dilation.z * k.x, moved.x - aspect_extent, -dilation.z * k.y, view.half_extent - moved.y);
+    if dilation.z <= 0.0 {
+        // A degenerate cell (no area): a degenerate strip, which rasterises nothing.
         out.position = vec4<f32>(2.0, 2.0, 0.5, 1.0);
         return out;
     }
-    let px = select(x0, x1, (vid & 1u) != 0u);
-    let py = select(y0, y1, (vid & 2u) != 0u);
-    out.position = vec4<f32>(2.0 * px / view.width - 1.0, 1.0 - 2.0 * py / view.height, 0.5, 1.0);
+
+    // The strip 0, 1, 5, 2, 4, 3 of the loop triangulates it as a zig-zag.
+    let l = select((6u - vid / 2u) % 6u, (vid + 1u) / 2u, (vid & 1u) != 0u);
+    var pixel: vec2<f32>;
+    if whole {
+        pixel = vec2<f32>(select(0.0, view.width, l >= 1u && l <= 3u), select(0.0, view.height, l >= 2u));
+    } else {
+        let e = select(out.p0, -out.m_forward, ortho);
+        let edge_on = select(abs(e) <= vec3<f32>(1.0), e == vec3<f32>(0.0), ortho);
+        let near = select(vec3<f32>(-1.0), vec3<f32>(1.0), e >= vec3<f32>(0.0));
+        let flip = vec3<bool>(l <= 1u || l == 5u, l >= 1u && l <= 3u, l >= 3u);
+        let k = select(near, -near, flip & vec3<bool>(!all(flip | edge_on)));
+        let corner = centre + k.x * a0 + k.y * a1 + k.z * a2;
+        // Dilated splats: the kernel seen at c + (pixel − c)·s is non-zero on the silhouette
+        // scaled by 1/s about c; every polygon is grown by MARGIN about c against rasteriser
+        // snapping (both keep it convex).
+        pixel = pc.pixel + (project(corner).pixel - pc.pixel) * ((1.0 + MARGIN) / dilation.z);
+    }
+    out.position = vec4<f32>(2.0 * pixel.x / view.width - 1.0, 1.0 - 2.0 * pixel.y / view.height, 0.5, 1.0);
     return out;
 }
 
@@ -255,9 +285,8 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
 // (possibly dilated) pixel ray.
 fn shade(in: VertexOut, t_max: f32) -> vec4<f32> {
     // `View::ray` at the kernel's pixel, in kernel coordinates.
-    let pixel = splat_pixel(in);
-    let sx = (2.0 * pixel.x / view.width - 1.0) * view.half_extent * (view.width / view.height);
-    let sy = (1.0 - 2.0 * pixel.y / view.height) * view.half_extent;
+    let sx = in.position.x * in.image_plane.x + in.image_plane.y;
+    let sy = in.position.y * in.image_plane.z + in.image_plane.w;
     let side = sx * in.m_right + sy * in.m_up;
     var p = in.p0;
     var q = in.m_forward;

@@ -4,7 +4,7 @@
 //! the stream already on the device, into the same `Rgba32Float` target with the same blend.
 //!
 //! ```text
-//! cargo bench -p kasumi-gpu --bench splats
+//! cargo bench --workspace --bench splats
 //! ```
 
 use std::hint::black_box;
@@ -19,13 +19,16 @@ use kasumi_core::scene::{Camera, Projection, View};
 use kasumi_core::splat::{Compositing, Splat, SplatFrame, SplatStream};
 use kasumi_core::view_pass::ViewPass;
 use kasumi_core::{Image, test_scenes};
-use kasumi_gpu::{AdapterRequest, GpuContext, HeadlessRenderer, SplatRenderer, TargetDesc, splat_quad_bounds};
+use kasumi_gpu::{
+    AdapterRequest, GpuContext, HeadlessRenderer, SplatRenderer, TargetDesc, splat_polygon, splat_quad_bounds,
+};
 use wgpu::util::DeviceExt;
 
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
 
-/// `count` splats of cells `cell_px` pixels wide scattered over a 512² orthographic view.
-fn stream(count: usize, cell_px: f32) -> (View, SplatStream) {
+/// `count` splats of cells `cell_px` pixels wide scattered over a 512² orthographic view; axis
+/// aligned, or each in one of 64 random rotations (as the cloud's particles).
+fn stream(count: usize, cell_px: f32, rotated: bool) -> (View, SplatStream) {
     let view = Camera {
         position: Vec3::new(0.0, 0.0, 3.0),
         target: Vec3::ZERO,
@@ -41,17 +44,38 @@ fn stream(count: usize, cell_px: f32) -> (View, SplatStream) {
         seed ^= seed << 17;
         (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
     };
-    let mut splats: Vec<Splat> = (0..count)
-        .map(|_| Splat {
+    let cell = Mat3::from_diagonal(Vec3::splat(h));
+    let frames: Vec<SplatFrame> = if rotated {
+        (0..64)
+            .map(|_| {
+                let axis = Vec3::new(unit(), unit(), unit()).normalize_or(Vec3::X);
+                SplatFrame::from_cell_axes(Mat3::from_axis_angle(axis, unit() * std::f32::consts::PI) * cell)
+            })
+            .collect()
+    } else {
+        vec![SplatFrame::from_cell_axes(cell)]
+    };
+    let mut splats: Vec<Splat> = (0..count as u32)
+        .map(|i| Splat {
             centre: [unit() * 0.9, unit() * 0.9, unit()],
-            frame: 0,
+            frame: i % frames.len() as u32,
             sigma: 2.0 / h,
             colour: [0.8, 0.7, 0.6],
         })
         .collect();
     splats.sort_by(|a, b| a.centre[2].total_cmp(&b.centre[2]));
-    let frames = vec![SplatFrame::from_cell_axes(Mat3::from_diagonal(Vec3::splat(h)))];
     (view, SplatStream { frames, splats })
+}
+
+/// Pixels a frame draws: the areas of kasumi's polygons and of the raw quads' rectangles.
+fn covered_pixels(view: &View, stream: &SplatStream) -> (f64, f64) {
+    stream.splats.iter().fold((0.0, 0.0), |(polygons, rects), s| {
+        let frame = &stream.frames[s.frame as usize];
+        let area = splat_polygon(view, frame, s)
+            .map_or(0.0, |p| (0..6).map(|i| f64::from(p[i].perp_dot(p[(i + 1) % 6]))).sum::<f64>().abs() / 2.0);
+        let rect = splat_quad_bounds(view, frame, s).map_or(0.0, |[x0, y0, x1, y1]| f64::from((x1 - x0) * (y1 - y0)));
+        (polygons + area, rects + rect)
+    })
 }
 
 fn target(device: &wgpu::Device, view: &View) -> wgpu::TextureView {
@@ -177,13 +201,19 @@ fn pipelines(c: &mut Criterion) {
         }
     };
     eprintln!("adapter: {}", ctx.adapter_name());
-    for (count, cell_px) in [(100_000usize, 1.0f32), (20_000, 6.0)] {
-        let (view, stream) = stream(count, cell_px);
+    for (count, cell_px, rotated) in [(100_000usize, 1.0f32, false), (20_000, 6.0, false), (20_000, 6.0, true)] {
+        let (view, stream) = stream(count, cell_px, rotated);
+        let (polygons, rects) = covered_pixels(&view, &stream);
+        let rotation = if rotated { ", rotated" } else { "" };
+        eprintln!(
+            "{count} splats, {cell_px}-px cells{rotation}: kasumi draws {polygons:.0} px, raw quads {rects:.0} px"
+        );
         let target = target(&ctx.device, &view);
         let mut kasumi = SplatRenderer::new(&ctx.device, &TargetDesc::for_compositing(Compositing::Physical));
         kasumi.prepare(&ctx.device, &ctx.queue, &view, None, &stream).expect("prepare");
         let raw = RawQuads::new(&ctx.device, &view, &stream);
-        let mut g = c.benchmark_group(format!("splats_{count}_cell_{cell_px}px"));
+        let mut g =
+            c.benchmark_group(format!("splats_{count}_cell_{cell_px}px{}", if rotated { "_rotated" } else { "" }));
         g.throughput(Throughput::Elements(count as u64))
             .sample_size(10)
             .warm_up_time(Duration::from_secs(1))

@@ -1,7 +1,7 @@
 //! # kasumi-gpu
 //!
 //! kasumi's wgpu splat renderer: the view-sorted, shaded voxel stream of
-//! [`kasumi_core::splat`] drawn as one instanced quad per splat (in a few draws when the stream
+//! [`kasumi_core::splat`] drawn as one instanced polygon per splat (in a few draws when the stream
 //! exceeds the device's buffer limits), with the same exact tent³ kernel, sub-pixel dilation and
 //! premultiplied compositing as the CPU compositor (DESIGN.md §3), so both agree to FLIP ≤ 0.01.
 //!
@@ -27,4 +27,6 @@ pub mod renderer;
 pub use context::{ADAPTER_ENV, AdapterRequest, GpuContext};
 pub use error::GpuError;
 pub use headless::HeadlessRenderer;
-pub use renderer::{EngineDepth, SPLAT_SHADER, SplatRenderer, TargetDesc, clip_from_world, splat_quad_bounds};
+pub use renderer::{
+    EngineDepth, SPLAT_SHADER, SplatRenderer, TargetDesc, clip_from_world, splat_polygon, splat_quad_bounds,
+};

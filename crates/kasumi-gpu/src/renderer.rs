@@ -1,13 +1,14 @@
-//! The splat pipeline: one instanced quad per splat, drawn in stream order.
+//! The splat pipeline: one instanced convex polygon per splat, drawn in stream order.
 //!
 //! [`SplatRenderer`] owns a render pipeline for one target format and blend state and the
 //! buffers of the stream it last prepared. The stream is uploaded as storage buffers (32-byte
-//! splats, 96-byte frames) and drawn as `draw(0..4, 0..n)` triangle strips per chunk; chunks are
+//! splats, 96-byte frames) and drawn as `draw(0..6, 0..n)` triangle strips per chunk; chunks are
 //! as large as the device's storage-binding and buffer limits allow, so a stream of any length
 //! draws in a few calls, in order. The shader (`shaders/splat.wgsl`) is a port of
 //! `kasumi_core::splat::splat_fragment`: it evaluates the exact tent³ line integral at each
-//! pixel centre of [`splat_quad_bounds`] (a tight form of `splat_pixel_bounds` outside which
-//! every fragment is zero), so the output matches the CPU compositor.
+//! pixel centre of [`splat_polygon`] (the silhouette of the kernel's support, outside which
+//! every fragment is zero; for rotated cells about 60% of its bounding rectangle), so the output
+//! matches the CPU compositor.
 //!
 //! # Output convention
 //!
@@ -402,7 +403,7 @@ impl SplatRenderer {
         for chunk in &self.chunks {
             if let Some(bind_group) = &chunk.bind_group {
                 pass.set_bind_group(0, bind_group, &[]);
-                pass.draw(0..4, 0..chunk.count);
+                pass.draw(0..6, 0..chunk.count);
             }
         }
     }
@@ -474,53 +475,93 @@ fn check_view(view: &View) -> Result<(), GpuError> {
     Ok(())
 }
 
-/// The pixel rectangle `[x0, x1) × [y0, y1)` the GPU draws for `splat` (the CPU mirror of the
-/// vertex stage of `shaders/splat.wgsl`): the bounding box of the projected kernel support, the
-/// parallelepiped `centre ± axes`, scaled about the projected centre by `1/s` for splats dilated
-/// by `s < 1`, clipped to the image. Every fragment outside it is exactly zero, so it is a
-/// tighter stand-in for [`kasumi_core::splat::splat_pixel_bounds`]. `None` when nothing is drawn.
+/// Relative growth of the silhouette about the projected centre (`MARGIN` in the shader), which
+/// covers the pixels that the rasteriser's sub-pixel snapping of the vertices would drop.
+const MARGIN: f32 = 1.0 / 128.0;
+
+/// Supports reaching farther than this many image half-sizes from the view axis cover the whole
+/// image (`GUARD_IMAGES` in the shader): beyond, f32 clip coordinates lose sub-pixel precision.
+const GUARD_IMAGES: f32 = 8.0;
+
+/// The convex polygon the GPU draws for `splat` (the CPU mirror of the vertex stage of
+/// `shaders/splat.wgsl`), six pixel-space vertices in loop order (some may repeat); the vertex
+/// stage draws them as the strip 0, 1, 5, 2, 4, 3. Every fragment outside it is exactly zero.
+///
+/// It is the silhouette of the kernel's support, the parallelepiped `centre ± axes` (the cube
+/// `[−1, 1]³` in kernel coordinates), grown by 1/128 about the projected centre, and scaled
+/// about it by `1/s` for splats dilated by `s < 1` (the kernel seen at `c + (pixel − c)·s`).
+/// Along each cell axis `i` the eye, `e = M·(eye − centre)` in kernel coordinates (or at
+/// infinity against `M·forward` for orthographic views), sees the face of sign `near_i` or,
+/// with `|e_i| ≤ 1`, neither ("edge-on"). With three faces seen the silhouette is the loop of
+/// the six corners other than the nearest and the farthest (Schmalstieg & Tobler, *Fast
+/// projected area computation for 3D bounding boxes*, JGT 1999), each differing from the next in
+/// one coordinate: `near` with the flips {0}, {0,1}, {1}, {1,2}, {2}, {2,0}. A corner whose
+/// unflipped axes are all edge-on is `near` itself instead, which yields the silhouette of two
+/// seen faces, and of one (its four corners; repeated corners span empty triangles). Supports
+/// straddling the eye plane, or reaching beyond 8 image half-sizes, get the whole image.
+/// `None` for a cell without area.
 #[must_use]
-pub fn splat_quad_bounds(view: &View, frame: &SplatFrame, splat: &Splat) -> Option<[u32; 4]> {
+pub fn splat_polygon(view: &View, frame: &SplatFrame, splat: &Splat) -> Option<[Vec2; 6]> {
     let centre = Vec3::from(splat.centre);
     let axis = |i: usize| Vec3::new(frame.axes[i][0], frame.axes[i][1], frame.axes[i][2]);
-    let mut lo = Vec2::splat(f32::INFINITY);
-    let mut hi = Vec2::splat(f32::NEG_INFINITY);
-    let mut whole = false;
-    for i in 0..8 {
-        let sign = |bit: usize| if i & bit == 0 { -1.0 } else { 1.0 };
-        let corner = centre + sign(1) * axis(0) + sign(2) * axis(1) + sign(4) * axis(2);
-        match view.project(corner) {
-            Some((p, _)) => {
-                lo = lo.min(p);
-                hi = hi.max(p);
-            }
-            None => {
-                whole = true;
-                break;
-            }
-        }
-    }
-    let mut scale = 1.0;
+    let (a, m) = ([axis(0), axis(1), axis(2)], frame.to_kernel_mat());
     let projected = view.project(centre);
-    if let Some((c, z)) = projected {
+    let (c, z) = projected.unwrap_or((Vec2::ZERO, 0.0));
+    let z_min = z - a.iter().map(|a| a.dot(view.forward).abs()).sum::<f32>();
+    let d = centre - view.position;
+    let radius = frame.axes[0][3] + frame.axes[1][3] + frame.axes[2][3];
+    let depth = if view.orthographic { 1.0 } else { z_min };
+    let reach = (Vec2::new(d.dot(view.right).abs(), d.dot(view.up).abs()) + radius) / depth;
+    let half_image = Vec2::new(view.half_extent * view.aspect(), view.half_extent);
+    let whole = (!view.orthographic && z_min <= 0.0) || reach.cmpgt(GUARD_IMAGES * half_image).any();
+    let mut scale = 1.0;
+    if projected.is_some() {
         let px = frame.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
         if px < MIN_FOOTPRINT_PX {
             scale = px / MIN_FOOTPRINT_PX;
-            if !whole && scale > 0.0 {
-                lo = c + (lo - c) / scale;
-                hi = c + (hi - c) / scale;
-            }
         }
     }
-    if whole {
-        lo = Vec2::ZERO;
-        hi = Vec2::new(view.width as f32, view.height as f32);
+    if scale <= 0.0 {
+        return None;
     }
+    let (w, h) = (view.width as f32, view.height as f32);
+    if whole {
+        return Some([
+            Vec2::ZERO,
+            Vec2::new(w, 0.0),
+            Vec2::new(w, h),
+            Vec2::new(w, h),
+            Vec2::new(0.0, h),
+            Vec2::new(0.0, h),
+        ]);
+    }
+    let e = if view.orthographic { -(m * view.forward) } else { m * (view.position - centre) };
+    let edge_on = if view.orthographic { e.cmpeq(Vec3::ZERO) } else { e.abs().cmple(Vec3::ONE) };
+    let near = Vec3::select(e.cmpge(Vec3::ZERO), Vec3::ONE, Vec3::NEG_ONE);
+    let corner = |l: usize| {
+        let flip = [l <= 1 || l == 5, (1..=3).contains(&l), l >= 3];
+        let drop = (0..3).all(|i| flip[i] || edge_on.test(i));
+        let k = Vec3::from_array(std::array::from_fn(|i| if flip[i] && !drop { -near[i] } else { near[i] }));
+        let (p, _) = view.project(centre + k.x * a[0] + k.y * a[1] + k.z * a[2])?;
+        Some(c + (p - c) * ((1.0 + MARGIN) / scale))
+    };
+    Some([corner(0)?, corner(1)?, corner(2)?, corner(3)?, corner(4)?, corner(5)?])
+}
+
+/// The pixel rectangle `[x0, x1) × [y0, y1)` that holds every pixel centre the GPU draws for
+/// `splat`: the bounding box of [`splat_polygon`], clipped to the image. Every fragment outside
+/// it is exactly zero, so it is a tighter stand-in for
+/// [`kasumi_core::splat::splat_pixel_bounds`]. `None` when nothing is drawn.
+#[must_use]
+pub fn splat_quad_bounds(view: &View, frame: &SplatFrame, splat: &Splat) -> Option<[u32; 4]> {
+    let polygon = splat_polygon(view, frame, splat)?;
+    let lo = polygon.iter().fold(Vec2::INFINITY, |lo, &p| lo.min(p));
+    let hi = polygon.iter().fold(Vec2::NEG_INFINITY, |hi, &p| hi.max(p));
     let x0 = lo.x.floor().max(0.0);
     let y0 = lo.y.floor().max(0.0);
     let x1 = hi.x.ceil().min(view.width as f32);
     let y1 = hi.y.ceil().min(view.height as f32);
-    (x0 < x1 && y0 < y1 && scale > 0.0).then_some([x0 as u32, y0 as u32, x1 as u32, y1 as u32])
+    (x0 < x1 && y0 < y1).then_some([x0 as u32, y0 as u32, x1 as u32, y1 as u32])
 }
 
 #[cfg(test)]
@@ -531,51 +572,139 @@ mod tests {
 
     use super::*;
 
-    /// Every pixel the CPU's bounds hold but the GPU's quad leaves out is exactly zero.
+    /// Twice the signed area of the triangle (a, b, c).
+    fn cross(a: Vec2, b: Vec2, c: Vec2) -> f32 {
+        (b - a).perp_dot(c - a)
+    }
+
+    /// The strip the vertex stage draws: 0, 1, 5, 2, 4, 3 of the loop.
+    fn strip_triangles(p: &[Vec2; 6]) -> [[Vec2; 3]; 4] {
+        [[p[0], p[1], p[5]], [p[1], p[5], p[2]], [p[5], p[2], p[4]], [p[2], p[4], p[3]]]
+    }
+
+    fn covers(p: &[Vec2; 6], x: Vec2) -> bool {
+        strip_triangles(p).iter().any(|[a, b, c]| {
+            let (u, v, w) = (cross(*a, *b, x), cross(*b, *c, x), cross(*c, *a, x));
+            (u >= 0.0 && v >= 0.0 && w >= 0.0) || (u <= 0.0 && v <= 0.0 && w <= 0.0)
+        })
+    }
+
+    /// Area of the convex hull of `points` (monotone chain).
+    fn hull_area(points: &mut [Vec2]) -> f32 {
+        points.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+        let mut hull: Vec<Vec2> = Vec::new();
+        for pass in 0..2 {
+            let start = hull.len();
+            let iter: Box<dyn Iterator<Item = &Vec2>> =
+                if pass == 0 { Box::new(points.iter()) } else { Box::new(points.iter().rev()) };
+            for &q in iter {
+                while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
+                    hull.pop();
+                }
+                hull.push(q);
+            }
+            hull.pop();
+        }
+        (0..hull.len()).map(|i| hull[i].perp_dot(hull[(i + 1) % hull.len()])).sum::<f32>().abs() / 2.0
+    }
+
+    /// Every pixel the GPU's polygon leaves out is exactly zero (checked over the CPU's
+    /// conservative bounds), and the polygon is the silhouette itself: its strip's triangles
+    /// add up to the area of the convex hull of the 8 projected corners (grown by the margin),
+    /// so they also never overlap (an overlap would blend a pixel twice). Rotated, sheared and
+    /// axis-aligned cells (whose faces are edge-on), perspective and orthographic, dilated and
+    /// eye-straddling supports.
     #[test]
-    fn quad_bounds_drop_only_zero_fragments() {
-        let views = [
+    fn polygon_drops_only_zero_fragments() {
+        let perspective = |position: Vec3| {
             Camera {
-                position: Vec3::new(0.7, 0.4, 3.0),
+                position,
                 target: Vec3::ZERO,
                 up: Vec3::Y,
                 projection: Projection::Perspective { fov_y_deg: 40.0 },
             }
-            .view(64, 48),
-            Camera {
-                position: Vec3::new(0.0, 0.0, 3.0),
-                target: Vec3::ZERO,
-                up: Vec3::Y,
-                projection: Projection::Orthographic { height: 2.0 },
-            }
-            .view(40, 40),
+            .view(64, 48)
+        };
+        let orthographic = |position: Vec3| {
+            Camera { position, target: Vec3::ZERO, up: Vec3::Y, projection: Projection::Orthographic { height: 2.0 } }
+                .view(40, 40)
+        };
+        let views = [
+            perspective(Vec3::new(0.7, 0.4, 3.0)),
+            perspective(Vec3::new(0.0, 0.0, 3.0)),
+            orthographic(Vec3::new(0.0, 0.0, 3.0)),
+            orthographic(Vec3::new(1.0, 2.0, 2.5)),
         ];
-        let mut dropped = 0;
+        let shear = Mat3::from_cols(Vec3::X, Vec3::new(0.6, 1.0, 0.0), Vec3::new(-0.3, 0.4, 0.8));
+        let (mut polygon_px, mut rect_px, mut whole, mut dilated) = (0u64, 0u64, 0, 0);
         for view in &views {
             for (k, cell) in [0.3f32, 0.05, 0.004].into_iter().enumerate() {
-                let rot = Quat::from_euler(glam::EulerRot::XYZ, 0.4 * k as f32, 0.9, 0.2);
-                let frame = SplatFrame::from_cell_axes(Mat3::from_quat(rot) * Mat3::from_diagonal(Vec3::splat(cell)));
-                for centre in [Vec3::ZERO, Vec3::new(0.37, -0.21, 0.4), Vec3::new(-0.9, 0.6, -0.3)] {
-                    let splat = Splat { centre: centre.into(), frame: 0, sigma: 5.0, colour: [1.0; 3] };
-                    let Some([x0, y0, x1, y1]) = splat_pixel_bounds(view, &frame, &splat) else { continue };
-                    let quad = splat_quad_bounds(view, &frame, &splat).unwrap_or([0; 4]);
-                    for y in y0..y1 {
-                        for x in x0..x1 {
-                            if (quad[0]..quad[2]).contains(&x) && (quad[1]..quad[3]).contains(&y) {
-                                continue;
+                let rot = Mat3::from_quat(Quat::from_euler(glam::EulerRot::XYZ, 0.4 * k as f32, 0.9, 0.2));
+                for shape in [rot, rot * shear, Mat3::IDENTITY] {
+                    let frame = SplatFrame::from_cell_axes(shape * Mat3::from_diagonal(Vec3::splat(cell)));
+                    let centres = [
+                        Vec3::ZERO,
+                        Vec3::new(0.37, -0.21, 0.4),
+                        Vec3::new(-0.9, 0.6, -0.3),
+                        // Straddling the eye plane of the perspective views.
+                        view.position + 0.5 * cell * view.forward,
+                    ];
+                    for centre in centres {
+                        let splat = Splat { centre: centre.into(), frame: 0, sigma: 5.0, colour: [1.0; 3] };
+                        let Some([x0, y0, x1, y1]) = splat_pixel_bounds(view, &frame, &splat) else { continue };
+                        let polygon = splat_polygon(view, &frame, &splat).expect("a cell with area");
+                        let rect = splat_quad_bounds(view, &frame, &splat).unwrap_or([0; 4]);
+                        let (mut in_polygon, mut in_rect) = (0, 0);
+                        for y in y0..y1 {
+                            for x in x0..x1 {
+                                let pixel = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                                let inside = covers(&polygon, pixel);
+                                in_polygon += u64::from(inside);
+                                in_rect +=
+                                    u64::from((rect[0]..rect[2]).contains(&x) && (rect[1]..rect[3]).contains(&y));
+                                if inside {
+                                    continue;
+                                }
+                                let (c, a) = splat_fragment(view, &frame, &splat, pixel);
+                                assert!(
+                                    c == Vec3::ZERO && a == 0.0,
+                                    "pixel ({x}, {y}), cell {shape} at {centre}: {c} {a}"
+                                );
                             }
-                            dropped += 1;
-                            let (c, a) =
-                                splat_fragment(view, &frame, &splat, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
-                            assert!(
-                                c == Vec3::ZERO && a == 0.0,
-                                "pixel ({x}, {y}) of cell {cell} at {centre}: {c} {a}"
-                            );
                         }
+                        let fan: f32 =
+                            strip_triangles(&polygon).iter().map(|[a, b, c]| cross(*a, *b, *c).abs() / 2.0).sum();
+                        let image = (view.width * view.height) as f32;
+                        if fan == image && polygon[0] == Vec2::ZERO {
+                            whole += 1;
+                            continue;
+                        }
+                        if shape != Mat3::IDENTITY {
+                            (polygon_px, rect_px) = (polygon_px + in_polygon, rect_px + in_rect);
+                        }
+                        let (c, z) = view.project(centre).expect("in front");
+                        let px = frame.min_edge() / view.pixel_world_size(z);
+                        let s = (px / MIN_FOOTPRINT_PX).min(1.0);
+                        dilated += usize::from(s < 1.0);
+                        let mut corners: Vec<Vec2> = (0..8)
+                            .map(|i| {
+                                let sign = |bit: usize| if i & bit == 0 { -1.0 } else { 1.0 };
+                                let corner = centre + shape * Vec3::new(sign(1), sign(2), sign(4)) * cell;
+                                let (p, _) = view.project(corner).expect("in front");
+                                c + (p - c) * ((1.0 + MARGIN) / s)
+                            })
+                            .collect();
+                        let hull = hull_area(&mut corners);
+                        assert!(
+                            (fan - hull).abs() <= 1e-3 * hull,
+                            "cell {shape} at {centre}: strip {fan} vs hull {hull}"
+                        );
                     }
                 }
             }
         }
-        assert!(dropped > 100, "the quad should be tighter than the CPU bounds ({dropped} pixels dropped)");
+        assert!(whole >= 3 && dilated >= 3, "{whole} whole-image and {dilated} dilated cases");
+        eprintln!("rotated cells' pixels drawn: {polygon_px} polygon vs {rect_px} bounding rectangle");
+        assert!(polygon_px * 10 < rect_px * 8, "the polygon should be tighter ({polygon_px} vs {rect_px} pixels)");
     }
 }
