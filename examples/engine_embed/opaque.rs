@@ -3,6 +3,7 @@
 
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec3, Vec4};
+use kasumi_gpu::ShaderPipeline;
 use wgpu::util::DeviceExt;
 
 /// Depth format the example's engine uses.
@@ -45,16 +46,13 @@ impl OpaqueQuad {
             contents: bytemuck::bytes_of(&uniform),
             usage: wgpu::BufferUsages::UNIFORM,
         });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("opaque quad"),
+        let pipeline = ShaderPipeline {
+            label: "opaque quad",
+            module: &module,
             layout: None,
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: wgpu::PipelineCompilationOptions::default(),
-                buffers: &[],
-            },
-            primitive: wgpu::PrimitiveState { topology: wgpu::PrimitiveTopology::TriangleStrip, ..Default::default() },
+            fragment_entry: "fs_main",
+            topology: wgpu::PrimitiveTopology::TriangleStrip,
+            target: wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL },
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: DEPTH_FORMAT,
                 depth_write_enabled: Some(true),
@@ -62,16 +60,8 @@ impl OpaqueQuad {
                 stencil: wgpu::StencilState::default(),
                 bias: wgpu::DepthBiasState::default(),
             }),
-            multisample: wgpu::MultisampleState::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: wgpu::PipelineCompilationOptions::default(),
-                targets: &[Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        }
+        .create(device);
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("opaque quad"),
             layout: &pipeline.get_bind_group_layout(0),

@@ -16,7 +16,8 @@
 //!   because a full converged reference of these scenes takes hours to days on two cores. The
 //!   tiles: a `tiles × tiles` grid of `tile_size`-pixel squares centred in the cells of the
 //!   same grid laid over the film rectangle covered by the projection of the scene's bounds
-//!   (clamped to the film). Its time is scaled to the full image by the pixels of that
+//!   (clamped to the film), plus, in scenes with non-absorbing emitters (the lightning bolt),
+//!   `tiles` more centred on emitting volumes ([`emitter_tiles`]). Its time is scaled to the full image by the pixels of that
 //!   rectangle: pixels outside it see no volume, and the reference skips them almost for free.
 //! - **Error**: relL2 (linear HDR, RGB) and mean FLIP (sRGB over the scene's background at its
 //!   exposure, 67 pixels per degree) of the splat image against the reference on exactly those
@@ -411,6 +412,32 @@ fn tiles(rect: [u32; 4], n: u32, s: u32, film: [u32; 2]) -> Vec<[u32; 4]> {
     out
 }
 
+/// Tiles laid on the scene's non-absorbing emitters (a lightning channel), which a grid over
+/// the whole scene misses: `n` of `s`-pixel squares centred on the projected centres of the
+/// emitting volumes at evenly spaced ranks of the scene's volume list (`(k + ½)·m/n` of `m`),
+/// clamped into the film. None when the scene has no such volume.
+fn emitter_tiles(scene: &Scene, n: u32, s: u32, film: [u32; 2]) -> Vec<[u32; 4]> {
+    let view = scene.view();
+    let emitters: Vec<Vec2> = scene
+        .volumes
+        .iter()
+        .filter(|v| !scene.material_of(v).absorbs())
+        .filter_map(|v| view.project(v.transform.to_world(Vec3::splat(0.5))).map(|(p, _)| p))
+        .collect();
+    if emitters.is_empty() {
+        return Vec::new();
+    }
+    let s = s.min(film[0]).min(film[1]);
+    (0..n)
+        .map(|k| {
+            let p = emitters[((k as f32 + 0.5) * emitters.len() as f32 / n as f32) as usize];
+            let clamp = |c: f32, n: u32| ((c - 0.5 * s as f32).round().max(0.0) as u32).min(n - s);
+            let (tx, ty) = (clamp(p.x, film[0]), clamp(p.y, film[1]));
+            [tx, ty, tx + s, ty + s]
+        })
+        .collect()
+}
+
 /// The pixels of `tiles` of `image`, side by side in one strip (tiles of equal size).
 fn strip(image: &Image, tiles: &[[u32; 4]]) -> Image {
     let s = tiles[0][2] - tiles[0][0];
@@ -475,7 +502,8 @@ fn measure(
 
     let film = [scene.film.width, scene.film.height];
     let rect = covered_rect(scene);
-    let tiles = tiles(rect, args.tiles, args.tile_size, film);
+    let mut tiles = tiles(rect, args.tiles, args.tile_size, film);
+    tiles.extend(emitter_tiles(scene, args.tiles, args.tile_size, film));
     let cache = args.cache.as_ref().map(|dir| {
         let stem = format!(
             "{}{}-{}x{}-{}x{}px",
@@ -733,6 +761,23 @@ mod tests {
         let e = tile_errors(&splat, &reference, &[[0, 0, 4, 4], [4, 0, 8, 4]]);
         assert!((e[0].rel_l2.unwrap() - 0.1).abs() < 1e-5 && (e[0].radiance_ratio.unwrap() - 1.1).abs() < 1e-5);
         assert_eq!((e[1].rel_l2, e[1].radiance_ratio), (None, None));
+    }
+
+    #[test]
+    fn emitter_tiles_sit_on_the_emitters_and_only_where_there_are_some() {
+        let scene = test_scenes::emissive_in_scattering(64, 48);
+        let view = scene.view();
+        let t = emitter_tiles(&scene, 3, 8, [64, 48]);
+        assert_eq!(t.len(), 3);
+        let on_an_emitter = |&[x0, y0, x1, y1]: &[u32; 4]| {
+            scene.volumes.iter().filter(|v| !scene.material_of(v).absorbs()).any(|v| {
+                view.project(v.transform.to_world(Vec3::splat(0.5))).is_some_and(|(p, _)| {
+                    (x0 as f32..=x1 as f32).contains(&p.x) && (y0 as f32..=y1 as f32).contains(&p.y)
+                })
+            })
+        };
+        assert!(t.iter().all(|r| r[2] - r[0] == 8 && r[3] - r[1] == 8 && r[2] <= 64 && r[3] <= 48 && on_an_emitter(r)));
+        assert!(emitter_tiles(&test_scenes::many_boxes(40, 64, 48), 3, 8, [64, 48]).is_empty());
     }
 
     #[test]

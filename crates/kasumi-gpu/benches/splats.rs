@@ -20,7 +20,8 @@ use kasumi_core::splat::{Compositing, Splat, SplatFrame, SplatStream};
 use kasumi_core::view_pass::ViewPass;
 use kasumi_core::{Image, test_scenes};
 use kasumi_gpu::{
-    AdapterRequest, GpuContext, HeadlessRenderer, SplatRenderer, TargetDesc, splat_polygon, splat_quad_bounds,
+    AdapterRequest, GpuContext, HeadlessRenderer, ShaderPipeline, SplatRenderer, TargetDesc, colour_pass,
+    splat_polygon, splat_quad_bounds,
 };
 use wgpu::util::DeviceExt;
 
@@ -113,31 +114,20 @@ impl RawQuads {
             label: Some("raw quad"),
             source: wgpu::ShaderSource::Wgsl(include_str!("../../../shaders/raw_quad.wgsl").into()),
         });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("raw quad"),
+        let pipeline = ShaderPipeline {
+            label: "raw quad",
+            module: &module,
             layout: None,
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: wgpu::PipelineCompilationOptions::default(),
-                buffers: &[],
+            fragment_entry: "fs_main",
+            topology: wgpu::PrimitiveTopology::TriangleStrip,
+            target: wgpu::ColorTargetState {
+                format: FORMAT,
+                blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
+                write_mask: wgpu::ColorWrites::ALL,
             },
-            primitive: wgpu::PrimitiveState { topology: wgpu::PrimitiveTopology::TriangleStrip, ..Default::default() },
             depth_stencil: None,
-            multisample: wgpu::MultisampleState::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: wgpu::PipelineCompilationOptions::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: FORMAT,
-                    blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        }
+        .create(device);
         let size = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("raw quad size"),
             contents: bytemuck::cast_slice(&[view.width as f32, view.height as f32, 0.0, 0.0]),
@@ -170,22 +160,7 @@ impl RawQuads {
 fn run_pass(ctx: &GpuContext, target: &wgpu::TextureView, draw: impl FnOnce(&mut wgpu::RenderPass<'_>)) {
     let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
     {
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("bench"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: target,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                    store: wgpu::StoreOp::Store,
-                },
-            })],
-            depth_stencil_attachment: None,
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        let mut pass = colour_pass(&mut encoder, "bench", target, wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT));
         draw(&mut pass);
     }
     ctx.queue.submit([encoder.finish()]);

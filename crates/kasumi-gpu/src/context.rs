@@ -28,6 +28,17 @@ impl AdapterRequest {
         Self { name_contains }
     }
 
+    /// Where an adapter with `info` and `features` ranks for this request (lower is better:
+    /// device type, then backend), or `None` when it lacks `FLOAT32_BLENDABLE` or the name does
+    /// not match. [`GpuContext::new`] takes the best; an app that creates its own device (the
+    /// viewer, through eframe) ranks with the same rule.
+    #[must_use]
+    pub fn rank(&self, info: &wgpu::AdapterInfo, features: wgpu::Features) -> Option<(u8, u8)> {
+        let blendable = features.contains(wgpu::Features::FLOAT32_BLENDABLE);
+        let named = self.name_contains.as_ref().is_none_or(|n| info.name.to_lowercase().contains(&n.to_lowercase()));
+        (blendable && named).then(|| (device_rank(info.device_type), backend_rank(info.backend)))
+    }
+
     fn describe(&self) -> String {
         match &self.name_contains {
             Some(n) => format!("named like {n:?} with FLOAT32_BLENDABLE (from the option or {ADAPTER_ENV})"),
@@ -79,9 +90,8 @@ impl GpuContext {
     pub async fn new_async(request: &AdapterRequest) -> Result<Self, GpuError> {
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapters = instance.enumerate_adapters(wgpu::Backends::all()).await;
-        let needle = request.name_contains.as_ref().map(|n| n.to_lowercase());
         let mut found = Vec::new();
-        let mut best: Option<(wgpu::Adapter, wgpu::AdapterInfo)> = None;
+        let mut best: Option<(wgpu::Adapter, (u8, u8))> = None;
         for adapter in adapters {
             let info = adapter.get_info();
             let blendable = adapter.features().contains(wgpu::Features::FLOAT32_BLENDABLE);
@@ -92,18 +102,15 @@ impl GpuContext {
                 info.device_type,
                 if blendable { "" } else { ", no FLOAT32_BLENDABLE" }
             ));
-            let named = needle.as_ref().is_none_or(|n| info.name.to_lowercase().contains(n));
-            if !(blendable && named) {
-                continue;
-            }
-            let rank = |i: &wgpu::AdapterInfo| (device_rank(i.device_type), backend_rank(i.backend));
-            if best.as_ref().is_none_or(|(_, b)| rank(&info) < rank(b)) {
-                best = Some((adapter, info));
+            let Some(rank) = request.rank(&info, adapter.features()) else { continue };
+            if best.as_ref().is_none_or(|(_, b)| rank < *b) {
+                best = Some((adapter, rank));
             }
         }
-        let Some((adapter, info)) = best else {
+        let Some((adapter, _)) = best else {
             return Err(GpuError::NoAdapter { wanted: request.describe(), found });
         };
+        let info = adapter.get_info();
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("kasumi"),

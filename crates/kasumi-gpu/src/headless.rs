@@ -96,17 +96,13 @@ impl HeadlessRenderer {
                 None => r,
             }
         });
-        let texture = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("kasumi target"),
-            size: wgpu::Extent3d { width: view.width, height: view.height, depth_or_array_layers: 1 },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: desc.format,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
-        let target = texture.create_view(&wgpu::TextureViewDescriptor::default());
+        let (texture, target) = crate::render_target(
+            device,
+            "kasumi target",
+            [view.width, view.height],
+            desc.format,
+            wgpu::TextureUsages::COPY_SRC,
+        );
         // An empty stream still clears the target once.
         let runs: Vec<&[kasumi_core::splat::Splat]> =
             if stream.splats.is_empty() { vec![&[]] } else { stream.splats.chunks(self.max_resident_splats).collect() };

@@ -22,11 +22,13 @@
 pub mod context;
 pub mod error;
 pub mod headless;
+pub mod passes;
 pub mod renderer;
 
 pub use context::{ADAPTER_ENV, AdapterRequest, GpuContext};
 pub use error::GpuError;
 pub use headless::HeadlessRenderer;
+pub use passes::{ShaderPipeline, colour_pass, render_target};
 pub use renderer::{
     EngineDepth, SPLAT_SHADER, SplatRenderer, TargetDesc, clip_from_world, splat_polygon, splat_quad_bounds,
 };

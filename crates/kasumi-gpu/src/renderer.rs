@@ -27,6 +27,7 @@ use kasumi_core::splat::{Compositing, MIN_FOOTPRINT_PX, Splat, SplatFrame, Splat
 use wgpu::util::DeviceExt;
 
 use crate::error::GpuError;
+use crate::passes::{ShaderPipeline, colour_pass};
 
 /// The WGSL of the splat pipeline.
 pub const SPLAT_SHADER: &str = include_str!("../../../shaders/splat.wgsl");
@@ -195,31 +196,20 @@ impl SplatRenderer {
             bind_group_layouts: &[Some(&layout), depth_layout.as_ref()],
             immediate_size: 0,
         });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("kasumi splat"),
+        let pipeline = ShaderPipeline {
+            label: "kasumi splat",
+            module: &module,
             layout: Some(&pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: wgpu::PipelineCompilationOptions::default(),
-                buffers: &[],
+            fragment_entry: if desc.engine_depth { "fs_occluded" } else { "fs_main" },
+            topology: wgpu::PrimitiveTopology::TriangleStrip,
+            target: wgpu::ColorTargetState {
+                format: desc.format,
+                blend: Some(desc.blend),
+                write_mask: wgpu::ColorWrites::ALL,
             },
-            primitive: wgpu::PrimitiveState { topology: wgpu::PrimitiveTopology::TriangleStrip, ..Default::default() },
             depth_stencil: None,
-            multisample: wgpu::MultisampleState::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some(if desc.engine_depth { "fs_occluded" } else { "fs_main" }),
-                compilation_options: wgpu::PipelineCompilationOptions::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: desc.format,
-                    blend: Some(desc.blend),
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        }
+        .create(device);
         let uniform = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("kasumi view"),
             size: size_of::<ViewUniform>() as u64,
@@ -421,19 +411,7 @@ impl SplatRenderer {
         target: &wgpu::TextureView,
         load: wgpu::LoadOp<wgpu::Color>,
     ) {
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("kasumi splats"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: target,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations { load, store: wgpu::StoreOp::Store },
-            })],
-            depth_stencil_attachment: None,
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        let mut pass = colour_pass(encoder, "kasumi splats", target, load);
         self.draw(&mut pass);
     }
 }

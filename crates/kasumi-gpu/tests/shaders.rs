@@ -20,4 +20,6 @@ fn every_shader_parses_and_validates() {
         checked.push(path);
     }
     assert!(checked.iter().any(|p| p.ends_with("splat.wgsl")), "shaders/splat.wgsl not found in {}", dir.display());
+    // The viewer's display pass (crates/kasumi-viewer/src/gpu_view.rs).
+    assert!(checked.iter().any(|p| p.ends_with("tonemap.wgsl")), "shaders/tonemap.wgsl not found in {}", dir.display());
 }

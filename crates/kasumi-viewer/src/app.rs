@@ -1,28 +1,42 @@
-//! The eframe application: a side panel of controls ([`crate::panels`]) and the 3D view.
+//! The eframe application: a side panel of controls (`panels.rs`) and the 3D view.
 //!
 //! Each frame the view's size in *physical* pixels is measured, the state's edits are checked,
-//! and [`SplatStages::update`] brings the image up to date, running only the stages whose
-//! inputs changed. The image is tone-mapped exactly as PNG output is (`kasumi_core::image`:
-//! over the background, `2^exposure`, clamped, sRGB) and drawn one texel per physical pixel
-//! with nearest filtering, so the view region of a screenshot *is* the rendered image.
+//! and [`SplatStages::update`] brings the splat stream up to date, running only the stages
+//! whose inputs changed. While something is dragged (the view, the light gizmo, a number) the
+//! frame is rendered at the [`crate::state::Interaction`] quality, and refined on release.
+//!
+//! On egui's own wgpu device (when it has `FLOAT32_BLENDABLE`) the stream is uploaded into the
+//! [`GpuView`] kept in egui-wgpu's `callback_resources` and drawn by a paint callback
+//! ([`crate::gpu_view`]): accumulated in fp32 offscreen, tone-mapped into egui's pass, no
+//! read-back. Otherwise — and for the reference method's images — an [`Image`] is composited
+//! (the CPU compositor, or kasumi-gpu's headless one), tone-mapped on the CPU and shown as a
+//! texture. Both tone maps are PNG output's (`kasumi_core::image`: over the background,
+//! `2^exposure`, clamped, sRGB), one texel per physical pixel, so the view region of a
+//! screenshot *is* the rendered image.
 
 use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
+use eframe::egui_wgpu;
 use egui::{Color32, ColorImage, Pos2, Rect, Sense, TextureHandle, TextureOptions, Vec2};
 use kasumi_core::Image;
 use kasumi_scenes::SceneFile;
 
 use crate::camera_control::{ORBIT_RADIANS_PER_PIXEL, ZOOM_PER_SCROLL_POINT};
+use crate::gpu_view::{GpuView, Tone, ViewCallback};
 use crate::panels;
 use crate::reference_job::{ReferenceJob, ReferencePass};
 use crate::stages::{Compositor, SplatStages};
-use crate::state::{Method, ViewerState};
+use crate::state::{FrameMode, Method, ViewerState};
+use kasumi_core::compositor::CpuCompositor;
 
 /// Frames kept for the frame-time readout.
 const FRAME_HISTORY: usize = 30;
+
+/// How long after the last mouse-wheel step zooming counts as interaction.
+const SCROLL_SETTLE: std::time::Duration = std::time::Duration::from_millis(300);
 
 /// The reference shown by the method switch and its comparison with the splat image.
 pub(crate) struct ReferenceView {
@@ -73,7 +87,14 @@ pub struct ViewerApp {
     pub(crate) state: ViewerState,
     pub(crate) file: SceneFile,
     pub(crate) stages: SplatStages,
+    /// Where the splats are drawn.
+    pub(crate) backend: Backend,
+    /// The view texture of the CPU path (splat image without a GPU view, reference images).
     texture: Option<TextureHandle>,
+    /// The GPU view holds the current stream (the splat view can be painted).
+    gpu_ready: bool,
+    /// The quality the latest stream was rendered at, and its internal size.
+    pub(crate) frame_mode: (FrameMode, [u32; 2]),
     /// The texture no longer shows [`Self::shown_image`] (a display toggle changed).
     pub(crate) texture_stale: bool,
     /// The method the texture was last made for.
@@ -83,38 +104,78 @@ pub struct ViewerApp {
     /// Last error of an edit, a load or a save, shown in the panel.
     pub(crate) message: Option<String>,
     pub(crate) reference: Option<ReferenceView>,
-    /// Recent frame times, seconds (update + tone map + upload).
+    /// Recent frame intervals while rendering continuously, seconds (CPU stages, upload and
+    /// the GPU's drawing, as paced by the swap chain).
     pub(crate) frame_times: VecDeque<f64>,
+    /// Start of the previous frame that changed the image.
+    last_frame: Option<Instant>,
+    /// Time of the last mouse-wheel zoom.
+    last_scroll: Option<Instant>,
+    /// What the stages read, as of the previous frame (to tell a drag that edits the scene).
+    edit_key: Option<SceneKey>,
     /// Text fields of the file section.
     pub(crate) paths: panels::Paths,
     screenshot: Option<Screenshot>,
-    failure: Arc<Mutex<Option<String>>>,
+    outcome: Arc<Mutex<Outcome>>,
+}
+
+/// What a window run reports back to [`crate::run_state`]'s caller.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Outcome {
+    /// Where the splats were drawn (egui's device, or the image path and why), set when the
+    /// window opened.
+    pub backend: String,
+    /// An error that should make the run fail (a screenshot that could not be saved).
+    pub failure: Option<String>,
 }
 
 impl ViewerApp {
-    /// The app for `state`; `screenshot` saves the first complete view and closes; `failure`
-    /// receives an error that should make the run fail (a screenshot that could not be saved).
+    /// The app for `state`; `screenshot` saves the first complete view and closes; `outcome`
+    /// receives the drawing path and any error that should make the run fail.
     pub fn new(
         cc: &eframe::CreationContext<'_>,
         state: ViewerState,
         file: SceneFile,
         screenshot: Option<PathBuf>,
-        failure: Arc<Mutex<Option<String>>>,
+        outcome: Arc<Mutex<Outcome>>,
     ) -> Self {
         cc.egui_ctx.set_visuals(egui::Visuals::dark());
         let paths = panels::Paths::for_state(&state);
-        let (compositor, no_gpu) = Compositor::best();
+        let backend = Backend::of(cc.wgpu_render_state.as_ref());
+        // Images are composited for the CPU path and for the reference comparison.
+        let (compositor, no_gpu) = match &backend {
+            Backend::EguiDevice { .. } => (Compositor::Cpu(CpuCompositor::default()), None),
+            Backend::Texture { .. } => Compositor::best(),
+        };
+        let message = match (&backend, no_gpu) {
+            (Backend::Texture { why }, Some(no)) => {
+                Some(format!("CPU compositor (slow): egui's device {why}, and no other adapter: {no}"))
+            }
+            (Backend::Texture { why }, None) => {
+                Some(format!("headless GPU compositor with read-back: egui's device {why}"))
+            }
+            (Backend::EguiDevice { .. }, _) => None,
+        };
+        if let Ok(mut o) = outcome.lock() {
+            o.backend = backend.describe();
+        }
         Self {
             state,
             file,
             stages: SplatStages::new(compositor),
+            backend,
             texture: None,
+            gpu_ready: false,
+            frame_mode: (FrameMode::Refined, [0, 0]),
             texture_stale: false,
             shown_method: Method::Splat,
             view_size: [0, 0],
-            message: no_gpu.map(|why| format!("no GPU adapter, compositing on the CPU (slow): {why}")),
+            message,
             reference: None,
             frame_times: VecDeque::with_capacity(FRAME_HISTORY),
+            last_frame: None,
+            last_scroll: None,
+            edit_key: None,
             paths,
             screenshot: screenshot.map(|path| Screenshot {
                 path,
@@ -122,7 +183,7 @@ impl ViewerApp {
                 requested: false,
                 slot: Arc::new(Mutex::new(None)),
             }),
-            failure,
+            outcome,
         }
     }
 
@@ -132,31 +193,78 @@ impl ViewerApp {
         self.state = state;
         self.file = file;
         self.stages.reset();
+        self.gpu_ready = false;
         self.reference = None;
     }
 
-    /// The image currently shown: the splat image, or the reference / difference.
-    pub(crate) fn shown_image(&self) -> &Image {
+    /// The image currently shown: the splat image (composited now if the view shows it on the
+    /// GPU), or the reference / difference.
+    pub(crate) fn shown_image(&mut self) -> Result<&Image, String> {
         match (&self.state.method, &self.reference) {
-            (Method::Reference, Some(ReferenceView { show_difference: true, difference: Some(d), .. })) => d,
-            (Method::Reference, Some(ReferenceView { pass: Some(p), .. })) => &p.image,
-            _ => self.stages.image(),
+            (Method::Reference, Some(ReferenceView { show_difference: true, difference: Some(d), .. })) => Ok(d),
+            (Method::Reference, Some(ReferenceView { pass: Some(p), .. })) => Ok(&p.image),
+            _ => self.stages.composite().map_err(|e| e.to_string()),
         }
     }
 
-    /// Runs the stages for the current state; true when the splat image changed.
-    fn update_splats(&mut self) -> bool {
+    /// The quality of this frame: interactive while something is dragged or the wheel turns
+    /// (a refined frame follows [`SCROLL_SETTLE`] after the last wheel step) — once the drag
+    /// has changed what the stages read: dragging the exposure keeps the refined frame.
+    fn frame_mode(&mut self, ctx: &egui::Context) -> FrameMode {
+        let scrolling = self.last_scroll.is_some_and(|t| t.elapsed() < SCROLL_SETTLE);
+        if scrolling {
+            ctx.request_repaint_after(SCROLL_SETTLE);
+        }
+        let key = SceneKey::of(&self.state, self.view_size);
+        let edited = self.edit_key.as_ref() != Some(&key) || self.frame_mode.0 == FrameMode::Interactive;
+        self.edit_key = Some(key);
+        let dragging = ctx.dragged_id().is_some() || scrolling;
+        if dragging && edited && self.state.method == Method::Splat && self.state.interaction.enabled {
+            FrameMode::Interactive
+        } else {
+            FrameMode::Refined
+        }
+    }
+
+    /// Runs the stages for the current state; true when the splat stream changed.
+    fn update_splats(&mut self, ctx: &egui::Context, frame: &eframe::Frame) -> bool {
         if let Err(e) = self.state.validate_edits() {
             self.message = Some(e.to_string());
             return false;
         }
-        match self.stages.update(&self.state.scene, self.view_size, &self.state.settings) {
-            Ok(ran) => ran.view,
+        let mode = self.frame_mode(ctx);
+        let (settings, size) = self.state.frame_settings(mode, self.view_size);
+        // Hold the levels of detail through a drag, so that an orbit skips the light pass.
+        let hold = mode == FrameMode::Interactive && self.frame_mode.0 == FrameMode::Interactive;
+        let ran = match self.stages.update(&self.state.scene, size, &settings, hold) {
+            Ok(ran) => ran,
             Err(e) => {
                 self.message = Some(e.to_string());
-                false
+                return false;
             }
+        };
+        if !ran.view {
+            return false;
         }
+        self.frame_mode = (mode, size);
+        if let (Backend::EguiDevice { .. }, Some(render_state), Some((view, stream))) =
+            (&self.backend, frame.wgpu_render_state(), self.stages.stream())
+        {
+            let t = Instant::now();
+            let mut renderer = render_state.renderer.write();
+            let uploaded = renderer
+                .callback_resources
+                .get_mut::<GpuView>()
+                .map(|gpu| gpu.upload(&render_state.device, &render_state.queue, view, stream, settings.compositing));
+            drop(renderer);
+            match uploaded {
+                Some(Ok(())) => self.gpu_ready = true,
+                Some(Err(e)) => self.message = Some(e.to_string()),
+                None => self.message = Some("the GPU view's resources are missing".into()),
+            }
+            self.stages.set_composite_time(t.elapsed().as_secs_f64());
+        }
+        true
     }
 
     /// Starts, restarts or polls the reference job; true when a new pass arrived.
@@ -180,7 +288,13 @@ impl ViewerApp {
                 error: None,
             });
         }
-        let splat = self.stages.image();
+        let splat = match self.stages.composite() {
+            Ok(image) => image,
+            Err(e) => {
+                self.message = Some(e.to_string());
+                return false;
+            }
+        };
         let Some(r) = self.reference.as_mut() else { return false };
         match r.job.take_latest() {
             Some(Ok(pass)) => {
@@ -204,15 +318,27 @@ impl ViewerApp {
         }
     }
 
-    /// Uploads `image` as the view texture, tone-mapped like PNG output.
+    /// True when the splat view is drawn by the paint callback (not from a texture).
+    fn paints_on_gpu(&self) -> bool {
+        matches!(self.backend, Backend::EguiDevice { .. }) && self.state.method == Method::Splat
+    }
+
+    /// Uploads the shown image as the view texture, tone-mapped like PNG output (the CPU path
+    /// and the reference method).
     fn upload(&mut self, ctx: &egui::Context) {
-        let image = self.shown_image();
+        let (background, exposure) = (self.state.scene.background, self.state.scene.film.exposure);
+        let image = match self.shown_image() {
+            Ok(image) => image,
+            Err(e) => {
+                self.message = Some(e);
+                return;
+            }
+        };
         let (w, h) = (image.width() as usize, image.height() as usize);
         if w == 0 || h == 0 {
             return;
         }
-        let film = self.state.scene.film;
-        let rgb = image.to_srgb8(self.state.scene.background, film.exposure);
+        let rgb = image.to_srgb8(background, exposure);
         let colour = ColorImage::from_rgb([w, h], &rgb);
         match &mut self.texture {
             Some(t) => t.set(colour, TextureOptions::NEAREST),
@@ -246,6 +372,7 @@ impl ViewerApp {
         if response.hovered() {
             let scroll = ui.input(|i| i.smooth_scroll_delta.y);
             if scroll != 0.0 {
+                self.last_scroll = Some(Instant::now());
                 self.state.edit_orbit(|o| o.zoom((-ZOOM_PER_SCROLL_POINT * scroll).exp()));
             }
         }
@@ -253,7 +380,18 @@ impl ViewerApp {
             self.state.reset_camera();
         }
         let painter = ui.painter_at(rect);
-        if let Some(t) = &self.texture {
+        if self.paints_on_gpu() {
+            if self.gpu_ready {
+                let s = &self.state.scene;
+                let tone = Tone {
+                    background: s.background,
+                    exposure: s.film.exposure,
+                    origin: [(rect.min.x * ppp).round(), (rect.min.y * ppp).round()],
+                    view_size: [px.x, px.y],
+                };
+                painter.add(egui_wgpu::Callback::new_paint_callback(rect, ViewCallback { tone }));
+            }
+        } else if let Some(t) = &self.texture {
             let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
             painter.image(t.id(), rect, uv, Color32::WHITE);
         }
@@ -263,14 +401,17 @@ impl ViewerApp {
         rect
     }
 
-    /// Text in the corner of the view: method, frame and stage times.
+    /// Text in the corner of the view: quality mode, frame and stage times.
     fn overlays(&self, painter: &egui::Painter, rect: Rect) {
         let t = self.stages.times();
+        let composite = if self.paints_on_gpu() { "GPU upload" } else { "composite" };
         let text = format!(
-            "{}×{}  {} splats\nlight {:.0} ms  view {:.0} ms  composite {:.0} ms\nframe {:.0} ms (median of {})",
+            "{}  {}×{}  {} splats  levels {:?}\nlight {:.0} ms  view {:.0} ms  {composite} {:.0} ms\nframe {:.0} ms (median of {})",
+            self.mode_label(),
             self.view_size[0],
             self.view_size[1],
             self.stages.splat_count(),
+            self.stages.instances_per_level(),
             1e3 * t.light_pass,
             1e3 * t.view_pass,
             1e3 * t.composite,
@@ -286,9 +427,21 @@ impl ViewerApp {
         );
     }
 
+    /// Which quality the shown splat frame was rendered at.
+    pub(crate) fn mode_label(&self) -> String {
+        let (mode, size) = self.frame_mode;
+        match mode {
+            FrameMode::Refined => "refined".to_owned(),
+            FrameMode::Interactive => format!("interactive ({}×{} internal)", size[0], size[1]),
+        }
+    }
+
     /// Drives a pending screenshot: waits until the image has been shown unchanged for two
     /// frames, asks for one, then saves the view region and closes the window.
     fn screenshot(&mut self, ctx: &egui::Context, rect: Rect, changed: bool) {
+        let shown = if self.paints_on_gpu() { self.gpu_ready } else { self.texture.is_some() };
+        // A screenshot shows a refined frame (a pointer held over the view may not be).
+        let refined = self.frame_mode.0 == FrameMode::Refined;
         let Some(shot) = &mut self.screenshot else { return };
         ctx.request_repaint();
         let taken = shot.slot.lock().ok().and_then(|mut s| s.take());
@@ -296,9 +449,9 @@ impl ViewerApp {
             let ppp = ctx.pixels_per_point();
             let result = save_region(&image, rect, ppp, &shot.path);
             if let Err(e) = result
-                && let Ok(mut f) = self.failure.lock()
+                && let Ok(mut o) = self.outcome.lock()
             {
-                *f = Some(e);
+                o.failure = Some(e);
             }
             self.screenshot = None;
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
@@ -306,7 +459,7 @@ impl ViewerApp {
         }
         let reference_busy = self.state.method == Method::Reference
             && self.reference.as_ref().is_some_and(|r| r.job.is_running() || r.pass.is_none());
-        if changed || reference_busy || self.texture.is_none() {
+        if changed || reference_busy || !shown || !refined {
             shot.settled = 0;
         } else if !shot.requested {
             shot.settled += 1;
@@ -326,7 +479,7 @@ impl ViewerApp {
 }
 
 impl eframe::App for ViewerApp {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
         if self.shown_method != self.state.method {
             self.shown_method = self.state.method;
@@ -338,19 +491,63 @@ impl eframe::App for ViewerApp {
         egui::CentralPanel::no_frame().show(ui, |ui| {
             rect = self.view(ui);
             let t = Instant::now();
-            let splats = self.update_splats();
+            let splats = self.update_splats(&ctx, frame);
             let reference = self.update_reference(&ctx);
-            changed = splats || reference || std::mem::take(&mut self.texture_stale);
-            if changed {
+            let stale = std::mem::take(&mut self.texture_stale);
+            changed = splats || reference || stale;
+            if (splats && !self.paints_on_gpu()) || reference || stale {
                 self.upload(&ctx);
-                if self.frame_times.len() == FRAME_HISTORY {
-                    self.frame_times.pop_front();
+            }
+            if changed {
+                // Intervals between frames rendered back to back (not the idle gaps between edits).
+                if let Some(last) = self.last_frame.filter(|l| t.duration_since(*l).as_secs_f64() < 2.0) {
+                    if self.frame_times.len() == FRAME_HISTORY {
+                        self.frame_times.pop_front();
+                    }
+                    self.frame_times.push_back(t.duration_since(last).as_secs_f64());
                 }
-                self.frame_times.push_back(t.elapsed().as_secs_f64());
+                self.last_frame = Some(t);
                 ctx.request_repaint();
             }
         });
         self.screenshot(&ctx, rect, changed);
+    }
+}
+
+/// Where the 3D view's splats are drawn.
+pub(crate) enum Backend {
+    /// On egui's own device, by the paint callback.
+    EguiDevice {
+        /// The adapter's name and backend.
+        adapter: String,
+    },
+    /// From an image composited off egui's device, as a texture.
+    Texture {
+        /// Why egui's device cannot draw them.
+        why: String,
+    },
+}
+
+impl Backend {
+    /// The GPU view on egui's device when it has `FLOAT32_BLENDABLE` (its [`GpuView`] is put
+    /// into `callback_resources`), else the texture path.
+    fn of(render_state: Option<&egui_wgpu::RenderState>) -> Self {
+        let Some(rs) = render_state else { return Self::Texture { why: "is not wgpu".into() } };
+        let info = rs.adapter.get_info();
+        let adapter = format!("{} ({:?})", info.name, info.backend);
+        if !GpuView::supported(&rs.device) {
+            return Self::Texture { why: format!("on {adapter} lacks FLOAT32_BLENDABLE") };
+        }
+        rs.renderer.write().callback_resources.insert(GpuView::new(&rs.device, rs.target_format));
+        Self::EguiDevice { adapter }
+    }
+
+    /// A short description for the panel.
+    pub(crate) fn describe(&self) -> String {
+        match self {
+            Self::EguiDevice { adapter } => format!("GPU view on egui's device: {adapter}"),
+            Self::Texture { why } => format!("image path (egui's device {why})"),
+        }
     }
 }
 

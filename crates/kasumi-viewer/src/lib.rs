@@ -3,15 +3,17 @@
 //! The eframe/egui viewer: open a scene (the embedded default cloud when none is given), turn
 //! the camera around it with the mouse and move the lights, with the splat pipeline's stages
 //! re-run only as far as an edit requires — a light edit re-runs the light pass, a camera edit
-//! only the view pass and the compositor ([`stages`]). The CPU compositor's image is shown as
-//! an egui texture at one texel per physical pixel. See `docs/viewer.md` for the controls.
+//! only the view pass and the compositor ([`stages`]). The splats are drawn on egui's own wgpu
+//! device by a paint callback ([`gpu_view`]); without `FLOAT32_BLENDABLE` there, a composited
+//! image is shown as an egui texture. See `docs/viewer.md` for the controls.
 //!
-//! `kasumi view --bench` ([`bench`]) drives the same state and stages headless through a
-//! scripted orbit and a light sweep and prints the median frame times.
+//! `kasumi view --bench` ([`mod@bench`]) drives the same state, stages and GPU view on a headless
+//! device through a scripted orbit and a light sweep and prints the median frame times.
 
 pub mod app;
 pub mod bench;
 pub mod camera_control;
+pub mod gpu_view;
 pub mod light_gizmo;
 mod panels;
 pub mod reference_job;
@@ -89,27 +91,29 @@ pub fn run(opts: ViewerOptions) -> Result<(), ViewerError> {
     let loaded = scene_io::load(opts.scene.as_deref())?;
     if opts.bench {
         let state = ViewerState::new(loaded.scene, loaded.path)?;
-        let (compositor, no_gpu) = stages::Compositor::best();
-        if let Some(why) = no_gpu {
-            eprintln!("no GPU adapter ({why}): timing the CPU compositor");
+        for report in bench::run_best(state, opts.bench_size)? {
+            println!("{report}");
         }
-        let report = bench::run(state, opts.bench_size, compositor)?;
-        println!("{report}");
         return Ok(());
     }
     let file = loaded.file.clone();
     let state = ViewerState::new(loaded.scene, loaded.path)?;
-    run_state(state, file, &opts)
+    run_state(state, file, &opts).map(drop)
 }
 
 /// Opens the viewer on an already-built state (`file` is what "save" writes the edits back
 /// into). This is what the tests drive after editing the state through the same methods the
-/// panels call.
-pub fn run_state(state: ViewerState, file: kasumi_scenes::SceneFile, opts: &ViewerOptions) -> Result<(), ViewerError> {
+/// panels call. Returns where the splats were drawn (egui's device, or the image path and why).
+pub fn run_state(
+    state: ViewerState,
+    file: kasumi_scenes::SceneFile,
+    opts: &ViewerOptions,
+) -> Result<String, ViewerError> {
     check_display()?;
     let native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default().with_inner_size(opts.window_size).with_title("kasumi"),
         renderer: eframe::Renderer::Wgpu,
+        wgpu_options: gpu_view::wgpu_options(),
         // Tests run the viewer off the main thread (winit refuses that unless asked).
         event_loop_builder: Some(Box::new(|builder| {
             use winit::platform::wayland::EventLoopBuilderExtWayland;
@@ -120,17 +124,18 @@ pub fn run_state(state: ViewerState, file: kasumi_scenes::SceneFile, opts: &View
         ..eframe::NativeOptions::default()
     };
     let screenshot = opts.screenshot.clone();
-    let failure = std::sync::Arc::new(std::sync::Mutex::new(None));
-    let app_failure = std::sync::Arc::clone(&failure);
+    let outcome = std::sync::Arc::new(std::sync::Mutex::new(app::Outcome::default()));
+    let app_outcome = std::sync::Arc::clone(&outcome);
     eframe::run_native(
         "kasumi",
         native,
-        Box::new(move |cc| Ok(Box::new(ViewerApp::new(cc, state, file, screenshot, app_failure)))),
+        Box::new(move |cc| Ok(Box::new(ViewerApp::new(cc, state, file, screenshot, app_outcome)))),
     )
     .map_err(|e| ViewerError::Window(e.to_string()))?;
-    match failure.lock().ok().and_then(|mut f| f.take()) {
+    let outcome = outcome.lock().map(|o| o.clone()).unwrap_or_default();
+    match outcome.failure {
         Some(message) => Err(ViewerError::Save(message)),
-        None => Ok(()),
+        None => Ok(outcome.backend),
     }
 }
 

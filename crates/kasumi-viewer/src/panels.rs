@@ -11,6 +11,7 @@ use egui::{DragValue, Ui};
 use glam::Vec3;
 use kasumi_core::io::image_io::{self, ToneMap};
 use kasumi_core::light_pass::{BufferResolution, LightPassMode};
+use kasumi_core::lod::LodSettings;
 use kasumi_core::scene::{AttenuationCurve, Light, MaterialKind, Phase, Projection};
 use kasumi_core::splat::Compositing;
 
@@ -131,9 +132,12 @@ fn file(app: &mut ViewerApp, ui: &mut Ui) {
             let path = PathBuf::from(app.paths.save_image.trim());
             let s = &app.state.scene;
             let tone = ToneMap { background: s.background, exposure: s.film.exposure };
-            app.message = Some(match image_io::write_image(&path, app.shown_image(), tone) {
-                Ok(()) => format!("saved {}", path.display()),
-                Err(e) => e.to_string(),
+            app.message = Some(match app.shown_image() {
+                Ok(image) => match image_io::write_image(&path, image, tone) {
+                    Ok(()) => format!("saved {}", path.display()),
+                    Err(e) => e.to_string(),
+                },
+                Err(e) => e,
             });
         }
     });
@@ -338,6 +342,36 @@ fn quality(state: &mut ViewerState, ui: &mut Ui) {
         ui.radio_value(&mut light.mode, LightPassMode::Slabs, "slabs");
         ui.radio_value(&mut light.mode, LightPassMode::PaperBoxes, "paper (per box)");
     });
+    let mut lod_on = state.settings.lod.is_some();
+    if ui.checkbox(&mut lod_on, "level of detail").changed() {
+        state.settings.lod = lod_on.then(LodSettings::default);
+    }
+    if let Some(lod) = &mut state.settings.lod {
+        ui.horizontal(|ui| {
+            ui.label("LOD bias (largest cell, px)").on_hover_text("coarser levels where cells are smaller than this");
+            ui.add(DragValue::new(&mut lod.bias).speed(0.05).range(0.125..=64.0));
+        });
+        ui.horizontal(|ui| {
+            ui.label("coarsest level");
+            ui.add(DragValue::new(&mut lod.max_level).speed(0.05).range(0..=8));
+            ui.label("max τ per cell");
+            ui.add(DragValue::new(&mut lod.max_tau).speed(0.01).range(0.01..=16.0));
+        });
+    }
+    let i = &mut state.interaction;
+    ui.checkbox(&mut i.enabled, "lower quality while dragging");
+    if i.enabled {
+        ui.horizontal(|ui| {
+            ui.label("internal resolution 1/");
+            ui.add(DragValue::new(&mut i.downscale).speed(0.05).range(1..=8));
+        });
+        ui.horizontal(|ui| {
+            ui.label("LOD bias");
+            ui.add(DragValue::new(&mut i.lod_bias).speed(0.05).range(0.125..=64.0));
+            ui.label("max τ");
+            ui.add(DragValue::new(&mut i.lod_max_tau).speed(0.01).range(0.01..=16.0));
+        });
+    }
     ui.horizontal(|ui| {
         ui.label("blending");
         ui.radio_value(&mut state.settings.compositing, Compositing::Physical, "physical");
@@ -378,26 +412,33 @@ fn method(app: &mut ViewerApp, ui: &mut Ui) {
 }
 
 fn timings(app: &mut ViewerApp, ui: &mut Ui) {
+    ui.label(app.backend.describe());
     ui.horizontal(|ui| {
-        ui.label(app.stages.compositor().describe());
+        ui.label(format!("images: {}", app.stages.compositor().describe()));
         let gpu = matches!(app.stages.compositor(), Compositor::Gpu(_));
         if gpu && ui.small_button("use CPU").clicked() {
             app.stages.set_compositor(Compositor::Cpu(CpuCompositor::default()));
+            app.texture_stale = true;
         } else if !gpu && ui.small_button("try GPU").clicked() {
             let (c, why) = Compositor::best();
             app.message = why.map(|w| format!("no GPU adapter: {w}"));
             app.stages.set_compositor(c);
+            app.texture_stale = true;
         }
     });
     let t = app.stages.times();
     egui::Grid::new("timings").show(ui, |ui| {
-        for (name, s) in [("light pass", t.light_pass), ("view pass", t.view_pass), ("compositor", t.composite)] {
+        for (name, s) in [("light pass", t.light_pass), ("view pass", t.view_pass), ("composite / upload", t.composite)]
+        {
             ui.label(name);
             ui.label(format!("{:.1} ms", 1e3 * s));
             ui.end_row();
         }
-        ui.label("frame (median)");
+        ui.label("frame interval (median)");
         ui.label(format!("{:.1} ms", 1e3 * median(&app.frame_times)));
+        ui.end_row();
+        ui.label("last frame");
+        ui.label(app.mode_label());
         ui.end_row();
         ui.label("view size");
         ui.label(format!("{}×{}", app.view_size[0], app.view_size[1]));
@@ -405,6 +446,15 @@ fn timings(app: &mut ViewerApp, ui: &mut Ui) {
         ui.label("splats");
         ui.label(app.stages.splat_count().to_string());
         ui.end_row();
+        ui.label("instances per view level");
+        ui.label(format!("{:?}", app.stages.instances_per_level()));
+        ui.end_row();
+        ui.label("instances per light level");
+        ui.label(format!("{:?}", app.stages.instances_per_light_level()));
+        ui.end_row();
     });
-    ui.label("A light edit re-runs the light pass; a camera edit only the view pass and compositor.");
+    ui.label(
+        "A light edit re-runs the light pass; a camera edit only the view pass and compositor (light levels come \
+         from the shadow buffer, not the camera).",
+    );
 }

@@ -1,27 +1,40 @@
 //! The splat pipeline as the viewer drives it: each stage re-run only when its inputs changed.
 //!
-//! The core's stages are plain functions over plain data (`kasumi_core::pipeline`): the light
-//! pass writes shadow transmittances `Ti` into a [`LitScene`], the view pass shades and sorts
-//! the voxels for the camera into a [`SplatStream`], and the CPU compositor blends that stream
-//! into an [`Image`]. [`SplatStages::update`] compares what each stage reads with what it read
-//! last time:
+//! The core's stages are plain functions over plain data (`kasumi_core::pipeline`): level of
+//! detail picks mip levels per instance ([`kasumi_core::lod`]), the light pass writes shadow
+//! transmittances `Ti` into a [`LitScene`], the view pass shades and sorts the voxels for the
+//! camera into a [`SplatStream`], and a compositor blends that stream. The viewer runs the
+//! same steps as [`kasumi_core::pipeline::light_stage`] and [`kasumi_core::pipeline::view_stage`]
+//! (so its image is theirs, tested), but keeps their buffers and compares what each step reads
+//! with what it read last time:
 //!
-//! - the **light pass** reads the light positions/directions, the extinction and attenuation
-//!   curve of every material and the light-pass settings. It does *not* read irradiance or
-//!   intensity (the view pass multiplies `Li` in), nor the camera;
-//! - the **view pass** and the **compositor** read everything else that is cheap to compare:
-//!   camera, image size, lights, materials, ambient and the compositing mode.
+//! - the **light stage** reads the light positions/directions, the extinction and attenuation
+//!   curve of every material, the light-pass settings and the *light levels*. With
+//!   [`LightLevels::Separate`] (the default) each instance's light level comes from its
+//!   shadow-buffer texel ([`light_pass::texels_at_volumes`], [`Lod::light_level`]), which does
+//!   not read the camera, so the light levels are chosen again only when those inputs change.
+//!   The stage does *not* read irradiance or intensity (the view pass multiplies `Li` in);
+//! - the **view stage** reads everything else that is cheap to compare — camera, image size,
+//!   lights, materials, ambient, compositing, occlusion culling — and the *view levels*
+//!   ([`Lod::level`], from the camera), which it reads `Ti` across
+//!   ([`ViewPass::run_with_light`]).
 //!
-//! So dragging the camera never touches the light pass, and dragging a light re-runs the light
-//! pass and then the view.
+//! So a camera move, even one that changes view levels, never re-runs the light pass, and
+//! dragging a light re-runs the light pass and then the view. While the user drags the caller
+//! may also *hold* the view levels ([`SplatStages::update`]'s `hold_levels`): the levels chosen
+//! at the start of the drag stay (choosing them is a loop over the instances), and on release
+//! they are chosen again for the final view. With [`LightLevels::SameAsView`] the light
+//! levels are the view levels, and a view-level change re-runs the light pass, as before.
 //!
-//! The compositor is the CPU one, or — when a wgpu adapter with `FLOAT32_BLENDABLE` exists —
-//! kasumi-gpu's headless renderer, which draws the same stream with the same kernel and reads
-//! the image back ([`Compositor`]). On this project's 2-core machine the GPU one (lavapipe) is
-//! what makes the default cloud interactive: the CPU compositor evaluates the exact kernel for
-//! every covered pixel of every splat and takes seconds per 800×600 frame. All scene-sized buffers (the records, the splat stream, the
-//! compositor's bins, the image) live here and keep their capacity from frame to frame; the
-//! [`LitScene`] is rebuilt only when the number of lights changes.
+//! Compositing is the caller's: the window draws [`SplatStages::stream`] on egui's own device
+//! ([`crate::gpu_view`]), with no image on the CPU side. [`SplatStages::composite`] blends it
+//! into an [`Image`] when one is needed (the CPU fallback, the reference comparison, "save
+//! image") with a [`Compositor`]: the CPU one, or kasumi-gpu's headless renderer with a
+//! read-back. All scene-sized buffers (the two levelled copies of the instance list, the lit
+//! records, the splat stream, the compositor's bins, the image) live here and keep their
+//! capacity from frame to frame: the levelled copies are rewritten in place (the mip chains are
+//! built once per scene), and the [`LitScene`] is rebuilt only when the number of lights or a
+//! light level changes.
 
 use std::fmt;
 use std::time::Instant;
@@ -30,25 +43,27 @@ use glam::Vec3;
 use kasumi_core::compositor::CpuCompositor;
 use kasumi_core::light_pass::{self, LightPassSettings};
 use kasumi_core::lit::LitScene;
+use kasumi_core::lod::{LightLevels, Lod, LodSettings};
+use kasumi_core::occlusion::OcclusionSettings;
 use kasumi_core::pipeline::{SplatSettings, StageTimes};
-use kasumi_core::scene::{AttenuationCurve, Camera, Light, Material};
+use kasumi_core::scene::{AttenuationCurve, Camera, Light, Material, View};
 use kasumi_core::splat::{Compositing, SplatStream};
 use kasumi_core::view_pass::ViewPass;
 use kasumi_core::{Image, ModelError, Scene};
 use kasumi_gpu::{AdapterRequest, GpuContext, GpuError, HeadlessRenderer};
 
-/// What the light pass reads.
+/// What the light pass reads besides the light levels.
 #[derive(Clone, Debug, PartialEq)]
 struct LightInputs {
     /// Direction or position per light (their strengths are applied in the view pass).
     geometry: Vec<(bool, Vec3)>,
-    /// `γ` and attenuation curve per material.
+    /// `γ` and attenuation curve per material (`γ` also caps the levels through `τ`).
     extinction: Vec<(f32, Option<AttenuationCurve>)>,
     settings: LightPassSettings,
 }
 
 impl LightInputs {
-    fn of(scene: &Scene, settings: &LightPassSettings) -> Self {
+    fn of(scene: &Scene, settings: &SplatSettings) -> Self {
         let geometry = scene
             .lights
             .iter()
@@ -58,11 +73,20 @@ impl LightInputs {
             })
             .collect();
         let extinction = scene.materials.iter().map(|m| (m.gamma, m.attenuation.clone())).collect();
-        Self { geometry, extinction, settings: *settings }
+        Self { geometry, extinction, settings: settings.light }
     }
 }
 
-/// What the view pass and compositor read (beyond the light pass's output).
+/// The level-of-detail settings the light levels read: `bias` (the view's) is zeroed for
+/// [`LightLevels::Separate`], whose light levels do not depend on it.
+fn light_lod(settings: &SplatSettings) -> Option<LodSettings> {
+    settings.lod.map(|ls| match ls.light_levels {
+        LightLevels::Separate => LodSettings { bias: 0.0, ..ls },
+        LightLevels::SameAsView => ls,
+    })
+}
+
+/// What the view pass and compositor read besides the view levels and the light stage.
 #[derive(Clone, Debug, PartialEq)]
 struct ViewInputs {
     camera: Camera,
@@ -71,17 +95,19 @@ struct ViewInputs {
     materials: Vec<Material>,
     ambient: Vec3,
     compositing: Compositing,
+    occlusion: Option<OcclusionSettings>,
 }
 
 impl ViewInputs {
-    fn of(scene: &Scene, size: [u32; 2], compositing: Compositing) -> Self {
+    fn of(scene: &Scene, size: [u32; 2], settings: &SplatSettings) -> Self {
         Self {
             camera: scene.camera,
             size,
             lights: scene.lights.clone(),
             materials: scene.materials.clone(),
             ambient: scene.ambient,
-            compositing,
+            compositing: settings.compositing,
+            occlusion: settings.occlusion,
         }
     }
 }
@@ -137,34 +163,123 @@ pub enum StageError {
 pub struct StagesRun {
     /// The light pass ran.
     pub light_pass: bool,
-    /// The view pass and the compositor ran (the image changed).
+    /// The view pass ran (the stream changed).
     pub view: bool,
+}
+
+/// A copy of the scene with every volume at a level of its mip chain, rewritten in place: the
+/// volumes are copied once (per scene), the grids are the used (template, level) pairs.
+#[derive(Debug)]
+struct Levelled {
+    scene: Scene,
+    /// The level of each volume (clamped to its chain).
+    levels: Vec<u32>,
+    /// The next levels, compared with `levels` before anything is rewritten.
+    next: Vec<u32>,
+    /// Instances per level.
+    per_level: Vec<usize>,
+}
+
+impl Levelled {
+    /// A copy of `scene`, with no levels chosen yet.
+    fn new(scene: &Scene) -> Self {
+        Self { scene: scene.clone(), levels: Vec::new(), next: Vec::new(), per_level: Vec::new() }
+    }
+
+    /// `slot` holding a copy of `scene`'s instances, made anew for another scene.
+    fn of<'a>(slot: &'a mut Option<Self>, scene: &Scene) -> &'a mut Self {
+        if slot.as_ref().is_some_and(|l| l.scene.volumes.len() != scene.volumes.len()) {
+            *slot = None;
+        }
+        let levelled = slot.get_or_insert_with(|| Self::new(scene));
+        // What the panels and the mouse edit; the volumes stay.
+        let s = &mut levelled.scene;
+        s.camera = scene.camera;
+        s.lights.clone_from(&scene.lights);
+        s.materials.clone_from(&scene.materials);
+        s.ambient = scene.ambient;
+        s.background = scene.background;
+        s.film = scene.film;
+        levelled
+    }
+
+    /// Puts volume `i` at `level(i)` of the chain of its grid in `fine` (the scene the copy
+    /// was made of), as [`Lod::apply`] and [`Lod::apply_light`] do: grids in the order of first
+    /// use, shared by the instances at the same (template, level). True when a level changed.
+    fn set_levels(&mut self, fine: &Scene, lod: &Lod, settings: &LodSettings, level: impl Fn(usize) -> u32) -> bool {
+        let top = |i: usize| lod.chain(fine.volumes[i].grid).levels().len() as u32 - 1;
+        self.next.clear();
+        self.next.extend((0..fine.volumes.len()).map(|i| level(i).min(top(i))));
+        if self.next == self.levels {
+            return false;
+        }
+        std::mem::swap(&mut self.next, &mut self.levels);
+        self.per_level.clear();
+        self.per_level.resize(settings.max_level as usize + 1, 0);
+        let mut slot: Vec<Vec<Option<usize>>> =
+            fine.grids.iter().enumerate().map(|(g, _)| vec![None; lod.chain(g).levels().len()]).collect();
+        let s = &mut self.scene;
+        s.grids.clear();
+        for (i, &level) in self.levels.iter().enumerate() {
+            let (g, level) = (fine.volumes[i].grid, level as usize);
+            self.per_level[level] += 1;
+            s.volumes[i].grid = *slot[g][level].get_or_insert_with(|| {
+                s.grids.push(lod.chain(g).levels()[level].clone());
+                s.grids.len() - 1
+            });
+        }
+        true
+    }
+}
+
+/// The light pass's output and what it was computed from.
+#[derive(Debug)]
+struct LightState {
+    inputs: LightInputs,
+    /// What the light levels were chosen with ([`light_lod`]).
+    lod: Option<LodSettings>,
+    lit: LitScene,
 }
 
 /// The splat pipeline's buffers and the inputs they were computed from.
 #[derive(Debug)]
 pub struct SplatStages {
-    lit: Option<LitScene>,
+    /// Mip chains of the scene's grids, and the deepest level they hold.
+    lod: Option<(u32, Lod)>,
+    /// The scene at the view levels, and the settings and size they were chosen for.
+    view_scene: Option<Levelled>,
+    held: Option<(LodSettings, [u32; 2])>,
+    /// The scene at the light levels.
+    light_scene: Option<Levelled>,
+    light: Option<LightState>,
     view_pass: ViewPass,
     stream: SplatStream,
+    view: Option<View>,
     compositor: Compositor,
     image: Image,
-    light_inputs: Option<LightInputs>,
+    /// The image shows the current stream.
+    image_fresh: bool,
     view_inputs: Option<ViewInputs>,
     times: StageTimes,
 }
 
 impl SplatStages {
-    /// Empty stages compositing with `compositor`; the first [`Self::update`] runs everything.
+    /// Empty stages; [`Self::composite`] blends with `compositor`. The first [`Self::update`]
+    /// runs everything.
     #[must_use]
     pub fn new(compositor: Compositor) -> Self {
         Self {
-            lit: None,
+            lod: None,
+            view_scene: None,
+            held: None,
+            light_scene: None,
+            light: None,
             view_pass: ViewPass::new(),
             stream: SplatStream::default(),
+            view: None,
             compositor,
             image: Image::new(0, 0),
-            light_inputs: None,
+            image_fresh: false,
             view_inputs: None,
             times: StageTimes::default(),
         }
@@ -172,78 +287,199 @@ impl SplatStages {
 
     /// Forgets everything (after opening another scene: the volumes and grids changed).
     pub fn reset(&mut self) {
-        self.lit = None;
-        self.light_inputs = None;
+        self.lod = None;
+        self.view_scene = None;
+        self.held = None;
+        self.light_scene = None;
+        self.light = None;
         self.view_inputs = None;
+        self.view = None;
+        self.image_fresh = false;
     }
 
-    /// Brings the image up to date with `scene` seen at `size`, running only the stages whose
-    /// inputs changed. The scene must be valid (the caller validates edits).
-    pub fn update(&mut self, scene: &Scene, size: [u32; 2], settings: &SplatSettings) -> Result<StagesRun, StageError> {
+    /// The mip chains for `settings` (built on first use), or `None` without level of detail.
+    fn chains<'a>(
+        slot: &'a mut Option<(u32, Lod)>,
+        scene: &Scene,
+        settings: Option<&LodSettings>,
+    ) -> Result<Option<&'a Lod>, ModelError> {
+        let Some(settings) = settings else { return Ok(None) };
+        if slot.as_ref().is_none_or(|(max, _)| *max != settings.max_level) {
+            *slot = Some((settings.max_level, Lod::new(scene, settings)?));
+        }
+        Ok(slot.as_ref().map(|(_, lod)| lod))
+    }
+
+    /// Brings the splat stream up to date with `scene` seen at `size`, running only the stages
+    /// whose inputs changed. With `hold_levels` the view levels last chosen for the same
+    /// settings and size are kept (while the user drags). The scene must be valid (the caller
+    /// validates edits).
+    pub fn update(
+        &mut self,
+        scene: &Scene,
+        size: [u32; 2],
+        settings: &SplatSettings,
+        hold_levels: bool,
+    ) -> Result<StagesRun, StageError> {
         let mut ran = StagesRun::default();
-        let light = LightInputs::of(scene, &settings.light);
-        let mut lit = match self.lit.take() {
-            Some(lit) if lit.light_count() == scene.lights.len() => lit,
-            _ => {
-                self.light_inputs = None;
-                LitScene::new(scene)
+        let view = scene.camera.view(size[0], size[1]);
+        let lod = Self::chains(&mut self.lod, scene, settings.lod.as_ref())?;
+        let levels = lod.zip(settings.lod.as_ref());
+        if levels.is_none() {
+            self.view_scene = None;
+            self.light_scene = None;
+            self.held = None;
+        }
+
+        // View levels: from the camera, unless held.
+        let t = Instant::now();
+        let mut view_levels_changed = false;
+        if let Some((lod, ls)) = levels {
+            let levelled = Levelled::of(&mut self.view_scene, scene);
+            let held = hold_levels && !levelled.levels.is_empty() && self.held == Some((*ls, size));
+            if !held {
+                view_levels_changed = levelled.set_levels(scene, lod, ls, |i| lod.level(scene, &view, ls, i));
+                self.held = Some((*ls, size));
             }
-        };
-        if self.light_inputs.as_ref() != Some(&light) {
-            let t = Instant::now();
-            let result = light_pass::run(scene, &settings.light, &mut lit);
-            self.times.light_pass = t.elapsed().as_secs_f64();
+        }
+        let view_levels_seconds = t.elapsed().as_secs_f64();
+
+        // Light levels and the light pass.
+        let t = Instant::now();
+        let inputs = LightInputs::of(scene, settings);
+        let light_lod = light_lod(settings);
+        let same_inputs = self.light.as_ref().is_some_and(|l| l.inputs == inputs);
+        let same_lod = self.light.as_ref().is_some_and(|l| l.lod == light_lod);
+        let mut light_levels_changed = false;
+        if let Some((lod, ls)) = levels {
+            let fresh = self.light_scene.is_none();
+            let light_scene = Levelled::of(&mut self.light_scene, scene);
+            match ls.light_levels {
+                LightLevels::Separate => {
+                    if !same_inputs || !same_lod || fresh {
+                        let texels = light_pass::texels_at_volumes(scene, &settings.light)?;
+                        light_levels_changed =
+                            light_scene.set_levels(scene, lod, ls, |i| lod.light_level(scene, ls, texels[i], i));
+                    }
+                }
+                LightLevels::SameAsView => {
+                    let view_levels = self.view_scene.as_ref().map_or(&[][..], |v| &v.levels);
+                    light_levels_changed = light_scene.set_levels(scene, lod, ls, |i| view_levels[i]);
+                }
+            }
+        }
+        // A change of the level-of-detail settings alone (entering or leaving a drag's
+        // interactive frames) re-runs the pass only if it changed a light level.
+        let lod_toggled = self.light.as_ref().is_some_and(|l| l.lod.is_some() != light_lod.is_some());
+        if !same_inputs || light_levels_changed || lod_toggled {
+            let light_scene = self.light_scene.as_ref().map_or(scene, |l| &l.scene);
+            let light_settings = match levels {
+                // As `pipeline::light_stage`: coarser light levels keep the buffer's texel.
+                Some((_, ls)) if ls.light_levels == LightLevels::Separate => {
+                    settings.light.for_coarser(scene, light_scene)
+                }
+                _ => settings.light,
+            };
+            // The records follow the light scene's grids and the number of lights.
+            let mut lit = match self.light.take() {
+                Some(l) if !light_levels_changed && !lod_toggled && l.lit.light_count() == scene.lights.len() => l.lit,
+                _ => LitScene::new(light_scene),
+            };
             // On failure `lit` is dropped, so the next update starts from fresh records.
-            result?;
-            self.light_inputs = Some(light);
+            light_pass::run(light_scene, &light_settings, &mut lit)?;
+            self.light = Some(LightState { inputs, lod: light_lod, lit });
+            self.times.light_pass = t.elapsed().as_secs_f64();
             ran.light_pass = true;
         }
-        let lit = self.lit.insert(lit);
-        let view_inputs = ViewInputs::of(scene, size, settings.compositing);
-        if ran.light_pass || self.view_inputs.as_ref() != Some(&view_inputs) {
-            let view = scene.camera.view(size[0], size[1]);
+        let Some(light) = self.light.as_mut() else { return Ok(ran) };
+        light.lod = light_lod;
+        let light = &*light;
+
+        // The view pass.
+        let view_inputs = ViewInputs::of(scene, size, settings);
+        if ran.light_pass || view_levels_changed || self.view_inputs.as_ref() != Some(&view_inputs) {
             let t = Instant::now();
-            self.view_pass.run(scene, lit, &view, &mut self.stream);
-            self.times.view_pass = t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            match &mut self.compositor {
-                Compositor::Cpu(c) => c.composite(&view, &self.stream, settings.compositing, &mut self.image),
-                Compositor::Gpu(r) => self.image = r.render(&view, &self.stream, settings.compositing)?,
-            }
-            self.times.composite = t.elapsed().as_secs_f64();
+            let view_scene = self.view_scene.as_ref().map_or(scene, |l| &l.scene);
+            let light_scene = self.light_scene.as_ref().map_or(scene, |l| &l.scene);
+            self.view_pass.set_occlusion(settings.occlusion);
+            self.view_pass.run_with_light(view_scene, light_scene, &light.lit, &view, &mut self.stream);
+            // Choosing the view levels counts as view-pass time.
+            self.times.view_pass = view_levels_seconds + t.elapsed().as_secs_f64();
             self.view_inputs = Some(view_inputs);
+            self.view = Some(view);
+            self.image_fresh = false;
             ran.view = true;
         }
         Ok(ran)
     }
 
-    /// The latest image: premultiplied radiance without the background.
+    /// The latest splat stream (back to front) and the view it was made for; `None` before the
+    /// first update.
+    #[must_use]
+    pub fn stream(&self) -> Option<(&View, &SplatStream)> {
+        self.view.as_ref().map(|v| (v, &self.stream))
+    }
+
+    /// Blends the latest stream into the image with the [`Compositor`] unless the image already
+    /// shows it; the image is premultiplied radiance without the background.
+    pub fn composite(&mut self) -> Result<&Image, StageError> {
+        let (Some(view), false) = (&self.view, self.image_fresh) else { return Ok(&self.image) };
+        let compositing = self.view_inputs.as_ref().map_or(Compositing::Physical, |v| v.compositing);
+        let t = Instant::now();
+        match &mut self.compositor {
+            Compositor::Cpu(c) => c.composite(view, &self.stream, compositing, &mut self.image),
+            Compositor::Gpu(r) => self.image = r.render(view, &self.stream, compositing)?,
+        }
+        self.times.composite = t.elapsed().as_secs_f64();
+        self.image_fresh = true;
+        Ok(&self.image)
+    }
+
+    /// The image of the last [`Self::composite`] (possibly of an older stream).
     #[must_use]
     pub fn image(&self) -> &Image {
         &self.image
     }
 
-    /// Seconds each stage took the last time it ran.
+    /// Seconds each stage took the last time it ran (`composite`: the last
+    /// [`Self::composite`], or what the caller recorded with [`Self::set_composite_time`]).
     #[must_use]
     pub fn times(&self) -> StageTimes {
         self.times
     }
 
-    /// The compositor in use.
+    /// Records the time of compositing done by the caller (the GPU view).
+    pub fn set_composite_time(&mut self, seconds: f64) {
+        self.times.composite = seconds;
+    }
+
+    /// The compositor [`Self::composite`] uses.
     #[must_use]
     pub fn compositor(&self) -> &Compositor {
         &self.compositor
     }
 
-    /// Switches the compositor; the next update re-composites.
+    /// Switches the compositor; the next [`Self::composite`] re-composites.
     pub fn set_compositor(&mut self, compositor: Compositor) {
         self.compositor = compositor;
-        self.view_inputs = None;
+        self.image_fresh = false;
     }
 
     /// Number of splats in the latest view.
     #[must_use]
     pub fn splat_count(&self) -> usize {
         self.stream.splats.len()
+    }
+
+    /// Instances per level of detail in the latest view levels (empty without level of detail).
+    #[must_use]
+    pub fn instances_per_level(&self) -> &[usize] {
+        self.view_scene.as_ref().map_or(&[], |v| &v.per_level)
+    }
+
+    /// Instances per level of detail in the latest light levels (empty without level of detail).
+    #[must_use]
+    pub fn instances_per_light_level(&self) -> &[usize] {
+        self.light_scene.as_ref().map_or(&[], |v| &v.per_level)
     }
 }

@@ -8,6 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;
+use kasumi_core::lod::LodSettings;
 use kasumi_core::pipeline::SplatSettings;
 use kasumi_core::scene::{Camera, Light, Projection};
 use kasumi_core::{ModelError, Scene};
@@ -26,6 +27,46 @@ pub enum Method {
     Reference,
 }
 
+/// How the viewer lowers its quality while the user drags (the camera, a light, a slider), and
+/// refines when the mouse is released.
+///
+/// Dragging re-renders every frame, so each frame must be cheap: the view is rendered at
+/// `1/downscale` of its size (shown with nearest upscaling) at a coarser level of detail in
+/// both passes, and the view levels chosen at the start of the drag are held. (An orbit never
+/// re-runs the light pass anyway: its levels come from the shadow buffer, not the camera.) On
+/// release the view is rendered once more at full size with [`ViewerState::settings`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interaction {
+    /// Lower the quality while dragging at all.
+    pub enabled: bool,
+    /// Internal resolution divisor while dragging (1: full size).
+    pub downscale: u32,
+    /// Level-of-detail bias while dragging: the largest drawn cell in internal pixels, and the
+    /// largest cell of the light pass in shadow-buffer texels (`LodSettings::light_bias`).
+    pub lod_bias: f32,
+    /// Largest optical depth per cell that coarsening may reach while dragging.
+    pub lod_max_tau: f32,
+}
+
+impl Default for Interaction {
+    fn default() -> Self {
+        // Measured on the default cloud at 800×600 on lavapipe (docs/viewer.md): a quarter of
+        // the resolution and one splat per particle (level 2 of the 4³ templates) are what
+        // bring a frame near 15 fps; half the resolution is 3–4× slower.
+        Self { enabled: true, downscale: 4, lod_bias: 16.0, lod_max_tau: 2.0 }
+    }
+}
+
+/// Which quality a frame was rendered at.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FrameMode {
+    /// [`ViewerState::settings`] at the view's full size.
+    #[default]
+    Refined,
+    /// [`Interaction`]'s lower quality, while the user drags.
+    Interactive,
+}
+
 /// The viewer's editable state.
 #[derive(Clone, Debug)]
 pub struct ViewerState {
@@ -37,8 +78,10 @@ pub struct ViewerState {
     pub initial_camera: Camera,
     /// The camera as the mouse moves it.
     pub orbit: Orbit,
-    /// Splat pipeline settings.
+    /// Splat pipeline settings (of refined frames, and of `kasumi render`).
     pub settings: SplatSettings,
+    /// The lower quality used while dragging.
+    pub interaction: Interaction,
     /// Which renderer the view shows.
     pub method: Method,
     /// Show the overlays (timings, light arrow) drawn over the 3D view.
@@ -56,9 +99,28 @@ impl ViewerState {
             path,
             orbit,
             settings: SplatSettings::default(),
+            interaction: Interaction::default(),
             method: Method::Splat,
             show_overlays: true,
         })
+    }
+
+    /// The settings and internal size of a frame in `mode` for a view of `size` pixels.
+    #[must_use]
+    pub fn frame_settings(&self, mode: FrameMode, size: [u32; 2]) -> (SplatSettings, [u32; 2]) {
+        let i = &self.interaction;
+        if mode == FrameMode::Refined || !i.enabled {
+            return (self.settings, size);
+        }
+        let mut settings = self.settings;
+        let lod = settings.lod.get_or_insert_with(LodSettings::default);
+        lod.bias = lod.bias.max(i.lod_bias);
+        // A light drag re-runs the light pass every frame: at the refined light levels (one
+        // texel per cell) it would cost as much as the rest of the frame.
+        lod.light_bias = lod.light_bias.max(i.lod_bias);
+        lod.max_tau = lod.max_tau.max(i.lod_max_tau);
+        let d = i.downscale.max(1);
+        (settings, [size[0].div_ceil(d).max(1), size[1].div_ceil(d).max(1)])
     }
 
     /// Sets the camera by numbers (numeric entry): position, target and projection; the up

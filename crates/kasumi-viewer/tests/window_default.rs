@@ -8,7 +8,7 @@
 
 mod common;
 
-use kasumi_core::pipeline::{SplatSettings, render_splat};
+use kasumi_core::pipeline::render_splat;
 use kasumi_viewer::{ViewerOptions, ViewerState, run_state, scene_io};
 
 #[test]
@@ -24,13 +24,17 @@ fn view_region_matches_a_direct_render_of_the_default_scene() {
     state.show_overlays = false;
     let opts =
         ViewerOptions { window_size: [780.0, 320.0], screenshot: Some(shot.clone()), ..ViewerOptions::default() };
-    if let Err(e) = run_state(state.clone(), loaded.file, &opts) {
-        common::window_failed_or_skip(test, &e);
-        return;
-    }
+    let backend = match run_state(state.clone(), loaded.file, &opts) {
+        Ok(backend) => backend,
+        Err(e) => {
+            common::window_failed_or_skip(test, &e);
+            return;
+        }
+    };
+    common::check_backend(test, &backend);
     let view = common::read_png(&shot);
     let scene = state.scene_for_size(view.width(), view.height());
-    let (direct, _) = render_splat(&scene, &SplatSettings::default()).expect("direct render");
+    let (direct, _) = render_splat(&scene, &state.settings).expect("direct render");
     let direct_tm = common::tone_mapped(&direct, scene.background, scene.film.exposure);
     let flip = common::flip(&view, &direct_tm);
     let coverage = common::coverage(&direct);

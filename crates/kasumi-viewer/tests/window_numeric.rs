@@ -6,7 +6,7 @@
 mod common;
 
 use glam::Vec3;
-use kasumi_core::pipeline::{SplatSettings, render_splat};
+use kasumi_core::pipeline::render_splat;
 use kasumi_core::scene::Projection;
 use kasumi_viewer::{ViewerOptions, ViewerState, run_state, scene_io};
 
@@ -35,16 +35,20 @@ fn numeric_edits_match_a_direct_render_of_the_saved_scene() {
     assert_ne!(state.scene.camera, before);
     let opts =
         ViewerOptions { window_size: [760.0, 340.0], screenshot: Some(shot.clone()), ..ViewerOptions::default() };
-    if let Err(e) = run_state(state.clone(), loaded.file.clone(), &opts) {
-        common::window_failed_or_skip(test, &e);
-        return;
-    }
+    let backend = match run_state(state.clone(), loaded.file.clone(), &opts) {
+        Ok(backend) => backend,
+        Err(e) => {
+            common::window_failed_or_skip(test, &e);
+            return;
+        }
+    };
+    common::check_backend(test, &backend);
     let view = common::read_png(&shot);
     let lost = scene_io::save(&saved, &loaded.file, &state.scene, [view.width(), view.height()]).expect("saves");
     assert!(lost.is_empty(), "material edits lost: {lost:?}");
     let scene = kasumi_scenes::file::load(&saved).expect("the saved scene loads");
     assert_eq!((scene.film.width, scene.film.height), (view.width(), view.height()));
-    let (direct, _) = render_splat(&scene, &SplatSettings::default()).expect("direct render");
+    let (direct, _) = render_splat(&scene, &state.settings).expect("direct render");
     let direct_tm = common::tone_mapped(&direct, scene.background, scene.film.exposure);
     let flip = common::flip(&view, &direct_tm);
     println!("{test}: {}×{} view, FLIP mean {flip:.2e} against the saved scene", view.width(), view.height());

@@ -29,6 +29,15 @@ pub fn window_failed_or_skip(test: &str, e: &kasumi_viewer::ViewerError) {
     eprintln!("skipping {test}: {e}");
 }
 
+/// Prints where the window drew the splats; under `CI=true` (lavapipe's Vulkan adapter has
+/// `FLOAT32_BLENDABLE`) it must be the paint callback on egui's device, not the image path.
+pub fn check_backend(test: &str, backend: &str) {
+    println!("{test}: {backend}");
+    if std::env::var("CI").as_deref() == Ok("true") {
+        assert!(backend.starts_with("GPU view on egui's device"), "{test}: the window fell back: {backend}");
+    }
+}
+
 /// An 8-bit sRGB PNG as an opaque linear image.
 pub fn read_png(path: &Path) -> Image {
     let png = image::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).to_rgb8();
