@@ -16,6 +16,7 @@
 //! | [`thin_voxels`] | many thin, rotated boxes (cells much thinner than wide) |
 //! | [`asymmetric_two_lights`] | an asymmetric analytic field lit by two lights (mirrored axes show) |
 //! | [`many_boxes`] | any number of small overlapping spheres (the 100,000-box stress scene) |
+//! | [`field_in_rotated_box`] | any grid in a rotated box, HG medium, oblique light (the convergence and mip-level scenes) |
 
 use std::sync::Arc;
 
@@ -327,4 +328,33 @@ impl SplitMix64 {
     fn symmetric(&mut self) -> f32 {
         2.0 * self.unit() - 1.0
     }
+}
+
+/// `grid` in a rotated box of edge 1.1 at the origin: an HG (g = 0.4) medium of γ = 6, one
+/// oblique light and a perspective camera framing it at `size²` pixels. With
+/// [`procedural::asymmetric_field`] at several resolutions it is the splat method's
+/// convergence scene; with coarser mip levels of one grid, the level-of-detail scene.
+#[must_use]
+pub fn field_in_rotated_box(grid: Grid, size: u32) -> Scene {
+    let mut s = homogeneous_cube(size, size);
+    s.camera = Camera {
+        position: Vec3::new(0.6, 0.5, 2.6),
+        target: Vec3::ZERO,
+        up: Vec3::Y,
+        projection: Projection::Perspective { fov_y_deg: 30.0 },
+    };
+    s.grids = vec![Arc::new(grid)];
+    s.materials = vec![Material {
+        name: "field".into(),
+        gamma: 6.0,
+        kind: MaterialKind::Phase { albedo: Vec3::splat(0.9), phase: Phase::HenyeyGreenstein { g: 0.4 } },
+        emission: Vec3::ZERO,
+        attenuation: None,
+    }];
+    s.volumes[0].transform = Transform::centred(Vec3::ZERO, Vec3::splat(1.1), Quat::from_rotation_y(0.5));
+    s.lights = vec![Light::Directional {
+        direction: Vec3::new(0.5, -0.8, -0.3).normalize(),
+        irradiance: Vec3::new(3.0, 2.8, 2.5),
+    }];
+    s
 }

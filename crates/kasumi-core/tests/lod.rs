@@ -5,11 +5,11 @@
 
 use std::sync::Arc;
 
-use glam::{Quat, UVec3, Vec3};
+use glam::{UVec3, Vec3};
 use kasumi_core::lod::{MipChain, MipFilter, downsample};
 use kasumi_core::metrics::rel_l2;
 use kasumi_core::pipeline::{SplatSettings, render_splat};
-use kasumi_core::scene::{Camera, Grid, Light, Material, MaterialKind, Phase, Projection, Transform};
+use kasumi_core::scene::{Grid, Light};
 use kasumi_core::{Image, Scene, procedural, test_scenes};
 
 /// Optical depth per unit density along the ray `o + t·d` (unit-cube units, `|d| = 1`)
@@ -87,27 +87,7 @@ fn density_levels_keep_the_optical_depth_of_every_bundle() {
 /// [`procedural::asymmetric_field`] at `n³` in a rotated box, HG medium, one oblique light,
 /// perspective camera at `size²` pixels (the convergence scene of `splat_reference`).
 fn analytic(grid: Grid, size: u32) -> Scene {
-    let mut s = test_scenes::homogeneous_cube(size, size);
-    s.camera = Camera {
-        position: Vec3::new(0.6, 0.5, 2.6),
-        target: Vec3::ZERO,
-        up: Vec3::Y,
-        projection: Projection::Perspective { fov_y_deg: 30.0 },
-    };
-    s.grids = vec![Arc::new(grid)];
-    s.materials = vec![Material {
-        name: "field".into(),
-        gamma: 6.0,
-        kind: MaterialKind::Phase { albedo: Vec3::splat(0.9), phase: Phase::HenyeyGreenstein { g: 0.4 } },
-        emission: Vec3::ZERO,
-        attenuation: None,
-    }];
-    s.volumes[0].transform = Transform::centred(Vec3::ZERO, Vec3::splat(1.1), Quat::from_rotation_y(0.5));
-    s.lights = vec![Light::Directional {
-        direction: Vec3::new(0.5, -0.8, -0.3).normalize(),
-        irradiance: Vec3::new(3.0, 2.8, 2.5),
-    }];
-    s
+    test_scenes::field_in_rotated_box(grid, size)
 }
 
 #[test]

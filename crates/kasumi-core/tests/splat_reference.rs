@@ -3,16 +3,15 @@
 //! docs/method.md is `table` (ignored, ~3 minutes):
 //! `cargo test --release -p kasumi-core --test splat_reference -- --ignored --nocapture`.
 
-use std::sync::Arc;
 use std::time::Instant;
 
-use glam::{Quat, UVec3, Vec3};
+use glam::{UVec3, Vec3};
 use kasumi_core::metrics::{rel_l2, rel_l2_blocks};
 use kasumi_core::pipeline::{SplatSettings, render_splat};
 use kasumi_core::procedural;
 use kasumi_core::progress::NoProgress;
 use kasumi_core::reference::{self, ReferenceSettings};
-use kasumi_core::scene::{Camera, Light, Material, MaterialKind, Phase, Projection, Transform};
+use kasumi_core::scene::{Camera, Projection};
 use kasumi_core::{Image, Scene, test_scenes};
 
 /// The reference at `spp × spp` rays per pixel (default steps): 2 in the regular tests to
@@ -35,27 +34,7 @@ fn splat(s: &Scene, settings: &SplatSettings) -> (Image, f64) {
 /// The analytic [`procedural::asymmetric`] field sampled at `n³` in a rotated box: HG medium,
 /// one oblique light, perspective camera framing it at `size²` pixels.
 fn analytic(n: u32, size: u32) -> Scene {
-    let mut s = test_scenes::homogeneous_cube(size, size);
-    s.camera = Camera {
-        position: Vec3::new(0.6, 0.5, 2.6),
-        target: Vec3::ZERO,
-        up: Vec3::Y,
-        projection: Projection::Perspective { fov_y_deg: 30.0 },
-    };
-    s.grids = vec![Arc::new(procedural::asymmetric_field(UVec3::splat(n), 1.0).unwrap())];
-    s.materials = vec![Material {
-        name: "field".into(),
-        gamma: 6.0,
-        kind: MaterialKind::Phase { albedo: Vec3::splat(0.9), phase: Phase::HenyeyGreenstein { g: 0.4 } },
-        emission: Vec3::ZERO,
-        attenuation: None,
-    }];
-    s.volumes[0].transform = Transform::centred(Vec3::ZERO, Vec3::splat(1.1), Quat::from_rotation_y(0.5));
-    s.lights = vec![Light::Directional {
-        direction: Vec3::new(0.5, -0.8, -0.3).normalize(),
-        irradiance: Vec3::new(3.0, 2.8, 2.5),
-    }];
-    s
+    test_scenes::field_in_rotated_box(procedural::asymmetric_field(UVec3::splat(n), 1.0).unwrap(), size)
 }
 
 /// The convergence table: the splat images of 16³, 32³, 64³ samplings against the reference
