@@ -21,6 +21,8 @@ use kasumi_core::Scene;
 use kasumi_core::image::Image;
 use kasumi_core::io::image_io::{self, ImageFormat, ToneMap};
 use kasumi_core::light_pass::LightPassSettings;
+use kasumi_core::merge::MergeSettings;
+use kasumi_core::occlusion::OcclusionSettings;
 use kasumi_core::pipeline::{self, Quality, SplatSettings};
 use kasumi_core::reference::{self, ReferenceSettings};
 
@@ -56,6 +58,14 @@ pub struct Args {
     /// target relL2 such as `0.01` (the cheapest level whose budget is within it; docs/lod.md).
     #[arg(long, value_parser = parse_quality)]
     pub quality: Option<Quality>,
+    /// Splat: occlusion culling, `off` or its ε (default 0.001: no pixel moves by more than ε
+    /// times the brightest source hidden; docs/lod.md §2).
+    #[arg(long, value_parser = parse_occlusion, value_name = "off|ε")]
+    pub occlusion: Option<Culling>,
+    /// Splat: merge each group of many instances of one material into one grid of this many
+    /// cells along its longest axis (level of detail across instances; docs/lod.md §5).
+    #[arg(long, value_name = "CELLS")]
+    pub merge: Option<u32>,
     /// Reference: eye rays per pixel per axis (default 4, i.e. 16 rays a pixel).
     #[arg(long)]
     pub spp: Option<u32>,
@@ -111,6 +121,28 @@ pub fn parse_size(s: &str) -> Result<[u32; 2], String> {
         _ => Err(format!("{v:?} in {s:?} must be a whole number of pixels in 1..=16384")),
     };
     Ok([side(w)?, side(h)?])
+}
+
+/// `--occlusion`: culling off, or on at this ε.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Culling(pub Option<f32>);
+
+impl Culling {
+    /// Sets `settings`' occlusion culling to this (one-pixel texels).
+    pub fn apply(self, settings: &mut SplatSettings) {
+        settings.occlusion = self.0.map(|epsilon| OcclusionSettings { epsilon, ..OcclusionSettings::default() });
+    }
+}
+
+/// Parses `off` or an ε in `(0, 1)`.
+pub fn parse_occlusion(s: &str) -> Result<Culling, String> {
+    if s.trim().eq_ignore_ascii_case("off") {
+        return Ok(Culling(None));
+    }
+    match s.trim().parse::<f32>() {
+        Ok(e) if e > 0.0 && e < 1.0 => Ok(Culling(Some(e))),
+        _ => Err(format!("{s:?} is not off or an ε in (0, 1) such as 0.001")),
+    }
 }
 
 /// Parses `low`, `medium`, `high` or a target relL2 in `(0, 1)`.
@@ -188,6 +220,9 @@ fn check_args(args: &Args) -> Result<()> {
     if args.method == Method::Reference && args.quality.is_some() {
         bail!("--quality sets the splat method's level of detail: use it with --method splat");
     }
+    if args.method == Method::Reference && (args.occlusion.is_some() || args.merge.is_some()) {
+        bail!("--occlusion and --merge change the splat method only: use them with --method splat");
+    }
     if args.method == Method::Splat && (args.spp.is_some() || args.step.is_some()) {
         bail!("--spp and --step set the reference renderer's quality: use them with --method reference");
     }
@@ -236,6 +271,10 @@ fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> 
             p.occlusion.map_or("off".to_string(), |e| format!("at ε = {e}"))
         );
     }
+    if let Some(c) = args.occlusion {
+        c.apply(&mut settings);
+    }
+    settings.merge = args.merge.map(MergeSettings::with_cells);
     let context = || format!("{}: the splat render failed", args.scene.display());
     let t = Instant::now();
     let gpu = match args.backend {
@@ -301,5 +340,8 @@ mod tests {
         assert_eq!(super::parse_quality("0.01"), Ok(Quality::High));
         assert!(super::parse_quality("0.0001").unwrap_err().contains("high"));
         assert!(super::parse_quality("fast").unwrap_err().contains("is not low"));
+        assert_eq!(super::parse_occlusion("OFF"), Ok(super::Culling(None)));
+        assert_eq!(super::parse_occlusion("0.01"), Ok(super::Culling(Some(0.01))));
+        assert!(super::parse_occlusion("1").unwrap_err().contains("(0, 1)"));
     }
 }

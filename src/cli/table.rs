@@ -101,6 +101,13 @@ pub struct Args {
     /// the automatic level of detail.
     #[arg(long, value_name = "N")]
     pub level: Option<u32>,
+    /// Occlusion culling, `off` or its ε (default: on at 0.001, as `kasumi render`).
+    #[arg(long, value_parser = super::render::parse_occlusion, value_name = "off|ε")]
+    pub occlusion: Option<super::render::Culling>,
+    /// Merge each group of many instances of one material into one grid of this many cells
+    /// along its longest axis (as `kasumi render --merge`).
+    #[arg(long, value_name = "CELLS")]
+    pub merge: Option<u32>,
     /// Keep (and reuse) each row's reference tiles in this folder.
     #[arg(long, value_name = "DIR")]
     pub cache: Option<PathBuf>,
@@ -129,6 +136,12 @@ struct Row {
     voxels: usize,
     /// Splats the view pass drew.
     splats: usize,
+    /// Occlusion culling's ε, `None` when off (rows before culling had none).
+    #[serde(default)]
+    occlusion_epsilon: Option<f32>,
+    /// Instance merging's cells along the longest axis (`--merge`), `None` when off.
+    #[serde(default)]
+    merge_cells: Option<u32>,
     splat_seconds: f64,
     /// CPU seconds of the splat render, all threads.
     splat_cpu_seconds: Option<f64>,
@@ -173,6 +186,7 @@ impl Row {
     fn same_as(&self, other: &Row) -> bool {
         (self.scene == other.scene && self.quick == other.quick)
             && (self.width, self.height, self.level) == (other.width, other.height, other.level)
+            && (self.occlusion_epsilon, self.merge_cells) == (other.occlusion_epsilon, other.merge_cells)
     }
 }
 
@@ -300,7 +314,11 @@ fn run(args: Args) -> Result<()> {
     report.reference_spp = settings.spp;
     report.reference_step = settings.step;
     report.flip_pixels_per_degree = FlipSettings::default().pixels_per_degree;
-    let splat_settings = splat_settings(args.level);
+    let mut splat_settings = splat_settings(args.level);
+    if let Some(c) = args.occlusion {
+        c.apply(&mut splat_settings);
+    }
+    splat_settings.merge = args.merge.map(kasumi_core::merge::MergeSettings::with_cells);
     let mut compositor = Compositor::new(args.backend, splat_settings.tile)?;
     eprintln!("kasumi table: compositing on {} ({})", compositor.backend(), compositor.adapter());
     for name in &args.scenes {
@@ -495,9 +513,11 @@ fn measure(
         stages.light_pass, stages.view_pass, stages.composite
     );
     // The levels the view pass drew, outside the timing (the pipeline does the same work).
+    let merged = splat_settings.merge.as_ref().map(|m| kasumi_core::merge::merge_instances(scene, m)).transpose()?;
+    let drawn = merged.as_ref().map_or(scene, |(s, _)| s);
     let instances_per_level = match &splat_settings.lod {
-        Some(lod) => Lod::new(scene, lod)?.apply(scene, &scene.view(), lod).1.per_level,
-        None => vec![scene.volumes.len()],
+        Some(lod) => Lod::new(drawn, lod)?.apply(drawn, &drawn.view(), lod).1.per_level,
+        None => vec![drawn.volumes.len()],
     };
 
     let film = [scene.film.width, scene.film.height];
@@ -572,6 +592,8 @@ fn measure(
         volumes: scene.volumes.len(),
         voxels: scene.voxel_count(),
         splats,
+        occlusion_epsilon: splat_settings.occlusion.map(|o| o.epsilon),
+        merge_cells: splat_settings.merge.map(|m| m.cells),
         splat_seconds,
         splat_cpu_seconds,
         splat_stage_seconds: stages,
@@ -655,6 +677,9 @@ fn markdown_row(r: &Row) -> String {
     let conv = r.reference_convergence_rel_l2.map_or_else(|| "—".to_owned(), |v| format!("{:.2}%", 100.0 * v));
     let st = &r.splat_stage_seconds;
     let levels: Vec<String> = r.instances_per_level.iter().map(usize::to_string).collect();
+    let culled = r.occlusion_epsilon.map_or_else(String::new, |e| format!(" (culled at ε {e})"));
+    let merged = r.merge_cells.map_or_else(String::new, |c| format!(" (merged, {c} cells)"));
+    let splats = format!("{}{culled}{merged}", r.splats);
     format!(
         "| {}{} | {}×{} | {} ({}) | {} | {} | {:.2} s{} (light {:.2} + view {:.2} + composite {:.2}) | {:.1} s{}{} on {} tiles → {:.0} s | {:.2}% | {:.3} | {:.0}× | {} |",
         r.scene,
@@ -664,7 +689,7 @@ fn markdown_row(r: &Row) -> String {
         level_name(r.level),
         levels.join("/"),
         r.volumes,
-        r.splats,
+        splats,
         r.splat_seconds,
         cpu(r.splat_cpu_seconds),
         st.light_pass,
@@ -796,6 +821,8 @@ mod tests {
             volumes: 1,
             voxels: 1,
             splats: 1,
+            occlusion_epsilon: None,
+            merge_cells: None,
             splat_seconds: seconds,
             splat_cpu_seconds: None,
             splat_stage_seconds: StageTimes::default(),

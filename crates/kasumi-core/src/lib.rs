@@ -46,6 +46,7 @@ pub mod kernel;
 pub mod light_pass;
 pub mod lit;
 pub mod lod;
+pub mod merge;
 pub mod metrics;
 pub mod occlusion;
 pub mod pipeline;

@@ -35,20 +35,30 @@
 //! `s₀`: with `ε = 10⁻³` no pixel moves by more than 0.1% of the brightest thing hidden behind
 //! it.
 //!
-//! **Cost.** One pass over the kept voxels, single-threaded (it is a front-to-back
-//! dependency), a pixel rectangle per voxel and five slab tests per covered texel per dual
-//! cell; measured against what it saves in docs/lod.md §2.
+//! **Cost and parallelism.** The pass runs on the sorted stream (sequential reads), after
+//! the view pass's gather. The front-to-back dependency is per pixel only, so the buffer is cut
+//! into horizontal bands, each with its own texel rows and its own queue of waiting blocks,
+//! run in parallel: each band walks the whole stream, skips the voxels whose rectangle misses
+//! its rows (one projection of four box corners, [`crate::splat::box_pixel_bounds`]), and a
+//! voxel is kept when any band it touches sees it. Every argument above holds per pixel, and
+//! each pixel lies in one band. A block is deposited only in the bands whose queues hold it,
+//! which can only delay it (conservative). The dual blocks' minima are a dense array per
+//! template and block size ([`block_minima`]), found from the voxel's centre. Measured against
+//! what it saves in docs/lod.md §2.
 //!
 //! Sources: Greene, Kass & Miller 1993, "Hierarchical Z-buffer visibility" (culling against
 //! what is already drawn); Zhang et al. 1997, "Visibility culling using hierarchical occlusion
 //! maps" (opacity rather than depth, and the conservative coarse buffer).
 
 use std::collections::VecDeque;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 
-use glam::{Mat3, Vec2, Vec3};
+use glam::{Mat3, UVec3, Vec2, Vec3};
+use rayon::prelude::*;
 
-use crate::scene::{Scene, View, Volume};
-use crate::splat::{MIN_FOOTPRINT_PX, SplatFrame, splat_pixel_bounds};
+use crate::scene::{Grid, Scene, View};
+use crate::splat::{MIN_FOOTPRINT_PX, Splat, SplatFrame, SplatStream, box_pixel_bounds};
 
 /// Occlusion-culling settings.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -58,32 +68,18 @@ pub struct OcclusionSettings {
     /// every pixel it covers (the bound of the module docs: radiance changes by at most
     /// `epsilon` times the brightest source hidden).
     pub epsilon: f32,
-    /// Edge of a buffer texel in pixels.
+    /// Edge of a buffer texel in pixels. One-pixel texels cull the most (docs/lod.md §2):
+    /// a texel's bound is its thinnest pixel's.
     pub texel_px: u32,
 }
 
 impl Default for OcclusionSettings {
     fn default() -> Self {
-        Self { epsilon: 1e-3, texel_px: 4 }
+        Self { epsilon: 1e-3, texel_px: 1 }
     }
 }
 
-/// What one voxel is to the culling pass.
-#[derive(Clone, Copy, Debug)]
-pub struct Candidate {
-    /// The voxel's volume.
-    pub volume: u32,
-    /// World centre.
-    pub centre: Vec3,
-    /// Unit-cube corner of the dual block it starts (its own centre).
-    pub dual_lo: Vec3,
-    /// Unit-cube size of that block (the distance to the centre of its far cell).
-    pub dual_size: Vec3,
-    /// `γ·ρmin` over the block's cells ([`dual_minima`]); 0 when it cannot occlude.
-    pub sigma_min: f32,
-}
-
-/// A dual cell waiting until the voxels being tested lie behind it.
+/// A dual block waiting until the voxels being tested lie behind it.
 #[derive(Clone, Copy, Debug)]
 struct Pending {
     z_max: f32,
@@ -98,40 +94,129 @@ struct Pending {
 struct VolumeInfo {
     /// Depth extent of one cell's edge vectors along the view: `aᵢ·forward`.
     along: Vec3,
-    /// Depth extent of a voxel's kernel support in front of its centre.
-    support_depth: f32,
-    /// True when the volume's splats are not dilated (cells of at least a pixel).
+    /// Camera-space half-extents of a voxel's kernel support.
+    half: Vec3,
+    /// True when the volume's splats are not dilated (cells of at least a pixel) and absorb.
     occludes: bool,
-    /// World (relative to the translation) to unit-cube coordinates.
+    /// World (relative to `translation`) to unit-cube coordinates.
     to_local: Mat3,
+    translation: Vec3,
+    dims: UVec3,
+    /// Dual-block edge in cells ([`block_cells`]) and its minima in [`Occlusion::minima`].
+    block: u32,
+    minima: usize,
+    /// `γ·density_scale`: block minima of density → extinction.
+    sigma_scale: f32,
+}
+
+/// One horizontal band of the buffer: texel rows `rows`, their bounds, and its queue.
+#[derive(Clone, Debug, Default)]
+struct Band {
+    rows: (u32, u32),
+    tau: Vec<f32>,
+    pending: VecDeque<Pending>,
+}
+
+/// Block minima per (template grid, block edge) ([`block_minima`]).
+type BlockMinima = (Arc<Grid>, u32, Arc<Vec<f32>>);
+
+/// What every band reads.
+struct Shared<'a> {
+    scene: &'a Scene,
+    view: &'a View,
+    k: u32,
+    tw: u32,
+    tau_eps: f32,
+    rays: &'a [(Vec3, Vec3)],
+    per_texel: usize,
+    info: &'a [VolumeInfo],
+    minima: &'a [BlockMinima],
+}
+
+/// Texel rectangle of a voxel that is off screen.
+const OFF_SCREEN: u32 = u32::MAX;
+
+/// Per voxel, front-to-back rank order, computed once in parallel for all bands: its texel
+/// rectangle (`lo` = x0 | y0 << 16, `hi` = x1 | y1 << 16, inclusive; `lo` = [`OFF_SCREEN`]
+/// when off screen) and the texel rows its rectangle or its dual block reach (`y0 | y1 << 16`).
+struct Probes<'a> {
+    lo: &'a mut [u32],
+    hi: &'a mut [u32],
+    reach: &'a mut [u32],
+}
+
+impl Probes<'_> {
+    fn fill(self, view: &View, k: u32, info: &[VolumeInfo], splats: &[Splat]) {
+        let n = splats.len();
+        let chunk = 4096;
+        self.lo
+            .par_chunks_mut(chunk)
+            .zip(self.hi.par_chunks_mut(chunk))
+            .zip(self.reach.par_chunks_mut(chunk))
+            .enumerate()
+            .for_each(|(c, ((lo, hi), reach))| {
+                for (j, ((lo, hi), reach)) in lo.iter_mut().zip(hi.iter_mut()).zip(reach.iter_mut()).enumerate() {
+                    let s = &splats[n - 1 - (c * chunk + j)];
+                    let info = &info[s.frame as usize];
+                    let centre = Vec3::from(s.centre);
+                    let Some(r) = box_pixel_bounds(view, centre, info.half) else {
+                        *lo = OFF_SCREEN;
+                        continue;
+                    };
+                    let (x0, y0, x1, y1) = (r[0] / k, r[1] / k, (r[2] - 1) / k, (r[3] - 1) / k);
+                    *lo = x0 | y0 << 16;
+                    *hi = x1 | y1 << 16;
+                    // A dual block reaches `block` cells past its voxel's centre.
+                    let (mut ry0, mut ry1) = (y0, y1);
+                    if info.occludes
+                        && info.block > 1
+                        && block_corner(info, centre).is_some()
+                        && let Some(r) = box_pixel_bounds(view, centre, info.half * info.block as f32)
+                    {
+                        ry0 = ry0.min(r[1] / k);
+                        ry1 = ry1.max((r[3] - 1) / k);
+                    }
+                    *reach = ry0 | ry1 << 16;
+                }
+            });
+    }
+}
+
+/// One bit per voxel, set by whichever band sees it.
+#[derive(Debug, Default)]
+struct KeptBits(Vec<AtomicU64>);
+
+impl Clone for KeptBits {
+    fn clone(&self) -> Self {
+        Self(self.0.iter().map(|b| AtomicU64::new(b.load(Ordering::Relaxed))).collect())
+    }
 }
 
 /// Reusable state of the culling pass.
 #[derive(Clone, Debug, Default)]
 pub struct Occlusion {
-    tau: Vec<f32>,
     /// Per texel, its pixel-centre rays (origin, direction): the four corners, then the
     /// centre; one ray for one-pixel texels.
     rays: Vec<(Vec3, Vec3)>,
-    /// Rays per texel in `rays`.
     per_texel: usize,
-    /// Dual blocks in the order their voxels were kept (nearest centre first). A block leaves
-    /// only when it is ready and all before it have left: a block of a deeper-reaching
-    /// volume may hold back the next ones a little, which only delays their deposit
-    /// (conservative), and keeps the queue O(1) per voxel.
-    pending: VecDeque<Pending>,
+    bands: Vec<Band>,
     info: Vec<VolumeInfo>,
+    /// Block minima per (template grid, block edge), kept between runs.
+    minima: Vec<BlockMinima>,
+    /// Kept bits, front-to-back rank order.
+    kept: KeptBits,
     /// Voxels dropped by the latest [`Occlusion::cull`].
     pub culled: usize,
 }
 
 /// The least chord of the rays `rays` (world origin and unit direction) through the box
-/// `lo .. lo + size` of unit-cube coordinates `to_local · (x − translation)`.
-fn min_chord(to_local: &Mat3, translation: Vec3, rays: &[(Vec3, Vec3)], lo: Vec3, size: Vec3) -> f32 {
+/// `lo .. lo + size` of unit-cube coordinates `to_local · (x − translation)`; `origin` is the
+/// rays' common origin in those coordinates (a perspective eye), if they share one.
+fn min_chord(info: &VolumeInfo, origin: Option<Vec3>, rays: &[(Vec3, Vec3)], lo: Vec3, size: Vec3) -> f32 {
     let mut least = f32::INFINITY;
     for &(o, d) in rays {
-        let (o, d) = (*to_local * (o - translation), *to_local * d);
-        let inv = d.recip();
+        let o = origin.unwrap_or_else(|| info.to_local * (o - info.translation));
+        let inv = (info.to_local * d).recip();
         let a = (lo - o) * inv;
         let b = (lo + size - o) * inv;
         let t0 = a.min(b).max_element().max(0.0);
@@ -151,60 +236,67 @@ impl Occlusion {
         Self::default()
     }
 
-    /// Walks `candidates` front to back (nearest first) and returns, per candidate, whether it
-    /// is kept. `frames` are the volumes' cell frames (as in the splat stream).
+    /// Drops from `stream` (back to front, as the view pass writes it) the splats hidden
+    /// behind optical depth `−ln ε` at every pixel they cover; keeps the order of the rest.
+    /// `scratch` holds three per-voxel words (grown as needed): the view pass lends its sort
+    /// buffers, dead by then, so culling adds no scene-sized memory.
     pub fn cull(
         &mut self,
         scene: &Scene,
         view: &View,
-        frames: &[SplatFrame],
         settings: &OcclusionSettings,
-        candidates: impl Iterator<Item = Candidate>,
-        keep: &mut Vec<bool>,
+        stream: &mut SplatStream,
+        scratch: [&mut Vec<u32>; 3],
     ) {
         let k = settings.texel_px.max(1);
         let (tw, th) = (view.width.div_ceil(k), view.height.div_ceil(k));
-        self.tau.clear();
-        self.tau.resize((tw * th) as usize, 0.0);
-        self.prepare_rays(view, k, tw, th);
-        self.info.clear();
-        self.info.extend(scene.volumes.iter().zip(frames).map(|(v, f)| volume_info(scene, v, f, view)));
-        self.pending.clear();
         self.culled = 0;
-        keep.clear();
-        let tau_eps = -settings.epsilon.max(f32::MIN_POSITIVE).ln();
-        for c in candidates {
-            let info = self.info[c.volume as usize];
-            let z = (c.centre - view.position).dot(view.forward);
-            let front = z - info.support_depth;
-            while let Some(&p) = self.pending.front() {
-                if p.z_max >= front {
-                    break;
-                }
-                self.pending.pop_front();
-                self.deposit(scene, view, k, tw, th, p);
-            }
-            let splat =
-                crate::splat::Splat { centre: c.centre.to_array(), frame: c.volume, sigma: 0.0, colour: [0.0; 3] };
-            let hidden = splat_pixel_bounds(view, &frames[c.volume as usize], &splat).is_some_and(|r| {
-                let (x0, y0, x1, y1) = (r[0] / k, r[1] / k, (r[2] - 1) / k, (r[3] - 1) / k);
-                (y0..=y1).all(|ty| (x0..=x1).all(|tx| self.tau[(ty * tw + tx) as usize] >= tau_eps))
-            });
-            keep.push(!hidden);
-            if hidden {
-                self.culled += 1;
-                continue;
-            }
-            if info.occludes && c.sigma_min > 0.0 {
-                let v = &scene.volumes[c.volume as usize];
-                let lo_world = v.transform.to_world(c.dual_lo);
-                let cells = c.dual_size * scene.grid_of(v).dims().as_vec3();
-                let z_max =
-                    (lo_world - view.position).dot(view.forward) + (info.along * cells).max(Vec3::ZERO).element_sum();
-                let p = Pending { z_max, volume: c.volume, lo: c.dual_lo, size: c.dual_size, sigma: c.sigma_min };
-                self.pending.push_back(p);
-            }
+        if tw > u32::from(u16::MAX) || th > u32::from(u16::MAX) {
+            // Texel coordinates are packed in 16 bits.
+            return;
         }
+        self.prepare_rays(view, k, tw, th);
+        self.prepare_volumes(scene, view, &stream.frames, k);
+        let n = stream.splats.len();
+        let [rect_lo, rect_hi, reach] = scratch;
+        for v in [&mut *rect_lo, &mut *rect_hi, &mut *reach] {
+            v.resize(n.max(v.len()), 0);
+        }
+        let probes = Probes { lo: &mut rect_lo[..n], hi: &mut rect_hi[..n], reach: &mut reach[..n] };
+        probes.fill(view, k, &self.info, &stream.splats);
+        let probes = (&rect_lo[..n], &rect_hi[..n], &reach[..n]);
+        self.kept.0.clear();
+        self.kept.0.resize_with(n.div_ceil(64), || AtomicU64::new(0));
+        let bands = (4 * rayon::current_num_threads()).clamp(1, th.max(1) as usize) as u32;
+        let rows = th.div_ceil(bands);
+        self.bands.resize_with(bands as usize, Band::default);
+        for (b, band) in self.bands.iter_mut().enumerate() {
+            let r0 = (b as u32 * rows).min(th);
+            band.rows = (r0, (r0 + rows).min(th));
+            band.tau.clear();
+            band.tau.resize(((band.rows.1 - band.rows.0) * tw) as usize, 0.0);
+            band.pending.clear();
+        }
+        let shared = Shared {
+            scene,
+            view,
+            k,
+            tw,
+            tau_eps: -settings.epsilon.max(f32::MIN_POSITIVE).ln(),
+            rays: &self.rays,
+            per_texel: self.per_texel,
+            info: &self.info,
+            minima: &self.minima,
+        };
+        let (splats, kept) = (&stream.splats, &self.kept.0);
+        self.bands.par_iter_mut().enumerate().for_each(|(b, band)| band.walk(&shared, b == 0, splats, probes, kept));
+        let before = stream.splats.len();
+        let mut rank = n;
+        stream.splats.retain(|_| {
+            rank -= 1;
+            kept[rank / 64].load(Ordering::Relaxed) & (1 << (rank % 64)) != 0
+        });
+        self.culled = before - stream.splats.len();
     }
 
     /// Per texel, the rays through its four corner pixel centres and its centre (the one
@@ -235,81 +327,208 @@ impl Occlusion {
         }
     }
 
-    /// Adds dual cell `p`'s `σ·min chord` to every texel whose pixel centres lie inside its
-    /// projected bounds.
-    fn deposit(&mut self, scene: &Scene, view: &View, k: u32, tw: u32, th: u32, p: Pending) {
-        let v = &scene.volumes[p.volume as usize];
-        let info = self.info[p.volume as usize];
-        let size = p.size;
+    /// Per volume its constants, a block size from its cells' size on screen at its centre,
+    /// and the block minima of its template at that size (computed once per template and
+    /// size, kept while the template lives).
+    fn prepare_volumes(&mut self, scene: &Scene, view: &View, frames: &[SplatFrame], k: u32) {
+        let mut minima = Vec::new();
+        self.info.clear();
+        for (v, frame) in scene.volumes.iter().zip(frames) {
+            let g = &scene.grids[v.grid];
+            let dims = g.dims();
+            let centre = v.transform.to_world(Vec3::splat(0.5));
+            let z = (centre - view.position).dot(view.forward);
+            let px = frame.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
+            let block = block_cells(px, k);
+            let slot = match minima.iter().position(|(m, b, _): &(Arc<Grid>, u32, _)| *b == block && Arc::ptr_eq(m, g))
+            {
+                Some(j) => j,
+                None => {
+                    let found = self.minima.iter().find(|(m, b, _)| *b == block && Arc::ptr_eq(m, g));
+                    let d = found.map_or_else(|| Arc::new(block_minima(g, block)), |(_, _, d)| d.clone());
+                    minima.push((g.clone(), block, d));
+                    minima.len() - 1
+                }
+            };
+            let m = scene.material_of(v);
+            let lin = v.transform.linear();
+            let axes = [lin.col(0) / dims.x as f32, lin.col(1) / dims.y as f32, lin.col(2) / dims.z as f32];
+            let occludes = m.absorbs()
+                && (view.orthographic || z > 0.0)
+                && frame.min_edge() >= MIN_FOOTPRINT_PX * view.pixel_world_size(z + 0.5 * v.transform.scale.length());
+            self.info.push(VolumeInfo {
+                along: Vec3::from(axes.map(|a| a.dot(view.forward))),
+                half: frame.view_half_extent(view),
+                occludes,
+                to_local: lin.inverse(),
+                translation: v.transform.translation,
+                dims,
+                block,
+                minima: slot,
+                sigma_scale: m.gamma * v.density_scale,
+            });
+        }
+        self.minima = minima;
+    }
+}
+
+impl Band {
+    /// Walks the whole stream front to back and sets the kept bit of every voxel that this
+    /// band's rows do not hide (and, in band 0, of voxels off screen).
+    fn walk(
+        &mut self,
+        sh: &Shared,
+        first: bool,
+        splats: &[Splat],
+        probes: (&[u32], &[u32], &[u32]),
+        kept: &[AtomicU64],
+    ) {
+        let (r0, r1) = self.rows;
+        if r0 >= r1 {
+            return;
+        }
+        let view = sh.view;
+        let n = splats.len();
+        let (lo, hi, reach) = probes;
+        for rank in 0..n {
+            if lo[rank] == OFF_SCREEN {
+                if first {
+                    kept[rank / 64].fetch_or(1 << (rank % 64), Ordering::Relaxed);
+                }
+                continue;
+            }
+            if reach[rank] & 0xffff >= r1 || reach[rank] >> 16 < r0 {
+                continue;
+            }
+            let s = &splats[n - 1 - rank];
+            let info = &sh.info[s.frame as usize];
+            let centre = Vec3::from(s.centre);
+            let (ty0, ty1) = ((lo[rank] >> 16).max(r0), (hi[rank] >> 16).min(r1 - 1));
+            if ty0 > ty1 {
+                // Only its block reaches this band.
+                if let Some(c) = block_corner(info, centre) {
+                    self.push_block(sh, s.frame, info, c);
+                }
+                continue;
+            }
+            let front = (centre - view.position).dot(view.forward) - info.half.z;
+            while let Some(&p) = self.pending.front() {
+                if p.z_max >= front {
+                    break;
+                }
+                self.pending.pop_front();
+                self.deposit(sh, p);
+            }
+            let (tx0, tx1) = ((lo[rank] & 0xffff) as usize, (hi[rank] & 0xffff) as usize);
+            let tw = sh.tw as usize;
+            // A row's least bound (vectorised), not an early-exit scan: most voxels tested
+            // behind an opaque layer pass every texel.
+            let hidden = (ty0..=ty1).all(|ty| {
+                let row = (ty - r0) as usize * tw;
+                self.tau[row + tx0..=row + tx1].iter().fold(f32::INFINITY, |a, &t| a.min(t)) >= sh.tau_eps
+            });
+            if !hidden {
+                kept[rank / 64].fetch_or(1 << (rank % 64), Ordering::Relaxed);
+            }
+            // Hidden here or not, the voxel's block counts: a voxel dropped everywhere covers
+            // only pixels already past the bound (so its block is never needed there), and
+            // one kept by another band is drawn.
+            if info.occludes
+                && let Some(c) = block_corner(info, centre)
+            {
+                self.push_block(sh, s.frame, info, c);
+            }
+        }
+    }
+
+    /// Queues the dual block starting at cell `c` of `volume`, unless its least density is 0.
+    fn push_block(&mut self, sh: &Shared, volume: u32, info: &VolumeInfo, c: UVec3) {
+        let dims = info.dims;
+        let nb = (dims + info.block - 1) / info.block;
+        let b = c / info.block;
+        let sigma = info.sigma_scale * sh.minima[info.minima].2[((b.z * nb.y + b.y) * nb.x + b.x) as usize];
+        if sigma <= 0.0 {
+            return;
+        }
+        let cells = ((c + info.block).min(dims - 1) - c).as_vec3();
+        let lo = crate::scene::volume::cell_centre(dims, c);
+        let v = &sh.scene.volumes[volume as usize];
+        let z_max = (v.transform.to_world(lo) - sh.view.position).dot(sh.view.forward)
+            + (info.along * cells).max(Vec3::ZERO).element_sum();
+        self.pending.push_back(Pending { z_max, volume, lo, size: cells / dims.as_vec3(), sigma });
+    }
+
+    /// Adds dual block `p`'s `σ·min chord` to every texel of this band whose pixel centres
+    /// lie inside its projected bounds.
+    fn deposit(&mut self, sh: &Shared, p: Pending) {
+        let v = &sh.scene.volumes[p.volume as usize];
+        let info = &sh.info[p.volume as usize];
         let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
         for i in 0..8 {
             let c = Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32);
-            let Some((q, _)) = view.project(v.transform.to_world(p.lo + c * size)) else { return };
+            let Some((q, _)) = sh.view.project(v.transform.to_world(p.lo + c * p.size)) else { return };
             lo = lo.min(q);
             hi = hi.max(q);
         }
         // Texel t's pixel centres span [t·k + ½, (t + 1)·k − ½].
-        let first = ((lo - 0.5) / k as f32).ceil().max(Vec2::ZERO);
-        let last = ((hi + 0.5) / k as f32 - 1.0).floor().min(Vec2::new(tw as f32 - 1.0, th as f32 - 1.0));
+        let k = sh.k as f32;
+        let (r0, r1) = self.rows;
+        let first = ((lo - 0.5) / k).ceil().max(Vec2::new(0.0, r0 as f32));
+        let last = ((hi + 0.5) / k - 1.0).floor().min(Vec2::new(sh.tw as f32 - 1.0, r1 as f32 - 1.0));
         if first.x > last.x || first.y > last.y {
             return;
         }
+        let origin = (!sh.view.orthographic).then(|| info.to_local * (sh.view.position - info.translation));
         for ty in first.y as u32..=last.y as u32 {
             for tx in first.x as u32..=last.x as u32 {
-                let t = (ty * tw + tx) as usize;
-                let rays = &self.rays[self.per_texel * t..self.per_texel * (t + 1)];
-                self.tau[t] += p.sigma * min_chord(&info.to_local, v.transform.translation, rays, p.lo, size);
+                let bound = &mut self.tau[((ty - r0) * sh.tw + tx) as usize];
+                // A texel past the bound stays past it: skip its slab tests.
+                if *bound < sh.tau_eps {
+                    let t = (ty * sh.tw + tx) as usize;
+                    let rays = &sh.rays[sh.per_texel * t..sh.per_texel * (t + 1)];
+                    *bound += p.sigma * min_chord(info, origin, rays, p.lo, p.size);
+                }
             }
         }
     }
 }
 
-fn volume_info(scene: &Scene, v: &Volume, frame: &SplatFrame, view: &View) -> VolumeInfo {
-    let dims = scene.grid_of(v).dims().as_vec3();
-    let lin = v.transform.linear();
-    let axes = [lin.col(0) / dims.x, lin.col(1) / dims.y, lin.col(2) / dims.z];
-    let along = axes.map(|a| a.dot(view.forward));
-    let centre = v.transform.to_world(Vec3::splat(0.5));
-    let z = (centre - view.position).dot(view.forward);
-    let m = scene.material_of(v);
-    let occludes = m.absorbs()
-        && (view.orthographic || z > 0.0)
-        && frame.min_edge() >= MIN_FOOTPRINT_PX * view.pixel_world_size(z + 0.5 * v.transform.scale.length());
-    VolumeInfo {
-        along: Vec3::from(along),
-        support_depth: along.iter().map(|a| a.abs()).sum(),
-        occludes,
-        to_local: lin.inverse(),
-    }
+/// The cell of the voxel at world `centre`, when it starts a dual block (its coordinates are
+/// multiples of the block edge).
+fn block_corner(info: &VolumeInfo, centre: Vec3) -> Option<UVec3> {
+    let u = info.to_local * (centre - info.translation) * info.dims.as_vec3() - 0.5;
+    let c = u.round().max(Vec3::ZERO).as_uvec3().min(info.dims - 1);
+    (c % info.block == UVec3::ZERO).then_some(c)
 }
 
-/// The dual blocks of `grid` for blocks of `block` cells: per non-empty cell (in `cells`
-/// order) whose coordinates are multiples of `block`, the least density of the cells
-/// `c ..= c + block` (clipped to the grid), a lower bound of the trilinear field in the box
-/// between their centres; 0 for other cells and for blocks without extent on some axis.
+/// Per block `b` of `block` cells (x fastest over `⌈dims / block⌉` blocks), the least density
+/// of the cells `b·block ..= b·block + block` (clipped to the grid): a lower bound of the
+/// trilinear field in the box between their centres; 0 for blocks without extent on some axis.
 #[must_use]
-pub fn dual_minima(grid: &crate::scene::Grid, cells: &[u32], block: u32) -> Vec<f32> {
+pub fn block_minima(grid: &Grid, block: u32) -> Vec<f32> {
     let dims = grid.dims();
     let d = grid.density();
     let block = block.max(1);
-    cells
-        .iter()
-        .map(|&i| {
-            let c = crate::lit::cell_coords(dims, i);
+    let nb = (dims + block - 1) / block;
+    let mut out = vec![0.0; (nb.x * nb.y * nb.z) as usize];
+    out.par_chunks_mut((nb.x * nb.y) as usize).enumerate().for_each(|(bz, slab)| {
+        for (j, m) in slab.iter_mut().enumerate() {
+            let c = UVec3::new(j as u32 % nb.x, j as u32 / nb.x, bz as u32) * block;
             let end = (c + block).min(dims - 1);
-            if c % block != glam::UVec3::ZERO || end.cmple(c).any() {
-                return 0.0;
+            if end.cmple(c).any() {
+                continue;
             }
-            let mut m = f32::INFINITY;
+            let mut least = f32::INFINITY;
             for z in c.z..=end.z {
                 for y in c.y..=end.y {
-                    let row = grid.index(glam::UVec3::new(c.x, y, z));
-                    m = d[row..=row + (end.x - c.x) as usize].iter().fold(m, |m, &v| m.min(v));
+                    let row = grid.index(UVec3::new(c.x, y, z));
+                    least = d[row..=row + (end.x - c.x) as usize].iter().fold(least, |a, &v| a.min(v));
                 }
             }
-            m
-        })
-        .collect()
+            *m = least;
+        }
+    });
+    out
 }
 
 /// The dual-block edge (cells, a power of two ≤ 16) for a volume whose cells are `cell_px`

@@ -13,6 +13,7 @@ use crate::image::Image;
 use crate::light_pass::{self, LightPassSettings};
 use crate::lit::LitScene;
 use crate::lod::{LightLevels, Lod, LodSettings};
+use crate::merge::{MergeSettings, merge_instances};
 use crate::occlusion::OcclusionSettings;
 use crate::scene::{Scene, View};
 use crate::splat::{Compositing, SplatStream};
@@ -33,9 +34,15 @@ pub struct SplatSettings {
     #[serde(default)]
     pub lod: Option<LodSettings>,
     /// Occlusion culling ([`crate::occlusion`]): voxels behind layers already opaque from the
-    /// eye are left out; `None` draws them all.
+    /// eye are left out (on by default: it changes no pixel by more than `ε` times the
+    /// brightest source hidden, and pays for itself on large scenes, docs/lod.md §2); `None`
+    /// draws them all.
     #[serde(default)]
     pub occlusion: Option<OcclusionSettings>,
+    /// Instance merging ([`crate::merge`]): groups of many instances of one material drawn as
+    /// one coarse grid each; `None` (the default) draws every instance.
+    #[serde(default)]
+    pub merge: Option<MergeSettings>,
 }
 
 impl Default for SplatSettings {
@@ -45,7 +52,8 @@ impl Default for SplatSettings {
             compositing: Compositing::Physical,
             tile: DEFAULT_TILE,
             lod: Some(LodSettings::default()),
-            occlusion: None,
+            occlusion: Some(OcclusionSettings::default()),
+            merge: None,
         }
     }
 }
@@ -145,9 +153,9 @@ impl Quality {
     #[must_use]
     pub fn point(self) -> SweepPoint {
         match self {
-            Self::Low => SweepPoint { bias: 1.0, texels_per_cell: 0.5, occlusion: None },
-            Self::Medium => SweepPoint { bias: 1.0, texels_per_cell: 1.0, occlusion: None },
-            Self::High => SweepPoint { bias: 0.5, texels_per_cell: 1.0, occlusion: None },
+            Self::Low => SweepPoint { bias: 1.0, texels_per_cell: 0.5, occlusion: Some(1e-3) },
+            Self::Medium => SweepPoint { bias: 1.0, texels_per_cell: 1.0, occlusion: Some(1e-3) },
+            Self::High => SweepPoint { bias: 0.5, texels_per_cell: 1.0, occlusion: Some(1e-3) },
         }
     }
 
@@ -256,13 +264,16 @@ pub fn view_stage(
     }
 }
 
-/// Every stage before compositing (validation, level of detail, light pass, view pass): the
+/// Every stage before compositing (validation, instance merging, level of detail, light pass, view pass): the
 /// view and the sorted, shaded stream that a compositor — this crate's or kasumi-gpu's —
 /// draws. `composite` is left at zero in the returned times.
 pub fn splat_stream(scene: &Scene, settings: &SplatSettings) -> Result<(View, SplatStream, StageTimes), ModelError> {
     scene.validate()?;
     let mut times = StageTimes::default();
     let t = Instant::now();
+    // Merging, like the mip chains, counts as light pass time.
+    let merged = settings.merge.as_ref().map(|m| merge_instances(scene, m)).transpose()?;
+    let scene = merged.as_ref().map_or(scene, |(s, _)| s);
     let view = scene.view();
     // The mip chains and the level choice count as light pass time.
     let lod = settings.lod.as_ref().map(|ls| Lod::new(scene, ls)).transpose()?;

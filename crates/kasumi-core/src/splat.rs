@@ -75,11 +75,13 @@ impl SplatFrame {
         self.axes[0][3].min(self.axes[1][3]).min(self.axes[2][3])
     }
 
-    /// World half-extent of the kernel's support (a cell on every side) along each world axis.
+    /// Half-extent of the kernel's support (a cell on every side) along the view's right, up
+    /// and forward axes: a box in camera space that holds the support.
     #[must_use]
-    pub fn support_half_extent(&self) -> Vec3 {
-        let a = |i: usize| Vec3::new(self.axes[i][0], self.axes[i][1], self.axes[i][2]).abs();
-        a(0) + a(1) + a(2)
+    pub fn view_half_extent(&self, view: &View) -> Vec3 {
+        let a = |i: usize| Vec3::new(self.axes[i][0], self.axes[i][1], self.axes[i][2]);
+        let along = |u: Vec3| (0..3).map(|i| a(i).dot(u).abs()).sum::<f32>();
+        Vec3::new(along(view.right), along(view.up), along(view.forward))
     }
 }
 
@@ -127,39 +129,45 @@ fn dilate(view: &View, frame: &SplatFrame, centre: Vec3, pixel: Vec2) -> (Vec2, 
 /// perspective camera get the whole image.
 #[must_use]
 pub fn splat_pixel_bounds(view: &View, frame: &SplatFrame, splat: &Splat) -> Option<[u32; 4]> {
-    let centre = Vec3::from(splat.centre);
-    let ext = frame.support_half_extent();
-    let mut lo = Vec2::splat(f32::INFINITY);
-    let mut hi = Vec2::splat(f32::NEG_INFINITY);
-    for i in 0..8 {
-        let s = Vec3::new(
-            if i & 1 == 0 { -1.0 } else { 1.0 },
-            if i & 2 == 0 { -1.0 } else { 1.0 },
-            if i & 4 == 0 { -1.0 } else { 1.0 },
-        );
-        match view.project(centre + s * ext) {
-            Some((p, _)) => {
-                lo = lo.min(p);
-                hi = hi.max(p);
-            }
-            None => {
-                lo = Vec2::ZERO;
-                hi = Vec2::new(view.width as f32, view.height as f32);
-                break;
-            }
-        }
-    }
-    if let Some((c, _)) = view.project(centre) {
+    box_pixel_bounds(view, Vec3::from(splat.centre), frame.view_half_extent(view))
+}
+
+/// [`splat_pixel_bounds`] of a splat at `centre` whose support lies in the camera-space box of
+/// half-extents `half` ([`SplatFrame::view_half_extent`]). Over a box with `z > 0`, `x/z` and
+/// `y/z` are monotone in each coordinate, so their extremes are at the corners: four
+/// divisions instead of eight projections.
+#[must_use]
+pub fn box_pixel_bounds(view: &View, centre: Vec3, half: Vec3) -> Option<[u32; 4]> {
+    let d = centre - view.position;
+    let (x, y, z) = (d.dot(view.right), d.dot(view.up), d.dot(view.forward));
+    let (w, h) = (view.width as f32, view.height as f32);
+    let (lo, hi) = if view.orthographic {
+        (Vec2::new(x - half.x, y - half.y), Vec2::new(x + half.x, y + half.y))
+    } else if z - half.z <= 0.0 {
+        (Vec2::splat(f32::NEG_INFINITY), Vec2::splat(f32::INFINITY))
+    } else {
+        let (near, far) = (1.0 / (z - half.z), 1.0 / (z + half.z));
+        let lo = Vec2::new(x - half.x, y - half.y);
+        let hi = Vec2::new(x + half.x, y + half.y);
+        ((lo * near).min(lo * far), (hi * near).max(hi * far))
+    };
+    // Image-plane units → pixels (y down), as `View::project`.
+    let sx = 0.5 * w / (view.half_extent * view.aspect());
+    let sy = 0.5 * h / view.half_extent;
+    let (mut px_lo, mut px_hi) =
+        (Vec2::new(0.5 * w + lo.x * sx, 0.5 * h - hi.y * sy), Vec2::new(0.5 * w + hi.x * sx, 0.5 * h - lo.y * sy));
+    if view.orthographic || z > 0.0 {
         // Dilated splats reach MIN_FOOTPRINT_PX cells around their centre.
+        let c = if view.orthographic { Vec2::new(x, y) } else { Vec2::new(x, y) / z };
+        let c = Vec2::new(0.5 * w + c.x * sx, 0.5 * h - c.y * sy);
         let r = Vec2::splat(2.0 * MIN_FOOTPRINT_PX);
-        lo = lo.min(c - r);
-        hi = hi.max(c + r);
+        px_lo = px_lo.min(c - r);
+        px_hi = px_hi.max(c + r);
     }
-    let x0 = lo.x.floor().max(0.0);
-    let y0 = lo.y.floor().max(0.0);
-    let x1 = (hi.x.ceil() + 1.0).min(view.width as f32);
-    let y1 = (hi.y.ceil() + 1.0).min(view.height as f32);
-    (x0 < x1 && y0 < y1).then_some([x0 as u32, y0 as u32, x1 as u32, y1 as u32])
+    // Truncation of clamped values (floor for x0, at least ceil + 1 for x1): no libm call.
+    let (x0, y0) = (px_lo.x.clamp(0.0, w) as u32, px_lo.y.clamp(0.0, h) as u32);
+    let (x1, y1) = ((px_hi.x + 2.0).clamp(0.0, w) as u32, (px_hi.y + 2.0).clamp(0.0, h) as u32);
+    (x0 < x1 && y0 < y1).then_some([x0, y0, x1, y1])
 }
 
 /// How splats are blended into the image.

@@ -40,7 +40,7 @@ use glam::{Mat3, UVec3, Vec3};
 use rayon::prelude::*;
 
 use crate::lit::{LitScene, Occupancy, cell_coords};
-use crate::occlusion::{Candidate, Occlusion, OcclusionSettings, block_cells, dual_minima};
+use crate::occlusion::{Occlusion, OcclusionSettings};
 use crate::scene::{Grid, Scene, View, volume::cell_centre};
 use crate::shading::{LightSample, emission_at, source};
 use crate::splat::{Splat, SplatFrame, SplatStream};
@@ -65,12 +65,6 @@ pub struct ViewPass {
     /// Occlusion culling, when on ([`Self::set_occlusion`]).
     occlusion: Option<OcclusionSettings>,
     culler: Occlusion,
-    /// Dual-block density minima of the drawn grids per block size ([`dual_minima`]), kept
-    /// between runs.
-    duals: Vec<(Arc<Grid>, u32, Arc<Vec<f32>>)>,
-    /// Per volume, its block size and the index of its minima in `duals`.
-    blocks: Vec<(u32, usize)>,
-    keep: Vec<bool>,
 }
 
 /// Where a voxel's `Ti` comes from, relative to the grid the light pass ran on.
@@ -221,9 +215,6 @@ impl ViewPass {
         self.sort();
         // Culled splats sort last; the stream ends before them.
         let kept = self.keys.partition_point(|&k| k != CULLED);
-        if let Some(settings) = self.occlusion {
-            self.cull_occluded(scene, view, &occupancy, &out.frames, &settings, kept);
-        }
         if out.splats.capacity() >= kept {
             // The caller's stream already holds a scene-sized buffer (a viewer's next frame):
             // gather into it in parallel.
@@ -237,10 +228,10 @@ impl ViewPass {
             gather_in_place(&mut out.splats, &mut self.order);
             out.splats.truncate(kept);
         }
-        if self.occlusion.is_some() {
-            // `keep` runs front to back.
-            let mut keep = self.keep.iter().rev();
-            out.splats.retain(|_| keep.next().copied().unwrap_or(true));
+        if let Some(settings) = self.occlusion {
+            // The sort's buffers are dead once the stream is gathered.
+            let scratch = [&mut self.keys, &mut self.keys_tmp, &mut self.order_tmp];
+            self.culler.cull(scene, view, &settings, out, scratch);
         }
     }
 
@@ -253,62 +244,6 @@ impl ViewPass {
     #[must_use]
     pub fn occluded(&self) -> usize {
         if self.occlusion.is_some() { self.culler.culled } else { 0 }
-    }
-
-    /// Runs the culling pass over the first `kept` sorted voxels, front to back, into `keep`.
-    fn cull_occluded(
-        &mut self,
-        scene: &Scene,
-        view: &View,
-        occupancy: &[Arc<Occupancy>],
-        frames: &[SplatFrame],
-        settings: &OcclusionSettings,
-        kept: usize,
-    ) {
-        // Per volume a block size from its cells' size on screen at its centre.
-        let mut duals: Vec<(Arc<Grid>, u32, Arc<Vec<f32>>)> = Vec::new();
-        self.blocks.clear();
-        for (i, v) in scene.volumes.iter().enumerate() {
-            let z = (v.transform.to_world(Vec3::splat(0.5)) - view.position).dot(view.forward);
-            let px = frames[i].min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
-            let block = block_cells(px, settings.texel_px);
-            let g = &scene.grids[v.grid];
-            let slot = match duals.iter().position(|(k, b, _)| *b == block && Arc::ptr_eq(k, g)) {
-                Some(j) => j,
-                None => {
-                    let d = match self.duals.iter().find(|(k, b, _)| *b == block && Arc::ptr_eq(k, g)) {
-                        Some((_, _, d)) => d.clone(),
-                        None => Arc::new(dual_minima(g, occupancy[v.grid].cells(), block)),
-                    };
-                    duals.push((g.clone(), block, d));
-                    duals.len() - 1
-                }
-            };
-            self.blocks.push((block, slot));
-        }
-        self.duals = duals;
-        let (offsets, unsorted, duals, blocks) = (&self.offsets, &self.unsorted, &self.duals, &self.blocks);
-        let candidates = self.order[..kept].iter().rev().map(|&i| {
-            let i = i as usize;
-            let splat = &unsorted[i];
-            let vi = splat.frame as usize;
-            let v = &scene.volumes[vi];
-            let rank = i - offsets[vi];
-            let dims = scene.grid_of(v).dims();
-            let cell = occupancy[v.grid].cells()[rank];
-            let m = scene.material_of(v);
-            let (block, slot) = blocks[vi];
-            let c = cell_coords(dims, cell);
-            let extent = ((c + block).min(dims - 1) - c.min(dims - 1)).as_vec3();
-            Candidate {
-                volume: splat.frame,
-                centre: Vec3::from(splat.centre),
-                dual_lo: cell_centre(dims, c),
-                dual_size: extent / dims.as_vec3(),
-                sigma_min: if m.absorbs() { m.gamma * v.density_scale * duals[slot].2[rank] } else { 0.0 },
-            }
-        });
-        self.culler.cull(scene, view, frames, settings, candidates, &mut self.keep);
     }
 
     /// The occupancy of every grid of `scene`: the light pass's where `light_scene` holds the

@@ -7,6 +7,7 @@ use std::sync::Arc;
 
 use glam::{UVec3, Vec3};
 use kasumi_core::lod::{MipChain, MipFilter, downsample};
+use kasumi_core::merge::MergeSettings;
 use kasumi_core::metrics::rel_l2;
 use kasumi_core::pipeline::{SplatSettings, render_splat};
 use kasumi_core::scene::{Grid, Light};
@@ -162,7 +163,35 @@ fn lod_on_many_sub_pixel_spheres() {
     // The default bias (0.5) must stay close to LOD off; bias 1 is the faster, coarser choice.
     assert!(added[0] < 0.01, "bias 0.5 adds {:.2}%", 100.0 * added[0]);
     assert!(added[1] < 0.06, "bias 1 adds {:.2}%", 100.0 * added[1]);
+
+    // Merging every sphere into one grid (kasumi_core::merge): the spheres span about 80 px,
+    // so 64 cells are about a pixel each.
+    let mut merged = Vec::new();
+    for cells in [16, 32, 64] {
+        let settings = SplatSettings { merge: Some(MergeSettings::with_cells(cells)), ..SplatSettings::default() };
+        let (stream_view, stream, _) = kasumi_core::pipeline::splat_stream(&s, &settings).unwrap();
+        let (img, t) = render_splat(&s, &settings).unwrap();
+        let e = rel_l2(&img, &reference).unwrap();
+        println!(
+            "| merged, {cells} cells | {} splats ({}×{}) | {:.2}% | {:.2}% | {:.3} |",
+            stream.splats.len(),
+            stream_view.width,
+            stream_view.height,
+            100.0 * e,
+            100.0 * rel_l2(&img, &img_off).unwrap(),
+            t.total()
+        );
+        merged.push(e);
+    }
+    assert!(merged.windows(2).all(|w| w[1] <= w[0] + 1e-3), "finer merged grids must not be worse: {merged:?}");
+    assert!(merged[2] - e_off < MERGED_64_ADDS, "64 merged cells add {:.2}%", 100.0 * (merged[2] - e_off));
 }
+
+/// What merging the 1,500 sub-pixel spheres into 64 cells may add to their relL2: measured
+/// +16.8 points (docs/lod.md §5). Sparse clumps are where merging fails: a clump is more
+/// transparent than its mass spread over a merged cell (the mean of `exp(−τ)` exceeds
+/// `exp(−mean τ)`), so the merged spheres come out too opaque.
+const MERGED_64_ADDS: f64 = 0.20;
 
 /// At the default bias the core test scenes (cells of a pixel or more) are drawn at level 0, so
 /// LOD on by default leaves their measured errors (`splat_reference`) unchanged.
@@ -291,12 +320,12 @@ fn light_levels_on_the_core_scenes() {
 }
 
 /// The scenes of the quality sweep: four core scenes at 64×64, the sub-pixel spheres and a
-/// small cloud (`assets/default.ron`'s camera and sun, 1,500 particles on 8³ templates,
+/// small cloud (`assets/small-cloud.ron`'s camera and sun, 1,500 particles on 8³ templates,
 /// 160×120), each with its reference.
 fn sweep_scenes() -> Vec<(&'static str, Scene, Image)> {
     use kasumi_core::progress::NoProgress;
     use kasumi_core::reference::{self, ReferenceSettings};
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/default.ron");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/small-cloud.ron");
     let mut cloud = kasumi_scenes::file::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     cloud.grids.clear();
     cloud.materials.clear();
@@ -419,7 +448,7 @@ fn memory_per_stage() {
     }
     let reset = || std::fs::write("/proc/self/clear_refs", "5").expect("/proc/self/clear_refs");
     let particles = std::env::var("KASUMI_MEM_PARTICLES").ok().and_then(|v| v.parse().ok()).unwrap_or(10_000u32);
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/default.ron");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/small-cloud.ron");
     let mut s = kasumi_scenes::file::load(&path).unwrap();
     s.grids.clear();
     s.materials.clear();

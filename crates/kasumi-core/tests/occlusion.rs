@@ -11,8 +11,8 @@ use kasumi_core::occlusion::OcclusionSettings;
 use kasumi_core::pipeline::{SplatSettings, splat_stream};
 use kasumi_core::{Image, Scene};
 
-fn default_cloud() -> Scene {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/default.ron");
+fn small_cloud() -> Scene {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/small-cloud.ron");
     kasumi_scenes::file::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
@@ -103,10 +103,10 @@ fn culling_keeps_its_bound_on_opaque_media() {
     }
 }
 
-/// `assets/default.ron` with its cloud replaced by `particles` particles on `resolution³`
+/// `assets/small-cloud.ron` with its cloud replaced by `particles` particles on `resolution³`
 /// templates (the generator's default overlap).
 fn cloud(particles: u32, resolution: u32) -> Scene {
-    let mut s = default_cloud();
+    let mut s = small_cloud();
     s.grids.clear();
     s.materials.clear();
     s.volumes.clear();
@@ -122,12 +122,58 @@ fn occlusion_culling_on_clouds() {
     let settings: Vec<OcclusionSettings> =
         [(1e-3, 1), (1e-3, 2)].map(|(epsilon, texel_px)| OcclusionSettings { epsilon, texel_px }).to_vec();
     for (name, s) in [
-        ("default.ron".to_string(), default_cloud()),
+        ("small-cloud.ron".to_string(), small_cloud()),
         ("cloud 1500 × 8³".to_string(), cloud(1500, 8)),
         ("cloud 10000 × 8³".to_string(), cloud(10_000, 8)),
     ] {
         for (e, _, _) in table(&name, &s, &settings) {
             assert!(e < 0.002, "{name}: culling adds {:.3}% relL2", 100.0 * e);
         }
+    }
+}
+
+/// What the culling pass costs against what it removes, the view pass timed alone on reused
+/// buffers (a viewer's next frame): median of 5 runs each, interleaved.
+#[test]
+#[ignore = "a minute: view passes on a 10,000-particle cloud"]
+fn culling_pass_cost() {
+    use kasumi_core::lod::Lod;
+    use kasumi_core::pipeline::{light_stage, view_stage};
+    use kasumi_core::splat::SplatStream;
+    use kasumi_core::view_pass::ViewPass;
+    let mut s = cloud(10_000, 8);
+    for (w, h) in [(640, 480), (1600, 1200)] {
+        s.film.width = w;
+        s.film.height = h;
+        let view = s.view();
+        let on = SplatSettings { occlusion: Some(OcclusionSettings::default()), ..SplatSettings::default() };
+        let lod = Lod::new(&s, on.lod.as_ref().unwrap()).unwrap();
+        let light = light_stage(&s, Some(&lod), &on, &view).unwrap();
+        let mut times = [Vec::new(), Vec::new()];
+        let mut kept = [0, 0];
+        let (mut pass, mut out) = (ViewPass::new(), SplatStream::default());
+        for _ in 0..5 {
+            for (i, occlusion) in [None, on.occlusion].into_iter().enumerate() {
+                let settings = SplatSettings { occlusion, ..on };
+                let t = Instant::now();
+                view_stage(&s, Some(&lod), &settings, &light, &view, &mut pass, &mut out);
+                times[i].push(t.elapsed().as_secs_f64());
+                kept[i] = out.splats.len();
+            }
+        }
+        let median = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let (off_t, on_t) = (median(&mut times[0]), median(&mut times[1]));
+        println!(
+            "{w}×{h}: view pass {off_t:.3} s off, {on_t:.3} s on: culling {:.3} s = {:.3} µs a voxel, {} of {} splats kept ({:.1}%)",
+            on_t - off_t,
+            1e6 * (on_t - off_t) / kept[0] as f64,
+            kept[1],
+            kept[0],
+            100.0 * kept[1] as f64 / kept[0] as f64
+        );
+        assert!(kept[1] < kept[0], "a 10k cloud always hides some of itself");
     }
 }

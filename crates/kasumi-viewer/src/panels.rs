@@ -12,6 +12,7 @@ use glam::Vec3;
 use kasumi_core::io::image_io::{self, ToneMap};
 use kasumi_core::light_pass::{BufferResolution, LightPassMode};
 use kasumi_core::lod::LodSettings;
+use kasumi_core::merge::MergeSettings;
 use kasumi_core::scene::{AttenuationCurve, Light, MaterialKind, Phase, Projection};
 use kasumi_core::splat::Compositing;
 
@@ -356,6 +357,19 @@ fn quality(state: &mut ViewerState, ui: &mut Ui) {
             ui.add(DragValue::new(&mut lod.max_level).speed(0.05).range(0..=8));
             ui.label("max τ per cell");
             ui.add(DragValue::new(&mut lod.max_tau).speed(0.01).range(0.01..=16.0));
+        });
+    }
+    let mut merge_on = state.settings.merge.is_some();
+    let merge = ui
+        .checkbox(&mut merge_on, "merge instances")
+        .on_hover_text("each group of many instances of one material drawn as one grid (kasumi render --merge)");
+    if merge.changed() {
+        state.settings.merge = merge_on.then(|| MergeSettings::with_cells(crate::state::MERGE_CELLS));
+    }
+    if let Some(m) = &mut state.settings.merge {
+        ui.horizontal(|ui| {
+            ui.label("merged cells (longest axis)");
+            ui.add(DragValue::new(&mut m.cells).speed(1).range(2..=1024));
         });
     }
     let i = &mut state.interaction;

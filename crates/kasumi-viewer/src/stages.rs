@@ -37,6 +37,7 @@
 //! light level changes.
 
 use std::fmt;
+use std::sync::Arc;
 use std::time::Instant;
 
 use glam::Vec3;
@@ -44,6 +45,7 @@ use kasumi_core::compositor::CpuCompositor;
 use kasumi_core::light_pass::{self, LightPassSettings};
 use kasumi_core::lit::LitScene;
 use kasumi_core::lod::{LightLevels, Lod, LodSettings};
+use kasumi_core::merge::{MergeSettings, merge_instances};
 use kasumi_core::occlusion::OcclusionSettings;
 use kasumi_core::pipeline::{SplatSettings, StageTimes};
 use kasumi_core::scene::{AttenuationCurve, Camera, Light, Material, View};
@@ -261,6 +263,27 @@ pub struct SplatStages {
     image_fresh: bool,
     view_inputs: Option<ViewInputs>,
     times: StageTimes,
+    /// The merged scene the stages run on, and what it was merged from.
+    merged: Option<(MergeKey, Scene)>,
+}
+
+/// What a merged scene depends on: the instances (their count, placements and grids) and the
+/// merge settings.
+#[derive(Clone, Debug, PartialEq)]
+struct MergeKey {
+    settings: MergeSettings,
+    volumes: usize,
+    /// A fingerprint of the placements and grids: the sum of their coordinates and grid ids.
+    fingerprint: (f64, usize),
+}
+
+impl MergeKey {
+    fn of(scene: &Scene, settings: MergeSettings) -> Self {
+        let placements =
+            scene.volumes.iter().map(|v| f64::from(v.transform.translation.element_sum() + v.density_scale)).sum();
+        let grids = scene.grids.iter().map(|g| Arc::as_ptr(g) as usize).fold(0, usize::wrapping_add);
+        Self { settings, volumes: scene.volumes.len(), fingerprint: (placements, grids) }
+    }
 }
 
 impl SplatStages {
@@ -282,11 +305,13 @@ impl SplatStages {
             image_fresh: false,
             view_inputs: None,
             times: StageTimes::default(),
+            merged: None,
         }
     }
 
     /// Forgets everything (after opening another scene: the volumes and grids changed).
     pub fn reset(&mut self) {
+        self.merged = None;
         self.lod = None;
         self.view_scene = None;
         self.held = None;
@@ -313,8 +338,44 @@ impl SplatStages {
     /// Brings the splat stream up to date with `scene` seen at `size`, running only the stages
     /// whose inputs changed. With `hold_levels` the view levels last chosen for the same
     /// settings and size are kept (while the user drags). The scene must be valid (the caller
-    /// validates edits).
+    /// validates edits). With `settings.merge` the stages run on the merged scene
+    /// ([`kasumi_core::merge`]), merged once and kept while the instances and the merge
+    /// settings stay; what the panels edit is copied into it every update.
     pub fn update(
+        &mut self,
+        scene: &Scene,
+        size: [u32; 2],
+        settings: &SplatSettings,
+        hold_levels: bool,
+    ) -> Result<StagesRun, StageError> {
+        let Some(m) = settings.merge else {
+            if self.merged.take().is_some() {
+                self.reset();
+            }
+            return self.update_scene(scene, size, settings, hold_levels);
+        };
+        let key = MergeKey::of(scene, m);
+        let mut merged = match self.merged.take() {
+            Some(merged) if merged.0 == key => merged,
+            _ => {
+                // Other volumes: every buffer below was made for the old ones.
+                self.reset();
+                (key, merge_instances(scene, &m)?.0)
+            }
+        };
+        let s = &mut merged.1;
+        s.camera = scene.camera;
+        s.lights.clone_from(&scene.lights);
+        s.materials.clone_from(&scene.materials);
+        s.ambient = scene.ambient;
+        s.background = scene.background;
+        s.film = scene.film;
+        let ran = self.update_scene(&merged.1, size, settings, hold_levels);
+        self.merged = Some(merged);
+        ran
+    }
+
+    fn update_scene(
         &mut self,
         scene: &Scene,
         size: [u32; 2],

@@ -9,12 +9,20 @@ use std::path::{Path, PathBuf};
 
 use glam::Vec3;
 use kasumi_core::lod::LodSettings;
+use kasumi_core::merge::MergeSettings;
 use kasumi_core::pipeline::SplatSettings;
 use kasumi_core::scene::{Camera, Light, Projection};
 use kasumi_core::{ModelError, Scene};
 
 use crate::camera_control::Orbit;
 use crate::light_gizmo::GizmoFrame;
+
+/// Scenes of more level-0 voxels than this open with instance merging on.
+pub const MERGE_ABOVE_VOXELS: usize = 20_000_000;
+
+/// Cells of a merged grid along its longest axis when merging is on: cells of about 5 px for
+/// the paper's cloud filling an 800×600 view (docs/viewer.md).
+pub const MERGE_CELLS: u32 = 128;
 
 /// Which renderer draws the 3D view.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -50,10 +58,11 @@ pub struct Interaction {
 
 impl Default for Interaction {
     fn default() -> Self {
-        // Measured on the default cloud at 800×600 on lavapipe (docs/viewer.md): a quarter of
-        // the resolution and one splat per particle (level 2 of the 4³ templates) are what
-        // bring a frame near 15 fps; half the resolution is 3–4× slower.
-        Self { enabled: true, downscale: 4, lod_bias: 16.0, lod_max_tau: 2.0 }
+        // Measured at 800×600 on lavapipe (docs/viewer.md): a quarter of the resolution and
+        // coarse cells are what bring a frame near 15 fps; half the resolution is 3–4× slower.
+        // The τ cap is lifted to what a preview tolerates: the merged cloud's core holds
+        // τ > 2 per cell even at level 0, which would keep every preview at full detail.
+        Self { enabled: true, downscale: 4, lod_bias: 16.0, lod_max_tau: 16.0 }
     }
 }
 
@@ -93,12 +102,19 @@ impl ViewerState {
     pub fn new(scene: Scene, path: Option<PathBuf>) -> Result<Self, ModelError> {
         scene.validate()?;
         let orbit = Orbit::from_camera(&scene.camera);
+        let merge = (scene.voxel_count() > MERGE_ABOVE_VOXELS).then(|| MergeSettings::with_cells(MERGE_CELLS));
         Ok(Self {
             initial_camera: scene.camera,
             scene,
             path,
             orbit,
-            settings: SplatSettings::default(),
+            settings: SplatSettings {
+                // Scenes of many voxels are drawn merged (kasumi_core::merge): at the paper's
+                // 75,290 particles the instances overlap six deep and a frame would be 150 M
+                // splats; merged it is well under a million (docs/viewer.md).
+                merge,
+                ..SplatSettings::default()
+            },
             interaction: Interaction::default(),
             method: Method::Splat,
             show_overlays: true,

@@ -361,15 +361,17 @@ fn a_bad_scene_path_is_an_error_naming_the_file() {
     assert!(e.to_string().contains("/nonexistent/scene.ron"), "{e}");
 }
 
-/// The error of the default view at the viewer's settings against the reference, at a reduced
-/// size (the reference takes minutes): the refined frame of a 200×150 view, and the
-/// interactive frame of an 800×600 view, whose internal image is 200×150. Prints both relL2;
-/// docs/viewer.md records them. Run: `cargo test --release --workspace --test stages --
-/// --ignored --nocapture default_view_error`.
+/// The error of a view of `assets/small-cloud.ron` (the viewer's default before the paper's
+/// cloud) at the viewer's settings against the reference, at a reduced size (the reference
+/// takes minutes): the refined frame of a 200×150 view, and the interactive frame of an
+/// 800×600 view, whose internal image is 200×150. Prints both relL2; docs/viewer.md records
+/// them (the paper's cloud is measured on the tiles of `kasumi table --merge`). Run: `cargo
+/// test --release --workspace --test stages -- --ignored --nocapture small_cloud_view_error`.
 #[test]
-#[ignore = "renders the reference of the default scene (minutes on 2 cores)"]
-fn default_view_error_against_the_reference() {
-    let loaded = scene_io::load(None).expect("the default scene loads");
+#[ignore = "renders the reference of the small cloud (minutes on 2 cores)"]
+fn small_cloud_view_error_against_the_reference() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/small-cloud.ron");
+    let loaded = scene_io::load(Some(&path)).expect("the small cloud loads");
     let state = ViewerState::new(loaded.scene, None).expect("valid");
     let scene = state.scene_for_size(200, 150);
     let t = std::time::Instant::now();
@@ -514,4 +516,43 @@ fn cloud_in_the_viewer() {
         stages.compositor().describe(),
         times.composite
     );
+}
+
+/// With instance merging the stages run on the merged scene: the image equals a direct render
+/// with the same merge, a camera move needs neither a new merge nor the light pass, and turning
+/// merging off gives the unmerged render back.
+#[test]
+fn merged_stages_match_a_direct_render_and_keep_the_merge() {
+    let mut s = ViewerState::new(test_scenes::many_boxes(200, 96, 72), None).expect("valid");
+    assert!(s.settings.merge.is_none(), "a small scene opens unmerged");
+    let merged = SplatSettings { merge: Some(kasumi_core::merge::MergeSettings::with_cells(24)), ..s.settings };
+    let mut stages = cpu_stages();
+    let ran = stages.update(&s.scene, [96, 72], &merged, false).unwrap();
+    assert!(ran.light_pass && ran.view);
+    let unmerged_splats = {
+        let mut full = cpu_stages();
+        full.update(&s.scene, [96, 72], &s.settings, false).unwrap();
+        full.splat_count()
+    };
+    assert!(stages.splat_count() < unmerged_splats, "{} vs {unmerged_splats}", stages.splat_count());
+    assert_matches_direct(&s, &mut stages, &merged);
+
+    s.edit_orbit(|o| o.rotate(0.5, 0.1));
+    let ran = stages.update(&s.scene, [96, 72], &merged, false).unwrap();
+    assert!(!ran.light_pass && ran.view, "a camera move on the merged scene needs only the view: {ran:?}");
+    assert_matches_direct(&s, &mut stages, &merged);
+
+    let ran = stages.update(&s.scene, [96, 72], &s.settings, false).unwrap();
+    assert!(ran.light_pass && ran.view, "unmerging starts over: {ran:?}");
+    assert_eq!(stages.splat_count(), unmerged_splats);
+    assert_matches_direct(&s, &mut stages, &s.settings);
+}
+
+/// The viewer opens on the paper's cloud, merged (its 308 M voxels would be 150 M splats).
+#[test]
+fn the_default_scene_is_the_papers_cloud_and_opens_merged() {
+    let loaded = scene_io::load(None).expect("the default scene loads");
+    assert_eq!(loaded.scene.volumes.len(), 75_290);
+    let s = ViewerState::new(loaded.scene, None).expect("valid");
+    assert_eq!(s.settings.merge.map(|m| m.cells), Some(kasumi_viewer::state::MERGE_CELLS));
 }
