@@ -18,6 +18,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, ensure};
 use glam::{Quat, Vec3};
 use kasumi_core::lod::Lod;
+use kasumi_core::merge::{MergeSettings, merge_instances};
 use kasumi_scenes::file;
 use kasumi_scenes::generator::Generator;
 use serde::Serialize;
@@ -49,6 +50,10 @@ pub struct Args {
     /// level of detail.
     #[arg(long, value_name = "N")]
     pub level: Option<u32>,
+    /// Merge each group of many instances of one absorbing material into one grid of this many
+    /// cells along its longest axis (as `kasumi render --merge`).
+    #[arg(long, value_name = "CELLS")]
+    pub merge: Option<u32>,
     /// Where the splats are composited (default: wgpu when an adapter exists, else the CPU).
     #[arg(long, value_enum)]
     pub backend: Option<Backend>,
@@ -74,7 +79,7 @@ struct Frame {
     volumes: usize,
     /// Voxels the volumes place at level 0.
     voxels: usize,
-    /// Voxels the volumes place at the levels drawn (the view pass's levels).
+    /// Voxels the volumes place at the levels drawn (the view pass's levels, after merging).
     drawn_level_voxels: usize,
     splats: usize,
     seconds: f64,
@@ -89,7 +94,8 @@ struct Frame {
 
 fn run(args: Args) -> Result<()> {
     ensure!(args.views >= 1, "--views must be ≥ 1");
-    let settings = splat_settings(args.level);
+    let mut settings = splat_settings(args.level);
+    settings.merge = args.merge.map(MergeSettings::with_cells);
     let mut compositor = Compositor::new(args.backend, settings.tile)?;
     let counts: Vec<Option<u32>> =
         if args.particles.is_empty() { vec![None] } else { args.particles.iter().copied().map(Some).collect() };
@@ -119,9 +125,11 @@ fn run(args: Args) -> Result<()> {
             let t = Instant::now();
             let (_, stages, splats) = compositor.render(&scene, &settings)?;
             let seconds = t.elapsed().as_secs_f64();
+            let merged = settings.merge.as_ref().map(|m| merge_instances(&scene, m)).transpose()?;
+            let drawn = merged.as_ref().map_or(&scene, |(s, _)| s);
             let drawn_level_voxels = match &settings.lod {
-                Some(lod) => Lod::new(&scene, lod)?.apply(&scene, &scene.view(), lod).0.voxel_count(),
-                None => scene.voxel_count(),
+                Some(lod) => Lod::new(drawn, lod)?.apply(drawn, &drawn.view(), lod).0.voxel_count(),
+                None => drawn.voxel_count(),
             };
             let f = Frame {
                 particles: count,

@@ -181,12 +181,19 @@ struct TileError {
     splat_alpha: f64,
 }
 
+/// [`Row::variant`].
+type Variant<'a> = (&'a str, bool, Option<u32>, Option<u32>, Option<u32>);
+
 impl Row {
     /// Rows with the same key measure the same thing; a later one replaces an earlier one.
     fn same_as(&self, other: &Row) -> bool {
-        (self.scene == other.scene && self.quick == other.quick)
-            && (self.width, self.height, self.level) == (other.width, other.height, other.level)
-            && (self.occlusion_epsilon, self.merge_cells) == (other.occlusion_epsilon, other.merge_cells)
+        self.variant() == other.variant() && (self.width, self.height) == (other.width, other.height)
+    }
+
+    /// What a row measures apart from its size (scene, quick, level, culling's ε, merged
+    /// cells): one variant at two sizes gives the size ratio.
+    fn variant(&self) -> Variant<'_> {
+        (self.scene.as_str(), self.quick, self.level, self.occlusion_epsilon.map(f32::to_bits), self.merge_cells)
     }
 }
 
@@ -729,19 +736,20 @@ fn markdown(report: &Report) -> String {
         s.push('\n');
     }
     // Time ratio between the largest and smallest size per scene and level: the paper's ≈ 1.01.
-    let keys: std::collections::BTreeSet<(&str, bool, Option<u32>)> =
-        report.rows.iter().map(|r| (r.scene.as_str(), r.quick, r.level)).collect();
-    for (name, quick, level) in keys {
-        let rows: Vec<&Row> =
-            report.rows.iter().filter(|r| (r.scene.as_str(), r.quick, r.level) == (name, quick, level)).collect();
+    let keys: std::collections::BTreeSet<Variant<'_>> = report.rows.iter().map(Row::variant).collect();
+    for key in keys {
+        let rows: Vec<&Row> = report.rows.iter().filter(|r| r.variant() == key).collect();
         let px = |r: &&Row| -> u64 { u64::from(r.width) * u64::from(r.height) };
         if let (Some(small), Some(large)) = (rows.iter().copied().min_by_key(px), rows.iter().copied().max_by_key(px))
             && px(&small) != px(&large)
         {
+            let (name, quick, level, culling, merge) = key;
             s.push_str(&format!(
-                "\n{name}{} at level {}: splat time {}×{} / {}×{} = {:.2}",
+                "\n{name}{} at level {}{}{}: splat time {}×{} / {}×{} = {:.2}",
                 if quick { " (quick)" } else { "" },
                 level_name(level),
+                merge.map_or_else(String::new, |c| format!(", merged {c} cells")),
+                if culling.is_none() { ", no culling" } else { "" },
                 large.width,
                 large.height,
                 small.width,

@@ -8,9 +8,10 @@
 //! deep still draws 75,290 splats, each three particle widths across, six or more over every
 //! pixel. What the image needs at that distance is the *sum* of the particles' densities on a
 //! grid whose cells are about a pixel: one layer of splats per cell of depth, no overdraw from
-//! the overlap. So every group of instances that share a material (and carry no per-voxel
-//! temperature, emission or normals, which a sum does not keep) becomes one axis-aligned grid
-//! over the group's bounds, with [`MergeSettings::cells`] cells along its longest axis.
+//! the overlap. So every group of instances that share an absorbing material (and carry no
+//! per-voxel temperature, emission or normals, which a sum does not keep) becomes one
+//! axis-aligned grid over the group's bounds, with [`MergeSettings::cells`] cells along its
+//! longest axis. Pure emitters are never merged: they are thin (a lightning channel).
 //!
 //! ## What it keeps
 //!
@@ -22,9 +23,10 @@
 //! cell of padding on every side, so nothing is clipped.
 //!
 //! **What it loses** is detail below the merged cell: each particle's own soft edge and noise,
-//! and the thin structure of an emitter (which is why emitting instances only merge with
-//! instances of the same emitting material, and why scenes choose it: `kasumi render --merge`,
-//! the viewer for scenes of many instances). Its error is measured against the reference like
+//! and, in sparse media, the clumping that makes a clump more transparent than its mass spread
+//! out (`exp(−τ)` averages above `exp(−mean τ)`): merged clumps come out too opaque. Hence
+//! merging is chosen, not automatic: `kasumi render --merge`, the viewer for scenes of many
+//! voxels. Its error is measured against the reference like
 //! any other level of detail (docs/lod.md §5).
 //!
 //! Sources: Ota et al. 2002 (the seed paper: clouds from many small 3D textures, whose level of
@@ -80,9 +82,11 @@ pub fn merge_instances(scene: &Scene, settings: &MergeSettings) -> Result<(Scene
             format!("{} cells: use 2 to 1024 cells along the longest axis", settings.cells),
         ));
     }
+    // Pure emitters (a lightning bolt's segments) are thin: a sum over coarse cells would
+    // spread the channel, so they keep their own grids and levels.
     let mergeable = |v: &Volume| {
         let g = scene.grid_of(v);
-        g.temperature().is_none() && g.emission().is_none() && g.normals().is_none()
+        scene.material_of(v).absorbs() && g.temperature().is_none() && g.emission().is_none() && g.normals().is_none()
     };
     let mut groups: Vec<Vec<usize>> = vec![Vec::new(); scene.materials.len()];
     for (i, v) in scene.volumes.iter().enumerate() {

@@ -255,7 +255,13 @@ impl Occlusion {
             // Texel coordinates are packed in 16 bits.
             return;
         }
-        self.prepare_rays(view, k, tw, th);
+        // One-pixel texels of a perspective view compute their rays as they go.
+        self.rays.clear();
+        if k > 1 || view.orthographic {
+            self.prepare_rays(view, k, tw, th);
+        } else {
+            self.per_texel = 1;
+        }
         self.prepare_volumes(scene, view, &stream.frames, k);
         let n = stream.splats.len();
         let [rect_lo, rect_hi, reach] = scratch;
@@ -302,7 +308,6 @@ impl Occlusion {
     /// Per texel, the rays through its four corner pixel centres and its centre (the one
     /// pixel centre of a one-pixel texel).
     fn prepare_rays(&mut self, view: &View, k: u32, tw: u32, th: u32) {
-        self.rays.clear();
         if k == 1 {
             self.per_texel = 1;
             for y in 0..view.height {
@@ -421,11 +426,9 @@ impl Band {
             }
             let (tx0, tx1) = ((lo[rank] & 0xffff) as usize, (hi[rank] & 0xffff) as usize);
             let tw = sh.tw as usize;
-            // A row's least bound (vectorised), not an early-exit scan: most voxels tested
-            // behind an opaque layer pass every texel.
             let hidden = (ty0..=ty1).all(|ty| {
                 let row = (ty - r0) as usize * tw;
-                self.tau[row + tx0..=row + tx1].iter().fold(f32::INFINITY, |a, &t| a.min(t)) >= sh.tau_eps
+                all_at_least(&self.tau[row + tx0..=row + tx1], sh.tau_eps)
             });
             if !hidden {
                 kept[rank / 64].fetch_or(1 << (rank % 64), Ordering::Relaxed);
@@ -479,6 +482,10 @@ impl Band {
             return;
         }
         let origin = (!sh.view.orthographic).then(|| info.to_local * (sh.view.position - info.translation));
+        if let (Some(o), 1) = (origin, sh.per_texel) {
+            self.deposit_pixels(sh, info, o, &p, (first.as_uvec2(), last.as_uvec2()));
+            return;
+        }
         for ty in first.y as u32..=last.y as u32 {
             for tx in first.x as u32..=last.x as u32 {
                 let bound = &mut self.tau[((ty - r0) * sh.tw + tx) as usize];
@@ -491,6 +498,59 @@ impl Band {
             }
         }
     }
+}
+
+impl Band {
+    /// [`Band::deposit`] for one-pixel texels of a perspective view: the pixel-centre rays
+    /// share the eye `o` (unit-cube coordinates), and their unnormalised directions
+    /// `forward + sx·right + sy·up` are affine in the pixel, so a block's slab test per pixel
+    /// is a few multiply-adds; `√(1 + sx² + sy²)` turns the parameter into world length.
+    fn deposit_pixels(
+        &mut self,
+        sh: &Shared,
+        info: &VolumeInfo,
+        o: Vec3,
+        p: &Pending,
+        texels: (glam::UVec2, glam::UVec2),
+    ) {
+        let view = sh.view;
+        let (first, last) = texels;
+        let (w, h) = (view.width as f32, view.height as f32);
+        let (ax, ay) = (2.0 * view.half_extent * view.aspect() / w, 2.0 * view.half_extent / h);
+        let (bx, by) = (0.5 * ax - view.half_extent * view.aspect(), view.half_extent - 0.5 * ay);
+        let (lf, lr, lu) = (info.to_local * view.forward, info.to_local * view.right, info.to_local * view.up);
+        let (near, far) = (p.lo - o, p.lo + p.size - o);
+        let r0 = self.rows.0;
+        for ty in first.y..=last.y {
+            let sy = by - ty as f32 * ay;
+            let row_dir = lf + sy * lu;
+            let row = ((ty - r0) * sh.tw) as usize;
+            for tx in first.x..=last.x {
+                let bound = &mut self.tau[row + tx as usize];
+                // A texel past the bound stays past it: skip its slab test.
+                if *bound >= sh.tau_eps {
+                    continue;
+                }
+                let sx = bx + tx as f32 * ax;
+                let inv = (row_dir + sx * lr).recip();
+                let (a, b) = (near * inv, far * inv);
+                let t0 = a.min(b).max_element().max(0.0);
+                let t1 = a.max(b).min_element();
+                if t1 > t0 {
+                    *bound += p.sigma * (t1 - t0) * (1.0 + sx * sx + sy * sy).sqrt();
+                }
+            }
+        }
+    }
+}
+
+/// True when every bound of `row` is at least `tau`: eight at a time without an early exit
+/// inside a group (which vectorises), since most voxels tested behind an opaque layer pass
+/// every texel.
+fn all_at_least(row: &[f32], tau: f32) -> bool {
+    let mut groups = row.chunks_exact(8);
+    groups.by_ref().all(|g| g.iter().fold(true, |ok, &t| ok & (t >= tau)))
+        && groups.remainder().iter().all(|&t| t >= tau)
 }
 
 /// The cell of the voxel at world `centre`, when it starts a dual block (its coordinates are
