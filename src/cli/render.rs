@@ -123,6 +123,10 @@ pub fn parse_size(s: &str) -> Result<[u32; 2], String> {
     Ok([side(w)?, side(h)?])
 }
 
+/// Scenes above this many level-0 voxels get a note that `--merge` exists (the viewer merges
+/// them on its own: `kasumi_viewer::state::MERGE_ABOVE_VOXELS`).
+const LARGE_SCENE_VOXELS: usize = 20_000_000;
+
 /// `--occlusion`: culling off, or on at this ε.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Culling(pub Option<f32>);
@@ -275,6 +279,14 @@ fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> 
         c.apply(&mut settings);
     }
     settings.merge = args.merge.map(MergeSettings::with_cells);
+    let voxels = scene.voxel_count();
+    if settings.merge.is_none() && voxels > LARGE_SCENE_VOXELS {
+        eprintln!(
+            "kasumi: {}: {:.0} M voxels at level 0 drawn one by one: this can take many minutes; `--merge 256` draws groups of many instances as one grid each, in seconds at a few % relL2 on the paper's cloud (docs/lod.md §5)",
+            args.scene.display(),
+            voxels as f64 / 1e6
+        );
+    }
     let context = || format!("{}: the splat render failed", args.scene.display());
     let t = Instant::now();
     let gpu = match args.backend {

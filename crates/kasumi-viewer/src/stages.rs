@@ -169,6 +169,17 @@ pub struct StagesRun {
     pub view: bool,
 }
 
+/// Copies into `dst` (a levelled or merged copy of `src`) what the panels and the mouse edit;
+/// the volumes and grids stay.
+fn copy_edits(dst: &mut Scene, src: &Scene) {
+    dst.camera = src.camera;
+    dst.lights.clone_from(&src.lights);
+    dst.materials.clone_from(&src.materials);
+    dst.ambient = src.ambient;
+    dst.background = src.background;
+    dst.film = src.film;
+}
+
 /// A copy of the scene with every volume at a level of its mip chain, rewritten in place: the
 /// volumes are copied once (per scene), the grids are the used (template, level) pairs.
 #[derive(Debug)]
@@ -194,14 +205,7 @@ impl Levelled {
             *slot = None;
         }
         let levelled = slot.get_or_insert_with(|| Self::new(scene));
-        // What the panels and the mouse edit; the volumes stay.
-        let s = &mut levelled.scene;
-        s.camera = scene.camera;
-        s.lights.clone_from(&scene.lights);
-        s.materials.clone_from(&scene.materials);
-        s.ambient = scene.ambient;
-        s.background = scene.background;
-        s.film = scene.film;
+        copy_edits(&mut levelled.scene, scene);
         levelled
     }
 
@@ -363,13 +367,7 @@ impl SplatStages {
                 (key, merge_instances(scene, &m)?.0)
             }
         };
-        let s = &mut merged.1;
-        s.camera = scene.camera;
-        s.lights.clone_from(&scene.lights);
-        s.materials.clone_from(&scene.materials);
-        s.ambient = scene.ambient;
-        s.background = scene.background;
-        s.film = scene.film;
+        copy_edits(&mut merged.1, scene);
         let ran = self.update_scene(&merged.1, size, settings, hold_levels);
         self.merged = Some(merged);
         ran
