@@ -600,7 +600,8 @@ fn measure(
         voxels: scene.voxel_count(),
         splats,
         occlusion_epsilon: splat_settings.occlusion.map(|o| o.epsilon),
-        merge_cells: splat_settings.merge.map(|m| m.cells),
+        // Only where something was merged (the explosion's temperature grids never are).
+        merge_cells: merged.as_ref().filter(|(_, stats)| stats.groups > 0).and(splat_settings.merge).map(|m| m.cells),
         splat_seconds,
         splat_cpu_seconds,
         splat_stage_seconds: stages,
