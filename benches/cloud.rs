@@ -13,6 +13,12 @@
 //! cargo bench --workspace --bench cloud
 //! ```
 //!
+//! And on the whole paper's cloud (75,290 particles on 16³ templates, 500×424), merged into one
+//! grid of 128 cells as the viewer draws it (docs/lod.md §5):
+//!
+//! - `cloud_75k_merged/merge`: `merge::merge_instances` alone;
+//! - `cloud_75k_merged/stream`: merge, level of detail, light pass, view pass and culling.
+//!
 //! docs/benchmarks.md has the measured numbers and the error of the same images against the
 //! reference.
 
@@ -22,6 +28,7 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use kasumi_core::compositor::CpuCompositor;
+use kasumi_core::merge::{MergeSettings, merge_instances};
 use kasumi_core::pipeline::{self, SplatSettings};
 use kasumi_core::{Image, Scene};
 use kasumi_gpu::{AdapterRequest, GpuContext, HeadlessRenderer};
@@ -74,5 +81,19 @@ fn cloud(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, cloud);
+fn merged(c: &mut Criterion) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cloud.ron");
+    let scene = kasumi_scenes::file::load(&path).expect("assets/cloud.ron builds");
+    let merge = MergeSettings::with_cells(128);
+    let settings = SplatSettings { merge: Some(merge), ..SplatSettings::default() };
+    let mut group = c.benchmark_group("cloud_75k_merged");
+    group.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(10));
+    group.bench_function("merge", |b| b.iter(|| black_box(merge_instances(&scene, &merge).expect("merges"))));
+    group.bench_function("stream", |b| {
+        b.iter(|| black_box(pipeline::splat_stream(&scene, &settings).expect("renders")));
+    });
+    group.finish();
+}
+
+criterion_group!(benches, cloud, merged);
 criterion_main!(benches);

@@ -183,3 +183,60 @@ pub enum Compositing {
     /// goals.
     Paper,
 }
+
+#[cfg(test)]
+mod tests {
+    use glam::{EulerRot, Quat};
+
+    use super::*;
+    use crate::scene::{Camera, Projection};
+
+    /// Every pixel a splat contributes to lies in its bounds: rotated, sheared, stretched,
+    /// sub-pixel (dilated) and eye-straddling cells, perspective and orthographic views. The
+    /// CPU compositor draws only inside them and culling trusts them to be conservative.
+    #[test]
+    fn pixel_bounds_hold_every_pixel_the_splat_touches() {
+        let (w, h) = (48, 36);
+        let views =
+            [Projection::Perspective { fov_y_deg: 50.0 }, Projection::Orthographic { height: 3.0 }].map(|projection| {
+                Camera { position: Vec3::new(0.3, 0.2, 4.0), target: Vec3::ZERO, up: Vec3::Y, projection }.view(w, h)
+            });
+        let mut checked = 0;
+        for view in &views {
+            for (i, euler) in
+                [(0.0, 0.0, 0.0), (0.7, 0.3, 1.1), (2.0, -0.9, 0.4), (-1.3, 1.4, 2.8)].into_iter().enumerate()
+            {
+                let rotation = Mat3::from_quat(Quat::from_euler(EulerRot::XYZ, euler.0, euler.1, euler.2));
+                for (size, shear) in [(0.02, 0.0), (0.3, 0.0), (0.4, 0.5), (0.9, -0.3)] {
+                    let cell = rotation
+                        * Mat3::from_cols(
+                            Vec3::new(size, 0.0, 0.0),
+                            Vec3::new(shear * size, 0.7 * size, 0.0),
+                            Vec3::new(0.0, 0.0, 1.3 * size),
+                        );
+                    let frame = SplatFrame::from_cell_axes(cell);
+                    for centre in [Vec3::ZERO, Vec3::new(1.1, -0.6, 0.5), Vec3::new(-0.2, 0.1, 3.7 - i as f32 * 0.1)] {
+                        let splat = Splat { centre: centre.to_array(), frame: 0, sigma: 1.0, colour: [1.0; 3] };
+                        let bounds = splat_pixel_bounds(view, &frame, &splat);
+                        for y in 0..h {
+                            for x in 0..w {
+                                let (_, a) =
+                                    splat_fragment(view, &frame, &splat, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+                                if a > 0.0 {
+                                    let [x0, y0, x1, y1] = bounds.expect("a splat that touches a pixel has bounds");
+                                    assert!(
+                                        (x0..x1).contains(&x) && (y0..y1).contains(&y),
+                                        "pixel ({x}, {y}) outside {bounds:?}: centre {centre}, size {size}, shear {shear}, ortho {}",
+                                        view.orthographic
+                                    );
+                                    checked += 1;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(checked > 1000, "the cases must touch pixels: {checked}");
+    }
+}
