@@ -18,14 +18,13 @@ use std::time::Instant;
 use anyhow::{Context, Result, ensure};
 use glam::{Quat, Vec3};
 use kasumi_core::lod::Lod;
-use kasumi_core::merge::{MergeSettings, merge_instances};
 use kasumi_scenes::file;
 use kasumi_scenes::generator::Generator;
 use serde::Serialize;
 
 use super::render::{Backend, parse_size};
 use super::stats::peak_memory_bytes;
-use super::table::{Compositor, splat_settings};
+use super::table::{Compositor, RowSettings};
 use super::{Subcommand, subcommand};
 
 /// Time the splat pipeline over particle counts and an orbit of views.
@@ -46,14 +45,9 @@ pub struct Args {
     /// Views on a horizontal circle about the camera's target (1: the file's camera only).
     #[arg(long, default_value_t = 1)]
     pub views: u32,
-    /// Draw every instance at this voxel level in both passes instead of the automatic
-    /// level of detail.
-    #[arg(long, value_name = "N")]
-    pub level: Option<u32>,
-    /// Merge each group of many instances of one absorbing material into one grid of this many
-    /// cells along its longest axis (as `kasumi render --merge`).
-    #[arg(long, value_name = "CELLS")]
-    pub merge: Option<u32>,
+    /// Voxel level, merging and culling (as `kasumi table`).
+    #[command(flatten)]
+    pub row: RowSettings,
     /// Where the splats are composited (default: wgpu when an adapter exists, else the CPU).
     #[arg(long, value_enum)]
     pub backend: Option<Backend>,
@@ -94,8 +88,7 @@ struct Frame {
 
 fn run(args: Args) -> Result<()> {
     ensure!(args.views >= 1, "--views must be ≥ 1");
-    let mut settings = splat_settings(args.level);
-    settings.merge = args.merge.map(MergeSettings::with_cells);
+    let settings = args.row.settings();
     let mut compositor = Compositor::new(args.backend, settings.tile)?;
     let counts: Vec<Option<u32>> =
         if args.particles.is_empty() { vec![None] } else { args.particles.iter().copied().map(Some).collect() };
@@ -125,8 +118,8 @@ fn run(args: Args) -> Result<()> {
             let t = Instant::now();
             let (_, stages, splats) = compositor.render(&scene, &settings)?;
             let seconds = t.elapsed().as_secs_f64();
-            let merged = settings.merge.as_ref().map(|m| merge_instances(&scene, m)).transpose()?;
-            let drawn = merged.as_ref().map_or(&scene, |(s, _)| s);
+            let (drawn, _) = kasumi_core::pipeline::merged_scene(&scene, &settings)?;
+            let drawn = &*drawn;
             let drawn_level_voxels = match &settings.lod {
                 Some(lod) => Lod::new(drawn, lod)?.apply(drawn, &drawn.view(), lod).0.voxel_count(),
                 None => drawn.voxel_count(),
@@ -139,7 +132,7 @@ fn run(args: Args) -> Result<()> {
                 height: scene.film.height,
                 backend: compositor.backend().to_owned(),
                 adapter: compositor.adapter(),
-                level: args.level,
+                level: args.row.level,
                 volumes: scene.volumes.len(),
                 voxels: scene.voxel_count(),
                 drawn_level_voxels,
@@ -156,7 +149,7 @@ fn run(args: Args) -> Result<()> {
             println!(
                 "| {} | {k} | {azimuth:.0}° | {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {mib:.0} | {per_voxel:.1} |",
                 f.volumes,
-                args.level.map_or_else(|| "auto".to_owned(), |l| l.to_string()),
+                args.row.level.map_or_else(|| "auto".to_owned(), |l| l.to_string()),
                 f.voxels,
                 f.drawn_level_voxels,
                 f.splats,

@@ -97,6 +97,17 @@ pub struct Args {
     /// Where the splats are composited (default: wgpu when an adapter exists, else the CPU).
     #[arg(long, value_enum)]
     pub backend: Option<Backend>,
+    /// Voxel level, merging and culling.
+    #[command(flatten)]
+    pub row: RowSettings,
+    /// Keep (and reuse) each row's reference tiles in this folder.
+    #[arg(long, value_name = "DIR")]
+    pub cache: Option<PathBuf>,
+}
+
+/// The splat settings a row (of `table`) or a frame (of `bench`) is measured at.
+#[derive(Clone, Debug, clap::Args)]
+pub struct RowSettings {
     /// Draw every instance at this voxel level in both passes (0 = full resolution) instead of
     /// the automatic level of detail.
     #[arg(long, value_name = "N")]
@@ -104,13 +115,22 @@ pub struct Args {
     /// Occlusion culling, `off` or its ε (default: on at 0.001, as `kasumi render`).
     #[arg(long, value_parser = super::render::parse_occlusion, value_name = "off|ε")]
     pub occlusion: Option<super::render::Culling>,
-    /// Merge each group of many instances of one material into one grid of this many cells
-    /// along its longest axis (as `kasumi render --merge`).
+    /// Merge each group of many instances of one absorbing material into one grid of this many
+    /// cells along its longest axis (as `kasumi render --merge`).
     #[arg(long, value_name = "CELLS")]
     pub merge: Option<u32>,
-    /// Keep (and reuse) each row's reference tiles in this folder.
-    #[arg(long, value_name = "DIR")]
-    pub cache: Option<PathBuf>,
+}
+
+impl RowSettings {
+    /// [`splat_settings`] at the level, with the merging and culling asked for.
+    pub(super) fn settings(&self) -> SplatSettings {
+        let mut settings = splat_settings(self.level);
+        if let Some(c) = self.occlusion {
+            c.apply(&mut settings);
+        }
+        settings.merge = self.merge.map(kasumi_core::merge::MergeSettings::with_cells);
+        settings
+    }
 }
 
 /// The `table` subcommand.
@@ -321,11 +341,7 @@ fn run(args: Args) -> Result<()> {
     report.reference_spp = settings.spp;
     report.reference_step = settings.step;
     report.flip_pixels_per_degree = FlipSettings::default().pixels_per_degree;
-    let mut splat_settings = splat_settings(args.level);
-    if let Some(c) = args.occlusion {
-        c.apply(&mut splat_settings);
-    }
-    splat_settings.merge = args.merge.map(kasumi_core::merge::MergeSettings::with_cells);
+    let splat_settings = args.row.settings();
     let mut compositor = Compositor::new(args.backend, splat_settings.tile)?;
     eprintln!("kasumi table: compositing on {} ({})", compositor.backend(), compositor.adapter());
     for name in &args.scenes {
@@ -520,8 +536,8 @@ fn measure(
         stages.light_pass, stages.view_pass, stages.composite
     );
     // The levels the view pass drew, outside the timing (the pipeline does the same work).
-    let merged = splat_settings.merge.as_ref().map(|m| kasumi_core::merge::merge_instances(scene, m)).transpose()?;
-    let drawn = merged.as_ref().map_or(scene, |(s, _)| s);
+    let (drawn, merged) = pipeline::merged_scene(scene, splat_settings)?;
+    let drawn = &*drawn;
     let instances_per_level = match &splat_settings.lod {
         Some(lod) => Lod::new(drawn, lod)?.apply(drawn, &drawn.view(), lod).1.per_level,
         None => vec![drawn.volumes.len()],
@@ -585,7 +601,7 @@ fn measure(
     let cmp = metrics::compare(&a, &reference, &flip)?;
     let per_tile = tile_errors(&a, &reference, &tiles);
     if let Some((exr, _)) = &cache {
-        image_io::write_exr(&exr.with_extension(format!("splat-level-{}.exr", level_name(args.level))), &a)?;
+        image_io::write_exr(&exr.with_extension(format!("splat-level-{}.exr", level_name(args.row.level))), &a)?;
     }
     let row = Row {
         scene: name.scene.to_owned(),
@@ -594,14 +610,14 @@ fn measure(
         height: film[1],
         backend: compositor.backend().to_owned(),
         adapter: compositor.adapter(),
-        level: args.level,
+        level: args.row.level,
         instances_per_level,
         volumes: scene.volumes.len(),
         voxels: scene.voxel_count(),
         splats,
         occlusion_epsilon: splat_settings.occlusion.map(|o| o.epsilon),
         // Only where something was merged (the explosion's temperature grids never are).
-        merge_cells: merged.as_ref().filter(|(_, stats)| stats.groups > 0).and(splat_settings.merge).map(|m| m.cells),
+        merge_cells: splat_settings.merge.filter(|_| merged.groups > 0).map(|m| m.cells),
         splat_seconds,
         splat_cpu_seconds,
         splat_stage_seconds: stages,

@@ -5,6 +5,7 @@
 //! which with [`LightLevels::Separate`] do not depend on the camera) and [`view_stage`] (the
 //! view pass at their view levels, reading `Ti` across levels).
 
+use std::borrow::Cow;
 use std::time::Instant;
 
 use crate::compositor::{CpuCompositor, DEFAULT_TILE};
@@ -13,7 +14,7 @@ use crate::image::Image;
 use crate::light_pass::{self, LightPassSettings};
 use crate::lit::LitScene;
 use crate::lod::{LightLevels, Lod, LodSettings};
-use crate::merge::{MergeSettings, merge_instances};
+use crate::merge::{MergeSettings, MergeStats, merge_instances};
 use crate::occlusion::OcclusionSettings;
 use crate::scene::{Scene, View};
 use crate::splat::{Compositing, SplatStream};
@@ -264,6 +265,18 @@ pub fn view_stage(
     }
 }
 
+/// The scene the splat stages draw: `scene` itself, or merged by `settings.merge`
+/// ([`crate::merge`]), with what merging did.
+pub fn merged_scene<'a>(
+    scene: &'a Scene,
+    settings: &SplatSettings,
+) -> Result<(Cow<'a, Scene>, MergeStats), ModelError> {
+    match &settings.merge {
+        Some(m) => merge_instances(scene, m).map(|(s, stats)| (Cow::Owned(s), stats)),
+        None => Ok((Cow::Borrowed(scene), MergeStats::default())),
+    }
+}
+
 /// Every stage before compositing (validation, instance merging, level of detail, light pass, view pass): the
 /// view and the sorted, shaded stream that a compositor — this crate's or kasumi-gpu's —
 /// draws. `composite` is left at zero in the returned times.
@@ -272,8 +285,8 @@ pub fn splat_stream(scene: &Scene, settings: &SplatSettings) -> Result<(View, Sp
     let mut times = StageTimes::default();
     let t = Instant::now();
     // Merging, like the mip chains, counts as light pass time.
-    let merged = settings.merge.as_ref().map(|m| merge_instances(scene, m)).transpose()?;
-    let scene = merged.as_ref().map_or(scene, |(s, _)| s);
+    let (scene, _) = merged_scene(scene, settings)?;
+    let scene = &*scene;
     let view = scene.view();
     // The mip chains and the level choice count as light pass time.
     let lod = settings.lod.as_ref().map(|ls| Lod::new(scene, ls)).transpose()?;
