@@ -1,7 +1,7 @@
 // kasumi's splat pipeline: one instanced convex polygon per voxel splat, back to front.
 //
 // A WGSL port of `kasumi_core::splat` so that the GPU and the CPU compositor agree pixel for
-// pixel (DESIGN.md §3):
+// pixel (docs/model.md §3.1–3.3):
 // - the vertex stage emits the polygon of `kasumi_gpu::splat_polygon` as a 6-vertex strip: the
 //   silhouette of the support of the tent³ kernel (the parallelepiped centre ± the three cell
 //   axes; a hexagon or parallelogram), scaled about the projected centre for sub-pixel dilation

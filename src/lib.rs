@@ -6,7 +6,9 @@
 //! one physical model that a reference ray marcher computes independently.
 //!
 //! This crate is the facade: it re-exports the workspace's crates and owns the `kasumi`
-//! binary (`kasumi render`, `kasumi compare`, `kasumi view`; see the README).
+//! binary, whose subcommands are `render`, `compare`, `export`, `table`, `bench`, `study`
+//! (speed against accuracy, charted, for a user's scene) and `view`; docs/cli.md describes
+//! them.
 //!
 //! - [`core`]: the scene model, the splat method's stages, the CPU compositor, the reference
 //!   ray marcher, metrics and image I/O (pure Rust).

@@ -1,5 +1,13 @@
-//! The `kasumi` command line: `render`, `compare` and `view`; without a subcommand it opens
-//! the viewer on the embedded default scene.
+//! The `kasumi` command line (docs/cli.md); without a subcommand it opens the viewer on the
+//! embedded default scene.
+//!
+//! - `render`: a scene file to PNG or EXR, by the splat method (GPU or CPU) or the reference.
+//! - `compare`: the metrics (relL2, PSNR, FLIP) of one image against another.
+//! - `export`: a scene as a Mitsuba 3 scene file.
+//! - `table`: the paper's Table 1, splat against reference.
+//! - `bench`: the splat pipeline's speed over particle counts and an orbit of views.
+//! - `study`: speed against accuracy, charted, for a user's scene.
+//! - `view`: the interactive viewer.
 
 mod cli;
 
@@ -16,6 +24,7 @@ const SUBCOMMANDS: &[cli::Subcommand] = &[
     cli::export::SUBCOMMAND,
     cli::table::SUBCOMMAND,
     cli::bench::SUBCOMMAND,
+    cli::study::SUBCOMMAND,
     cli::view::SUBCOMMAND,
 ];
 

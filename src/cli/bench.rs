@@ -1,5 +1,5 @@
-//! `kasumi bench`: the splat pipeline's speed on a scene file, for issue 7's benchmarks
-//! (docs/benchmarks.md): every Cloud generator's particle count swept (`--particles
+//! `kasumi bench`: the splat pipeline's speed on a scene file, for the benchmarks of
+//! docs/benchmarks.md: every Cloud generator's particle count swept (`--particles
 //! 10000,100000,1000000`: scaling), the camera orbited about its target (`--views 12`: time
 //! against the viewpoint), at the automatic level of detail or one fixed voxel level
 //! (`--level`), on the GPU compositor when an adapter exists (the same choice as

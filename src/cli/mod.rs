@@ -10,6 +10,7 @@ pub mod export;
 pub mod progress;
 pub mod render;
 pub mod stats;
+pub mod study;
 pub mod table;
 pub mod view;
 

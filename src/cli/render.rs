@@ -69,7 +69,7 @@ pub struct Args {
     /// Reference: eye rays per pixel per axis (default 4, i.e. 16 rays a pixel).
     #[arg(long)]
     pub spp: Option<u32>,
-    /// Reference: eye-ray step as a fraction of the finest cell along the ray (default 0.5).
+    /// Reference: eye-ray step as a fraction of the finest cell along the ray (default 0.25).
     #[arg(long)]
     pub step: Option<f32>,
 }

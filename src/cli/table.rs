@@ -410,7 +410,7 @@ fn reduce(scene: &mut SceneFile) {
 
 /// Film rectangle `[x0, y0, x1, y1]` covered by the projection of the corners of `scene`'s
 /// bounds, clamped to the film; the whole film when a corner is behind the camera.
-fn covered_rect(scene: &Scene) -> [u32; 4] {
+pub(super) fn covered_rect(scene: &Scene) -> [u32; 4] {
     let view = scene.view();
     let (w, h) = (scene.film.width, scene.film.height);
     let b = scene.bounds();
@@ -437,7 +437,7 @@ fn covered_rect(scene: &Scene) -> [u32; 4] {
 
 /// The fixed reference tiles: a `n × n` grid of `s`-pixel squares centred in the cells of the
 /// same grid over `rect`, each clamped into the film.
-fn tiles(rect: [u32; 4], n: u32, s: u32, film: [u32; 2]) -> Vec<[u32; 4]> {
+pub(super) fn tiles(rect: [u32; 4], n: u32, s: u32, film: [u32; 2]) -> Vec<[u32; 4]> {
     let [x0, y0, x1, y1] = rect.map(|v| v as f32);
     let s = s.min(film[0]).min(film[1]);
     let mut out = Vec::with_capacity((n * n) as usize);
@@ -457,7 +457,7 @@ fn tiles(rect: [u32; 4], n: u32, s: u32, film: [u32; 2]) -> Vec<[u32; 4]> {
 /// the whole scene misses: `n` of `s`-pixel squares centred on the projected centres of the
 /// emitting volumes at evenly spaced ranks of the scene's volume list (`(k + ½)·m/n` of `m`),
 /// clamped into the film. None when the scene has no such volume.
-fn emitter_tiles(scene: &Scene, n: u32, s: u32, film: [u32; 2]) -> Vec<[u32; 4]> {
+pub(super) fn emitter_tiles(scene: &Scene, n: u32, s: u32, film: [u32; 2]) -> Vec<[u32; 4]> {
     let view = scene.view();
     let emitters: Vec<Vec2> = scene
         .volumes
@@ -480,7 +480,7 @@ fn emitter_tiles(scene: &Scene, n: u32, s: u32, film: [u32; 2]) -> Vec<[u32; 4]>
 }
 
 /// The pixels of `tiles` of `image`, side by side in one strip (tiles of equal size).
-fn strip(image: &Image, tiles: &[[u32; 4]]) -> Image {
+pub(super) fn strip(image: &Image, tiles: &[[u32; 4]]) -> Image {
     let s = tiles[0][2] - tiles[0][0];
     let mut out = Image::new(s * tiles.len() as u32, s);
     for (k, &[x0, y0, _, _]) in tiles.iter().enumerate() {
@@ -496,7 +496,7 @@ fn strip(image: &Image, tiles: &[[u32; 4]]) -> Image {
 /// CPU seconds (user + system, all threads) this process has used, from `/proc/self/stat`
 /// (Linux, at the usual 100 ticks a second); `None` elsewhere. Beside wall-clock times it shows
 /// how much a loaded machine slowed a run down.
-fn cpu_seconds() -> Option<f64> {
+pub(super) fn cpu_seconds() -> Option<f64> {
     let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
     // Fields after the parenthesised command name; utime and stime are the 14th and 15th.
     let rest = stat.rsplit_once(')')?.1;

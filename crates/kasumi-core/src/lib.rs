@@ -57,6 +57,7 @@ pub mod scene;
 pub mod shading;
 pub mod splat;
 pub mod test_scenes;
+pub mod variation;
 pub mod view_pass;
 
 pub use error::ModelError;

@@ -8,7 +8,7 @@
 //!
 //! ## Memory
 //!
-//! A cloud is ~75,000 instances of a few 16³ templates (DESIGN.md §3 "Memory"). Everything
+//! A cloud is ~75,000 instances of a few 16³ templates (docs/model.md §3.9). Everything
 //! that depends only on the grid is shared by its instances: the [`Occupancy`] (the sorted
 //! linear indices of the non-empty cells; the *rank* of a cell in it is its record number).
 //! Per instance and light only one `u16` per non-empty cell is stored: the transmittance as

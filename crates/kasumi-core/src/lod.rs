@@ -36,7 +36,7 @@
 //!   clamped: no cell much smaller than a pixel is drawn, and none larger than `bias` pixels.
 //! - **Light** ([`light_level`]): the same from the light-space footprint (shadow-buffer
 //!   texel over cell, with `light_bias`, 1 texel by default), and never so coarse that the
-//!   optical depth across one cell exceeds `max_tau` (DESIGN.md §3: the half-step self-shadow
+//!   optical depth across one cell exceeds `max_tau` (docs/model.md §3.6: the half-step self-shadow
 //!   is first-order only; keep τ ≲ 0.5).
 //!
 //! With [`LightLevels::Separate`] (the default) the light pass draws each instance at its
@@ -185,7 +185,7 @@ pub enum LightLevels {
     /// the light pass).
     #[default]
     Separate,
-    /// The view level in both passes (the first session's scheme: a camera move that changes a
+    /// The view level in both passes (the single-level pipeline: a camera move that changes a
     /// level invalidates the light pass).
     SameAsView,
 }
@@ -199,7 +199,7 @@ pub struct LodSettings {
     pub bias: f32,
     /// Coarsest level used.
     pub max_level: u32,
-    /// Largest optical depth across one cell allowed by coarsening (DESIGN.md §3: ≲ 0.5).
+    /// Largest optical depth across one cell allowed by coarsening (docs/model.md §3.6: ≲ 0.5).
     pub max_tau: f32,
     /// Largest cell edge of the light pass in shadow-buffer texels (with
     /// [`LightLevels::Separate`]). 1 by default: the buffer resolves nothing finer, and cells

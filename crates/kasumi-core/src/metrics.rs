@@ -1,5 +1,5 @@
-//! Image metrics: the one definition of every error number kasumi reports (DESIGN.md §2,
-//! "Metrics").
+//! Image metrics: the one definition of every error number kasumi reports (docs/model.md
+//! §2.4).
 //!
 //! All metrics take the test image `a` and the reference `r` as [`Image`]s of premultiplied
 //! linear radiance without the background, and fail with a [`MetricsError`] rather than panic
@@ -170,6 +170,71 @@ pub fn compare(a: &Image, r: &Image, flip: &FlipSettings) -> Result<Comparison, 
     Ok(Comparison { rel_l2: rel_l2(a, r)?, psnr_db: psnr(a, r)?, flip_mean: flip_mean(a, r, flip)? })
 }
 
+/// The indices of the points on the Pareto front of `(cost, error)` pairs, both minimised,
+/// cheapest first: a point is on the front when no other point is at most as costly and at
+/// most as wrong while better in one of the two. Points with a non-finite value are never on
+/// it; of equal points the first is kept.
+#[must_use]
+pub fn pareto_front(points: &[(f64, f64)]) -> Vec<usize> {
+    let mut order: Vec<usize> =
+        (0..points.len()).filter(|&i| points[i].0.is_finite() && points[i].1.is_finite()).collect();
+    // By cost, then error, then position: the first of a run of equal costs is its least error.
+    order.sort_by(|&a, &b| {
+        points[a].0.total_cmp(&points[b].0).then(points[a].1.total_cmp(&points[b].1)).then(a.cmp(&b))
+    });
+    let mut front = Vec::new();
+    let mut best = f64::INFINITY;
+    for i in order {
+        if points[i].1 < best {
+            best = points[i].1;
+            front.push(i);
+        }
+    }
+    front
+}
+
+/// What [`pixel_faults`] finds wrong in an image on its own and against its reference.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct PixelFaults {
+    /// Pixels with a NaN or infinite channel (alpha included).
+    pub non_finite: usize,
+    /// Pixels with a negative RGB channel or alpha.
+    pub negative: usize,
+    /// "Black holes": pixels the reference lights (luminance above a tenth of its brightest
+    /// pixel's) that the image leaves below a hundredth of the reference's luminance.
+    pub black_holes: usize,
+}
+
+impl PixelFaults {
+    /// True when nothing was found.
+    #[must_use]
+    pub fn is_clean(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+/// Counts the pixels of `a` that no renderer should produce: non-finite or negative values,
+/// and black holes where the reference `r` is lit ([`PixelFaults`]).
+pub fn pixel_faults(a: &Image, r: &Image) -> Result<PixelFaults, MetricsError> {
+    check_sizes(a, r)?;
+    let luminance = |p: Vec4| 0.2126 * p.x + 0.7152 * p.y + 0.0722 * p.z;
+    let peak = r.pixels().iter().map(|&p| luminance(p)).filter(|l| l.is_finite()).fold(0.0f32, f32::max);
+    let mut faults = PixelFaults::default();
+    for (&p, &q) in a.pixels().iter().zip(r.pixels()) {
+        if !p.is_finite() {
+            faults.non_finite += 1;
+        } else if p.min_element() < 0.0 {
+            faults.negative += 1;
+        } else {
+            let lr = luminance(q);
+            if peak > 0.0 && lr > 0.1 * peak && luminance(p) < 0.01 * lr {
+                faults.black_holes += 1;
+            }
+        }
+    }
+    Ok(faults)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -232,5 +297,30 @@ mod tests {
         assert!(0.0 < fn_ && fn_ < ff && ff <= 1.0, "{fn_} {ff}");
         let c = compare(&near, &r, &s).unwrap();
         assert_eq!(c.flip_mean, fn_);
+    }
+
+    #[test]
+    fn the_pareto_front_of_a_hand_made_set() {
+        // (seconds, error): 1 and 3 are dominated (by 0 and by 2), 4 ties 2's cost with more
+        // error, 5 is NaN, 6 equals 0 and comes later.
+        let pts =
+            [(1.0, 0.5), (2.0, 0.6), (3.0, 0.1), (4.0, 0.2), (3.0, 0.3), (f64::NAN, 0.0), (1.0, 0.5), (10.0, 0.01)];
+        assert_eq!(pareto_front(&pts), vec![0, 2, 7]);
+        assert!(pareto_front(&[]).is_empty());
+        assert_eq!(pareto_front(&[(5.0, 1.0)]), vec![0]);
+    }
+
+    #[test]
+    fn pixel_faults_find_nan_negative_and_black_holes() {
+        let r = image(4, 1, |_, _| Vec4::new(1.0, 1.0, 1.0, 1.0));
+        let a = Image::from_pixels(
+            4,
+            1,
+            vec![Vec4::new(f32::NAN, 0.0, 0.0, 1.0), Vec4::new(-0.1, 1.0, 1.0, 1.0), Vec4::ZERO, Vec4::splat(0.9)],
+        )
+        .unwrap();
+        let f = pixel_faults(&a, &r).unwrap();
+        assert_eq!(f, PixelFaults { non_finite: 1, negative: 1, black_holes: 1 });
+        assert!(pixel_faults(&r, &r).unwrap().is_clean());
     }
 }

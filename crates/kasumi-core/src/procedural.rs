@@ -1,7 +1,7 @@
 //! Procedural grids: analytic density fields sampled at cell centres.
 //!
 //! Every builder samples its field at the cell centres `((i + 0.5) / n, …)` of the unit cube
-//! (the grid convention of DESIGN.md §2), so a grid built here at several resolutions
+//! (the grid convention of docs/model.md §2.1), so a grid built here at several resolutions
 //! converges to the same continuous field as `n` grows: the property the splat method's
 //! convergence test needs ([`sample_unit`] with [`asymmetric`] at 16³, 32³, 64³).
 

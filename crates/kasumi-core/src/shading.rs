@@ -1,4 +1,4 @@
-//! The source term `J(x, ωv)` of DESIGN.md §2, shared by the reference ray marcher and the
+//! The source term `J(x, ωv)` of docs/model.md §2.2, shared by the reference ray marcher and the
 //! splat path so that both shade with the same code:
 //!
 //! `J = Ie + Amb + Σi Li·Ti · f(ωl,i, ωv)`

@@ -216,7 +216,7 @@ fn default_lod_keeps_the_core_scenes_at_level_0() {
 }
 
 /// `splat_stream` with the light pass at the view level (`LightLevels::SameAsView`) is the
-/// first session's pipeline, splat for splat: levels applied once, light pass and view pass on
+/// single-level pipeline, splat for splat: levels applied once, light pass and view pass on
 /// the same coarse scene.
 #[test]
 fn same_level_in_both_passes_is_the_single_level_pipeline() {

@@ -1,7 +1,7 @@
 //! The headless context: choosing an adapter and requesting its device.
 //!
 //! kasumi accumulates in `Rgba32Float`, which needs [`wgpu::Features::FLOAT32_BLENDABLE`]
-//! (DESIGN.md §3: fp16 loses thin splats). The default choice is the adapter that has it, ranked
+//! (docs/model.md §3.3: fp16 loses thin splats). The default choice is the adapter that has it, ranked
 //! by device type (discrete, integrated, virtual, other, CPU) and then by backend (Vulkan first:
 //! on Mesa the GL llvmpipe adapter lacks the feature while the Vulkan one has it). The device is
 //! requested with the adapter's own limits, since `Limits::default()` caps buffers at 256 MiB.

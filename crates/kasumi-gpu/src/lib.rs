@@ -3,7 +3,7 @@
 //! kasumi's wgpu splat renderer: the view-sorted, shaded voxel stream of
 //! [`kasumi_core::splat`] drawn as one instanced polygon per splat (in a few draws when the stream
 //! exceeds the device's buffer limits), with the same exact tent³ kernel, sub-pixel dilation and
-//! premultiplied compositing as the CPU compositor (DESIGN.md §3), so both agree to FLIP ≤ 0.01.
+//! premultiplied compositing as the CPU compositor (docs/model.md §3.2), so both agree to FLIP ≤ 0.01.
 //!
 //! Two ways in:
 //! - **Headless** ([`HeadlessRenderer`] on a [`GpuContext`]): kasumi picks an adapter with

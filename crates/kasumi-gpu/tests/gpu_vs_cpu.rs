@@ -74,7 +74,7 @@ fn rotated_cloud_in_perspective() {
 #[test]
 fn twenty_thousand_thin_splats() {
     // 20,000 splats of α = 1e-4 on the same pixels: T = (1 − 1e-4)^20000 ≈ 0.135 at the centre,
-    // which fp16 accumulation cannot reach (DESIGN.md §3).
+    // which fp16 accumulation cannot reach (docs/model.md §3.3).
     let view = orthographic(Vec3::new(0.0, 0.0, 2.0), 1.0, 64, 64);
     let h = 0.05;
     let sigma = -(1.0f32 - 1e-4).ln() / h;

@@ -2,7 +2,7 @@
 //!
 //! The seed paper (Ota et al. 2002, §3, Table 1) renders a cumulus of 75,290 particles, each a
 //! small 3D texture. Storing one grid per particle would take 75,290 × 16³ × 4 B = 1.2 GB
-//! (DESIGN.md §3, "Memory"), so the particles here share [`Params::templates`] noisy-sphere
+//! (docs/model.md §3.9), so the particles here share [`Params::templates`] noisy-sphere
 //! grids and differ only by their [`Volume`] instance: a transform (position, size and a
 //! uniformly random rotation, which plays the role of a per-particle noise offset, since it
 //! turns the template's lumps to a new place) and a density scale. The default cloud holds six

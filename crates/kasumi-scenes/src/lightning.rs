@@ -6,7 +6,7 @@
 //! profile, constant along the axis), whose box spans the segment exactly: the zero-padded
 //! trilinear field ramps down over half a cell past each end, so two collinear segments that
 //! meet at a joint sum to a seamless channel. The material is [`MaterialKind::Emissive`]:
-//! emission `γ·ρ·Ie` per unit length, no extinction, no shadow (DESIGN.md §2), which additive
+//! emission `γ·ρ·Ie` per unit length, no extinction, no shadow (docs/model.md §2.2), which additive
 //! blending computes exactly.
 //!
 //! The path is a *stepped leader* random walk (the model behind most procedural lightning, e.g.

@@ -2,7 +2,7 @@
 //!
 //! Mitsuba 3 (Jakob et al., <https://mitsuba.readthedocs.io>) with the `volpath` integrator at
 //! `max_depth = 2` computes single scattering in heterogeneous media: exactly the subset of
-//! kasumi's model named in DESIGN.md §2 (phase media, directional lights, no ambient, no
+//! kasumi's model named in docs/model.md §2.3 (phase media, directional lights, no ambient, no
 //! emission, no attenuation curve, black background). This module writes that subset, and says
 //! in [`Export::warnings`] what it had to leave out or substitute; nothing is dropped silently.
 //!

@@ -94,7 +94,7 @@ fn cloud_keeps_optical_depth_when_particles_are_fewer_and_per_voxel_depth_is_sma
     assert!(d_full > 0.5, "the cloud's core is nearly empty: {d_full}");
     assert!((d_tenth / d_full - 1.0).abs() < 0.35, "{d_tenth} vs {d_full}");
 
-    // DESIGN.md §3: keep the optical depth of one voxel of one volume ≲ 0.5.
+    // docs/model.md §3.6: keep the optical depth of one voxel of one volume ≲ 0.5.
     let gamma = cloud::Params::default().gamma;
     let worst = full
         .volumes

@@ -1,7 +1,7 @@
 //! The 3D view on egui's own wgpu device: splats accumulated offscreen, then tone-mapped into
 //! egui's render pass. No read-back.
 //!
-//! The physical model composites premultiplied radiance in fp32 (DESIGN.md §3), which needs a
+//! The physical model composites premultiplied radiance in fp32 (docs/model.md §3.3), which needs a
 //! blendable `Rgba32Float` target (`Features::FLOAT32_BLENDABLE`); egui's pass draws into the
 //! 8-bit surface. So a frame is two passes on egui's command encoder:
 //!

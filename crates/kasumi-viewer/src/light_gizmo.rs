@@ -1,7 +1,7 @@
 //! The light-direction gizmo: a sphere seen through the current camera, with a dot where the
 //! direction *towards the light* pierces it.
 //!
-//! Scenes store a directional light's *travel* direction (DESIGN.md §2); people think of where
+//! Scenes store a directional light's *travel* direction (docs/model.md §2.1); people think of where
 //! the light is. The gizmo therefore shows and edits `towards = −travel`, and says so in its
 //! label. The sphere is drawn in the camera's frame (right, up, back), so dragging the dot right
 //! moves the light to the right of the picture. A point in the disc lifts to the hemisphere

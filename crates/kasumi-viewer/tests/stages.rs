@@ -361,8 +361,8 @@ fn a_bad_scene_path_is_an_error_naming_the_file() {
     assert!(e.to_string().contains("/nonexistent/scene.ron"), "{e}");
 }
 
-/// The error of a view of `assets/small-cloud.ron` (the viewer's default before the paper's
-/// cloud) at the viewer's settings against the reference, at a reduced size (the reference
+/// The error of a view of `assets/small-cloud.ron` (a small cloud of 1,000
+/// particles) at the viewer's settings against the reference, at a reduced size (the reference
 /// takes minutes): the refined frame of a 200×150 view, and the interactive frame of an
 /// 800×600 view, whose internal image is 200×150. Prints both relL2; docs/viewer.md records
 /// them (the paper's cloud is measured on the tiles of `kasumi table --merge`). Run: `cargo
@@ -402,8 +402,8 @@ fn knob<T: std::str::FromStr>(name: &str, default: T) -> T {
     std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
 }
 
-/// The viewer on a bigger cloud than the default (issue 7 item 4: the full 75,290-particle
-/// cloud as the default): assets/cloud.ron's scene with `Cloud(seed: 1, particles: P,
+/// The viewer on a cloud of particles drawn one by one (the default scene draws the full
+/// 75,290-particle cloud merged): assets/cloud.ron's scene with `Cloud(seed: 1, particles: P,
 /// template_resolution: R, gamma: G, overlap: O)` and a fixed shadow buffer of `T` texels.
 /// Prints the view and light levels and the splats of both frame modes at 800×600, the
 /// interactive bench, and one refined frame (light pass, view pass, GPU or CPU compositing)
@@ -436,7 +436,7 @@ fn cloud_in_the_viewer() {
         "cloud: {particles} particles × {res}³, γ {gamma}, overlap {overlap}, buffer {texels} texels: built in {:.1} s",
         t.elapsed().as_secs_f64()
     );
-    // Optical depth across one level-0 cell (DESIGN.md §3: the half-step self-shadow is first
+    // Optical depth across one level-0 cell (docs/model.md §3.6: the half-step self-shadow is first
     // order only for τ ≲ 0.5).
     let mut tau: Vec<f32> = scene
         .volumes

@@ -1,6 +1,6 @@
 //! The light pass: for every light, the shadow transmittance `Ti` at every non-empty voxel of
 //! every lit volume, through 2D shadow buffers (Ota et al. 2002, §2.1–2.3), made to converge
-//! to the model's `Ti = exp(−∫ σ't)` (DESIGN.md §3).
+//! to the model's `Ti = exp(−∫ σ't)` (docs/model.md §3.5–3.6).
 //!
 //! ## Default mode: light-space slabs over all boxes
 //!
@@ -35,7 +35,9 @@
 //! covering the box's footprint, is copied out, the box's voxels are processed (slabs as
 //! above, so that only the box ordering differs), and the window is written back. On
 //! interpenetrating boxes the box processed first is not shadowed by the other box's voxels in
-//! front of it, at any resolution: the failure `tests/splat_overlap.rs` measures.
+//! front of it, at any resolution: the failure that `slabs_fix_what_per_box_buffers_get_wrong`
+//! (`tests/splat_light_pass.rs`, transmittance) and `interpenetrating_boxes_default_and_paper_mode`
+//! (`tests/splat_reference.rs`, images) measure.
 //!
 //! ## Buffers
 //!

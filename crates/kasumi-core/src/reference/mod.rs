@@ -1,4 +1,4 @@
-//! The reference renderer: a converged CPU ray marcher of the physical model (DESIGN.md §2),
+//! The reference renderer: a converged CPU ray marcher of the physical model (docs/model.md §2),
 //! against which every speed and accuracy claim of the splat method is measured.
 //!
 //! ## Pixels
@@ -48,7 +48,7 @@
 //! trilinear fields have their kinks; between two crossings each field is a cubic polynomial
 //! in `t`, which two-point Gauss–Legendre integrates exactly. `Ti = e^{−∫σ't}` is therefore
 //! exact up to f32 rounding and there is no shadow step to tune (a midpoint rule at one
-//! sample per cell, tried first, was off by up to 1.4% on [`crate::test_scenes::thin_voxels`]).
+//! sample per cell is off by up to 1.4% on [`crate::test_scenes::thin_voxels`]).
 //! Because the integral of the sum is the sum of the integrals, each volume's passage is
 //! integrated on its own, split only at its own planes (O(cells crossed) per volume; splitting
 //! the merged ray at every active grid's planes cost O(overlap) per piece), with no sorting of

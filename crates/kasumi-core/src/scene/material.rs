@@ -1,4 +1,4 @@
-//! Materials: what a unit of density does to light (DESIGN.md §2, "The model").
+//! Materials: what a unit of density does to light (docs/model.md §2.2).
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};

@@ -7,7 +7,7 @@ use kasumi_core::Image;
 use kasumi_core::io::image_io::srgb8_to_linear;
 use kasumi_core::metrics::{FlipSettings, flip_mean};
 
-/// FLIP mean the view region may differ from a direct render by (issue 6).
+/// FLIP mean the view region may differ from a direct render by (docs/viewer.md).
 pub const FLIP_BOUND: f64 = 0.05;
 
 /// True when a display is there. Without one the test fails under `CI=true` and is skipped
