@@ -258,7 +258,7 @@ impl Compositor {
             None => match kasumi_gpu::GpuContext::new(&request) {
                 Ok(gpu) => Ok(Self::Gpu(Box::new(kasumi_gpu::HeadlessRenderer::new(gpu)))),
                 Err(e) => {
-                    eprintln!("kasumi table: {e}; compositing on the CPU instead (same image)");
+                    eprintln!("kasumi: {e}; compositing on the CPU instead (same image)");
                     Ok(Self::Cpu(CpuCompositor::new(tile)))
                 }
             },

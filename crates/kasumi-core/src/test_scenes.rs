@@ -12,6 +12,7 @@
 //! | [`overlapping_spheres`] | interpenetrating rotated boxes, several phase materials, an attenuation curve |
 //! | [`emissive_in_scattering`] | a non-absorbing emissive volume inside a scattering one |
 //! | [`point_light`] | a point light with a volume behind it (finite shadow segments) |
+//! | [`gaussian_blob`] | the same blob alone, empty space around it in its box (lights and cameras inside the bounds) |
 //! | [`phong_sphere`] | Phong voxels with gradient normals and ambient |
 //! | [`thin_voxels`] | many thin, rotated boxes (cells much thinner than wide) |
 //! | [`asymmetric_two_lights`] | an asymmetric analytic field lit by two lights (mirrored axes show) |
@@ -178,6 +179,19 @@ pub fn point_light(width: u32, height: u32) -> Scene {
         Transform::centred(Vec3::new(1.6, 0.0, 0.0), Vec3::new(0.2, 1.2, 1.2), Quat::IDENTITY),
     ));
     s.lights.push(Light::Point { position: Vec3::new(1.0, 0.3, 0.2), intensity: Vec3::new(1.0, 0.9, 0.7) });
+    s
+}
+
+/// [`point_light`]'s Gaussian blob alone in its unit box at the origin, its point light
+/// outside the box, the camera aimed at the blob's centre: the density falls to 4% of its
+/// peak at the box's faces, so a light or a camera can sit inside the bounds in nearly empty
+/// space.
+#[must_use]
+pub fn gaussian_blob(width: u32, height: u32) -> Scene {
+    let mut s = point_light(width, height);
+    s.volumes.truncate(1);
+    s.camera.position = Vec3::new(0.0, 0.3, 3.5);
+    s.camera.target = Vec3::ZERO;
     s
 }
 

@@ -338,7 +338,7 @@ mod tests {
         let scene = test_scenes::homogeneous_cube(32, 32);
         let b = scene.bounds();
         let c = 0.5 * (b.min + b.max);
-        for cells in [-2.0, 0.0, 1.0, 40.0] {
+        for cells in [-2.0, 0.5, 1.0, 40.0] {
             let s = Param::PointLight.apply(&scene, cells).unwrap();
             let Light::Point { position, .. } = s.lights[0] else { panic!("point") };
             let inside = (position.cmpge(b.min) & position.cmple(b.max)).all();

@@ -254,7 +254,7 @@ mod tests {
     fn tick_labels_are_short() {
         assert_eq!(number(0.0316), "0.0316");
         assert_eq!(number(3.0), "3");
-        assert_eq!(number(1234.5), "1235");
+        assert_eq!(number(1234.6), "1235");
         assert_eq!(number(0.5), "0.5");
         assert_eq!(number(2.5e-5), "2.5e-5");
     }

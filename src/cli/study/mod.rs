@@ -149,6 +149,10 @@ pub fn parse_sweep(s: &str) -> Result<Sweep, String> {
 /// converged reference costs roughly this product, and 10¹⁰ is minutes on two cores.
 pub const TILED_ABOVE_WORK: f64 = 1e10;
 
+/// Above this many level-0 voxels the trade-off study measures merged settings only, as
+/// `kasumi render` advises for such scenes.
+pub const LARGE_SCENE_VOXELS: usize = 20_000_000;
+
 /// The `study` subcommand.
 pub const SUBCOMMAND: Subcommand = subcommand!("study", Args, run);
 
@@ -238,7 +242,8 @@ impl Region {
             None => return Self { tiles: None },
         };
         let film = [scene.film.width, scene.film.height];
-        let size = 32.min(film[0]).min(film[1]);
+        // `kasumi table`'s tile size: a converged reference of a large scene costs ~0.4 s a pixel.
+        let size = 8.min(film[0]).min(film[1]);
         let mut t = tiles(covered_rect(scene), n, size, film);
         t.extend(emitter_tiles(scene, n, size, film));
         Self { tiles: Some(t) }
@@ -295,6 +300,22 @@ fn trade_off_jobs(scene: &Scene, quick: bool) -> Vec<(&'static str, String, Job)
         light: LightPassSettings { resolution: BufferResolution::Auto { texels_per_cell }, ..d.light },
         ..d
     };
+    let merges =
+        |cells: u32| merge_instances(scene, &MergeSettings::with_cells(cells)).is_ok_and(|(_, stats)| stats.groups > 0);
+    let merged = |cells: u32| SplatSettings { merge: Some(MergeSettings::with_cells(cells)), ..d };
+    if scene.voxel_count() > LARGE_SCENE_VOXELS && merges(64) {
+        // Drawing every instance of such a scene takes many minutes a point (docs/lod.md §5):
+        // the study measures what `kasumi render` advises for it, the merged grids.
+        jobs.clear();
+        for cells in [64, 128, 256, 512] {
+            jobs.push(("splat", format!("merge={cells}"), Job::Splat(merged(cells))));
+        }
+        let low = SplatSettings { merge: Some(MergeSettings::with_cells(256)), ..Quality::Low.settings() };
+        jobs.push(("splat", "merge=256,quality=low".into(), Job::Splat(low)));
+        jobs.push(("reference", "spp=1,step=1".into(), Job::Reference(coarse_reference(1, 1.0))));
+        jobs.push(("reference", "spp=2,step=0.5".into(), Job::Reference(coarse_reference(2, 0.5))));
+        return jobs;
+    }
     if quick {
         jobs.push(("splat", "quality=low".into(), Job::Splat(Quality::Low.settings())));
         jobs.push(("splat", "bias=4".into(), Job::Splat(with_bias(4.0))));
@@ -313,15 +334,9 @@ fn trade_off_jobs(scene: &Scene, quick: bool) -> Vec<(&'static str, String, Job)
     }
     jobs.push(("splat", "culling=off".into(), Job::Splat(SplatSettings { occlusion: None, ..d })));
     jobs.push(("splat", "paper".into(), Job::Splat(SplatSettings::paper())));
-    let merges =
-        |cells: u32| merge_instances(scene, &MergeSettings::with_cells(cells)).is_ok_and(|(_, stats)| stats.groups > 0);
     if merges(64) {
         for cells in [64, 128, 256] {
-            jobs.push((
-                "splat",
-                format!("merge={cells}"),
-                Job::Splat(SplatSettings { merge: Some(MergeSettings::with_cells(cells)), ..d }),
-            ));
+            jobs.push(("splat", format!("merge={cells}"), Job::Splat(merged(cells))));
         }
     }
     for (spp, step) in [(1, 1.0), (1, 0.5), (2, 0.5), (2, 0.25), (3, 0.25)] {
@@ -343,8 +358,9 @@ fn reset_peak_memory() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
-/// Renders `job` on `scene` (the whole film) and times it.
-fn render(job: &Job, scene: &Scene, dir: &Path, compositor: &mut Compositor) -> Result<Rendered> {
+/// Renders `job` on `scene` and times it: the splat method and Mitsuba over the whole film
+/// (their real cost), the reference only where `region` compares.
+fn render(job: &Job, scene: &Scene, region: &Region, dir: &Path, compositor: &mut Compositor) -> Result<Rendered> {
     let reset = reset_peak_memory();
     let (t, cpu) = (Instant::now(), cpu_seconds());
     let (image, splats, own_cpu) = match job {
@@ -352,7 +368,13 @@ fn render(job: &Job, scene: &Scene, dir: &Path, compositor: &mut Compositor) -> 
             let (image, _, splats) = compositor.render(scene, settings)?;
             (image, Some(splats), true)
         }
-        Job::Reference(settings) => (reference::render(scene, settings, &NoProgress)?, None, true),
+        Job::Reference(settings) => {
+            let image = match &region.tiles {
+                None => reference::render(scene, settings, &NoProgress)?,
+                Some(t) => reference::render_tiles(scene, settings, t, &NoProgress)?,
+            };
+            (image, None, true)
+        }
         Job::Mitsuba { spp } => (mitsuba(scene, *spp, dir)?, None, false),
     };
     let wall = t.elapsed().as_secs_f64();
@@ -531,7 +553,11 @@ fn run_jobs(
     compositor: &mut Compositor,
     skipped: &mut Vec<String>,
 ) -> Result<Vec<Point>> {
-    let mitsuba_reason = mitsuba_unavailable().or_else(|| mitsuba_cannot_express(scene, dir));
+    let mitsuba_reason = if region.tiles.is_some() {
+        Some("Mitsuba renders the whole film, which takes hours for a scene this large".to_owned())
+    } else {
+        mitsuba_unavailable().or_else(|| mitsuba_cannot_express(scene, dir))
+    };
     let total = jobs.len();
     let mut points = Vec::new();
     for (k, (method, label, job)) in jobs.into_iter().enumerate() {
@@ -551,7 +577,7 @@ fn run_jobs(
             Job::Reference(s) => format!("{{\"spp\":{},\"step\":{}}}", s.spp, s.step),
             Job::Mitsuba { spp } => format!("{{\"spp\":{spp},\"max_depth\":2}}"),
         };
-        let rendered = match render(&job, scene, dir, compositor) {
+        let rendered = match render(&job, scene, region, dir, compositor) {
             Ok(r) => r,
             Err(e) if matches!(job, Job::Mitsuba { .. }) => {
                 eprintln!("kasumi study: {name} [{}/{total}] skipped {tag}: {e:#}", k + 1);
@@ -777,7 +803,7 @@ pub(super) fn stability(
             ("reference", "spp=1,step=1".to_owned(), Job::Reference(coarse_reference(1, 1.0))),
         ];
         for (method, label, job) in jobs {
-            let r = render(&job, &s, dir, compositor)?;
+            let r = render(&job, &s, &region, dir, compositor)?;
             let settings = match &job {
                 Job::Splat(x) => serde_json::to_string(x)?,
                 _ => "{\"spp\":1,\"step\":1}".into(),

@@ -14,9 +14,7 @@ use kasumi_core::variation::Param;
 use super::{Args, Options, Sweep, folder_name, load, orbit, stability, trade_off};
 use crate::cli::table::Compositor;
 
-/// The built-in scenes `core:NAME` names: kasumi-core's test scenes at 128×128, and a Gaussian
-/// blob alone in its box (`gaussian_blob`: empty space around the density, for point lights
-/// and cameras inside the bounds).
+/// The built-in scenes `core:NAME` names: kasumi-core's test scenes at 128×128.
 pub const CORE_SCENES: &[(&str, fn() -> Scene)] = &[
     ("homogeneous_cube", || test_scenes::homogeneous_cube(128, 128)),
     ("hg_medium", || test_scenes::hg_medium(128, 128)),
@@ -26,17 +24,8 @@ pub const CORE_SCENES: &[(&str, fn() -> Scene)] = &[
     ("phong_sphere", || test_scenes::phong_sphere(128, 128)),
     ("thin_voxels", || test_scenes::thin_voxels(128, 128)),
     ("asymmetric_two_lights", || test_scenes::asymmetric_two_lights(128, 128)),
-    ("gaussian_blob", gaussian_blob),
+    ("gaussian_blob", || test_scenes::gaussian_blob(128, 128)),
 ];
-
-/// [`test_scenes::point_light`]'s blob without the slab, the camera aimed at its centre.
-fn gaussian_blob() -> Scene {
-    let mut s = test_scenes::point_light(128, 128);
-    s.volumes.truncate(1);
-    s.camera.position = glam::Vec3::new(0.0, 0.3, 3.5);
-    s.camera.target = glam::Vec3::ZERO;
-    s
-}
 
 /// The trade-off studies of the suite: (scene, film size override).
 const TRADE_OFFS: &[(&str, Option<[u32; 2]>)] = &[
@@ -59,14 +48,14 @@ const SWEEPS: &[(&str, &str, Option<[u32; 2]>, Param, f32, f32, u32)] = &[
     ("dense media", "core:hg_medium", None, Param::Tau, 0.01, 8.0, 8),
     ("point light near or inside the medium", "core:gaussian_blob", None, Param::PointLight, -4.0, 32.0, 7),
     ("sub-pixel and edge-on voxels", "core:thin_voxels", None, Param::Footprint, 0.1, 30.0, 7),
-    ("light angle", "assets/small-cloud.ron", Some([160, 120]), Param::LightAngle, 0.0, 180.0, 7),
+    ("light angle", "core:gaussian_blob", None, Param::LightAngle, 0.0, 180.0, 7),
     ("number of lights", "core:asymmetric_two_lights", None, Param::Lights, 1.0, 8.0, 4),
     ("interpenetrating boxes", "core:overlapping_spheres", None, Param::Overlap, 0.0, 1.0, 5),
     ("camera moving into the medium", "core:gaussian_blob", None, Param::CameraDistance, 1.0, 0.05, 6),
 ];
 
-/// The orbit of the suite.
-const ORBIT: (&str, u32) = ("core:asymmetric_two_lights", 60);
+/// The orbit of the suite, at 64×64 so that its 60 converged references take minutes.
+const ORBIT: (&str, u32, [u32; 2]) = ("core:asymmetric_two_lights", 60, [64, 64]);
 
 fn scene_at(name: &str, size: Option<[u32; 2]>) -> Result<(String, Scene)> {
     let (label, mut scene) = load(name)?;
@@ -114,8 +103,8 @@ pub fn run(args: &Args, compositor: &mut Compositor) -> Result<()> {
         );
         let _ = writeln!(index, "- {class} ([{label}, {param}]({sub}/report.md)): the splat {at}");
     }
-    let (name, frames) = ORBIT;
-    let (label, scene) = scene_at(name, None)?;
+    let (name, frames, size) = ORBIT;
+    let (label, scene) = scene_at(name, Some(size))?;
     orbit(&label, &scene, frames, &args.out.join(folder_name(&label)).join("orbit"), &opts, compositor)?;
     let _ = writeln!(index, "\n## Popping\n\n- [{label}, {frames} frames]({}/orbit/report.md)", folder_name(&label));
     std::fs::write(args.out.join("index.md"), index).context("cannot write the suite's index.md")?;
