@@ -3,6 +3,7 @@
 //! pixel anywhere — and each failure class of the stability map stays within its measured
 //! bound (docs/ACCURACY.md).
 
+#[allow(dead_code)] // not every test file uses every helper
 mod common;
 
 use std::path::Path;

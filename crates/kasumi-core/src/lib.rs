@@ -56,6 +56,7 @@ pub mod reference;
 pub mod scene;
 pub mod shading;
 pub mod splat;
+pub mod study;
 pub mod test_scenes;
 pub mod variation;
 pub mod view_pass;

@@ -3,8 +3,13 @@
 //! A file is one [`SceneFile`]: a `version`, the film, camera, background, ambient and lights,
 //! named materials and grids, volumes that place a grid with a material, and procedural
 //! [`Generator`]s that append their own grids, materials and (many) volumes. Grids come from
-//! Mitsuba 3 `.vol` files (paths relative to the scene file), from arrays written in the file,
-//! or from the procedural shapes of [`kasumi_core::procedural`].
+//! Mitsuba 3 `.vol` files and OpenVDB `.vdb` / NanoVDB `.nvdb` files (paths relative to the
+//! scene file), from arrays written in the file, or from the procedural shapes of
+//! [`kasumi_core::procedural`].
+//!
+//! Every file is read only if it is a regular file (a FIFO, `/dev/zero` or a directory is
+//! refused before it is opened) and never past its length; a scene file larger than
+//! [`MAX_SCENE_BYTES`] is refused unread.
 //!
 //! Reading goes through three checks, each with an error that says where and what:
 //!
@@ -26,6 +31,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use glam::{Quat, UVec3, Vec3};
+use kasumi_core::io::input;
+use kasumi_core::io::vdb::{self, VdbError};
 use kasumi_core::io::vol::{VolError, VolGrid};
 use kasumi_core::procedural;
 use kasumi_core::scene::{Camera, Film, Grid, Light, Material, Transform, Volume};
@@ -34,6 +41,10 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::generator::Generator;
+
+/// Largest scene file read (64 MiB): scene files are text that names its grids' files, so a
+/// larger one is not a scene file (or holds a `Raw` grid that belongs in a `.vol` file).
+pub const MAX_SCENE_BYTES: u64 = 64 << 20;
 
 /// The scene-file version this build reads and writes.
 pub const VERSION: u32 = 1;
@@ -105,6 +116,29 @@ pub enum GridSource {
         /// First of three channels holding an RGB emission colour, if any.
         #[serde(default)]
         emission_channel: Option<u32>,
+    },
+    /// A float grid of an OpenVDB `.vdb` or NanoVDB `.nvdb` file (told apart by their first
+    /// bytes); `path` is relative to the scene file. The grid's active bounding box becomes
+    /// the grid's cells (OpenVDB voxel centres, at integer indices, are the cell centres; see
+    /// [`kasumi_core::io::vdb`]).
+    Vdb {
+        /// The `.vdb` or `.nvdb` file.
+        path: PathBuf,
+        /// Name of the density grid; may be left out when the file holds one grid.
+        #[serde(default)]
+        grid: Option<String>,
+        /// Name of a grid of the same file holding temperatures in kelvin, sampled on the
+        /// density grid's cells (for `Temperature` materials).
+        #[serde(default)]
+        temperature: Option<String>,
+        /// Convert a level set (signed distance) to density:
+        /// `clamp(−sdf / level_set_width, 0, 1)`. Without it level sets are refused.
+        #[serde(default)]
+        fog_from_level_set: bool,
+        /// Width of that ramp in world units (default: the level set's background value, its
+        /// narrow-band half-width).
+        #[serde(default)]
+        level_set_width: Option<f32>,
     },
     /// Values written in the file, `x` fastest: `density[(z·ny + y)·nx + x]`.
     Raw {
@@ -286,6 +320,16 @@ pub enum SceneFileError {
         /// The `.vol` error (it names the `.vol` file).
         source: VolError,
     },
+    /// A `.vdb` or `.nvdb` file named by a grid could not be read as density.
+    #[error("{path}: {field}: {source}")]
+    Vdb {
+        /// The scene file.
+        path: PathBuf,
+        /// The grid entry (`grids[0] "smoke"`).
+        field: String,
+        /// The reader's error (it names the `.vdb` file); boxed to keep every result small.
+        source: Box<VdbError>,
+    },
 }
 
 /// A field path shown before a parse message, or nothing at the top level.
@@ -354,9 +398,13 @@ pub fn load(path: &Path) -> Result<Scene, SceneFileError> {
     read(path)?.build(path)
 }
 
-/// Reads and parses the scene file at `path` without building it.
+/// Reads and parses the scene file at `path` without building it. Only a regular file of at
+/// most [`MAX_SCENE_BYTES`] is read.
 pub fn read(path: &Path) -> Result<SceneFile, SceneFileError> {
-    let text = std::fs::read_to_string(path).map_err(|source| SceneFileError::Io { path: path.to_owned(), source })?;
+    let io = |source: std::io::Error| SceneFileError::Io { path: path.to_owned(), source };
+    let bytes = input::read_bounded(path, "scene (.ron)", MAX_SCENE_BYTES).map_err(io)?;
+    let text = String::from_utf8(bytes)
+        .map_err(|e| io(std::io::Error::new(std::io::ErrorKind::InvalidData, format!("is not UTF-8 text ({e})"))))?;
     parse(&text, path)
 }
 
@@ -390,6 +438,11 @@ impl SceneFile {
                     path: origin.to_owned(),
                     field: format!("grids[{i}] {:?}", entry.name),
                     source,
+                },
+                SourceError::Vdb(source) => SceneFileError::Vdb {
+                    path: origin.to_owned(),
+                    field: format!("grids[{i}] {:?}", entry.name),
+                    source: Box::new(source),
                 },
             })?));
         }
@@ -475,7 +528,8 @@ fn resolve(names: &[(&str, usize)], name: &str, what: &str) -> Result<usize, Str
     })
 }
 
-/// Most cells a procedural grid may have (512³): more is a typo, and would exhaust memory.
+/// Most cells a procedural grid, or the active box of a `.vdb` grid, may have (512³): more is
+/// a typo (or a file that needs cropping), and would exhaust memory.
 const MAX_CELLS: u64 = 1 << 27;
 
 fn check_cells(dims: UVec3) -> Result<(), ModelError> {
@@ -489,6 +543,7 @@ fn check_cells(dims: UVec3) -> Result<(), ModelError> {
 enum SourceError {
     Model(ModelError),
     Vol(VolError),
+    Vdb(VdbError),
 }
 
 impl From<ModelError> for SourceError {
@@ -498,7 +553,7 @@ impl From<ModelError> for SourceError {
 }
 
 impl GridSource {
-    /// The grid; relative `.vol` paths are resolved against `base`.
+    /// The grid; relative `.vol`, `.vdb` and `.nvdb` paths are resolved against `base`.
     fn build(&self, base: &Path) -> Result<Grid, SourceError> {
         if let Self::Constant { dims, .. }
         | Self::Sphere { dims, .. }
@@ -526,9 +581,25 @@ impl GridSource {
                         }))
                     }
                 };
-                let mut grid = Grid::try_new(vol.dims, channel("density_channel", *density_channel, 1)?)?;
+                // Negative values are named by their byte offset in the `.vol` file, which is
+                // where a user can look for them.
+                let non_negative = |field: &str, c: u32, values: Vec<f32>| match values.iter().position(|v| *v < 0.0) {
+                    None => Ok(values),
+                    Some(i) => Err(SourceError::Vol(VolError::Format {
+                        path: full.clone(),
+                        offset: vol.value_offset(i, c),
+                        reason: format!("{field} {c}: cell {i} holds {}, but values must be ≥ 0", values[i]),
+                    })),
+                };
+                let density = non_negative(
+                    "density_channel",
+                    *density_channel,
+                    channel("density_channel", *density_channel, 1)?,
+                )?;
+                let mut grid = Grid::try_new(vol.dims, density)?;
                 if let Some(c) = temperature_channel {
-                    grid = grid.with_temperature(channel("temperature_channel", *c, 1)?)?;
+                    let t = non_negative("temperature_channel", *c, channel("temperature_channel", *c, 1)?)?;
+                    grid = grid.with_temperature(t)?;
                 }
                 if let Some(c) = emission_channel {
                     let (r, g, b) = (channel("emission_channel", *c, 3)?, vol.channel(c + 1), vol.channel(c + 2));
@@ -536,6 +607,21 @@ impl GridSource {
                         .with_emission(r.iter().zip(&g).zip(&b).map(|((&r, &g), &b)| Vec3::new(r, g, b)).collect())?;
                 }
                 grid
+            }
+            Self::Vdb { path, grid, temperature, fog_from_level_set, level_set_width } => {
+                let full = base.join(path);
+                let options = vdb::LoadOptions {
+                    fog_from_level_set: *fog_from_level_set,
+                    level_set_width: *level_set_width,
+                    max_cells: MAX_CELLS,
+                };
+                let d = vdb::load_density(&full, grid.as_deref(), temperature.as_deref(), &options)
+                    .map_err(SourceError::Vdb)?;
+                let mut g = Grid::try_new(d.dims, d.density)?;
+                if let Some(t) = d.temperature {
+                    g = g.with_temperature(t)?;
+                }
+                g
             }
             Self::Raw { dims, density, temperature, emission } => {
                 let mut grid = Grid::try_new(*dims, density.clone())?;

@@ -30,6 +30,7 @@ use crate::panels;
 use crate::reference_job::{ReferenceJob, ReferencePass};
 use crate::stages::{Compositor, SplatStages};
 use crate::state::{FrameMode, Method, ViewerState};
+use crate::study_chart::Study;
 use kasumi_core::compositor::CpuCompositor;
 
 /// Frames kept for the frame-time readout.
@@ -117,6 +118,8 @@ pub struct ViewerApp {
     pub(crate) paths: panels::Paths,
     screenshot: Option<Screenshot>,
     outcome: Arc<Mutex<Outcome>>,
+    /// The scene's `kasumi study`, when one is found (the live chart of the Timings panel).
+    pub(crate) study: Option<Study>,
 }
 
 /// What a window run reports back to [`crate::run_state`]'s caller.
@@ -141,6 +144,7 @@ impl ViewerApp {
     ) -> Self {
         cc.egui_ctx.set_visuals(egui::Visuals::dark());
         let paths = panels::Paths::for_state(&state);
+        let (study, study_error) = find_study(&state);
         let backend = Backend::of(cc.wgpu_render_state.as_ref());
         // Images are composited for the CPU path and for the reference comparison.
         let (compositor, no_gpu) = match &backend {
@@ -155,7 +159,8 @@ impl ViewerApp {
                 Some(format!("headless GPU compositor with read-back: egui's device {why}"))
             }
             (Backend::EguiDevice { .. }, _) => None,
-        };
+        }
+        .or(study_error);
         if let Ok(mut o) = outcome.lock() {
             o.backend = backend.describe();
         }
@@ -183,6 +188,7 @@ impl ViewerApp {
                 requested: false,
                 slot: Arc::new(Mutex::new(None)),
             }),
+            study,
             outcome,
         }
     }
@@ -190,6 +196,11 @@ impl ViewerApp {
     /// Replaces the scene (after "open").
     pub(crate) fn replace(&mut self, state: ViewerState, file: SceneFile) {
         self.paths = panels::Paths::for_state(&state);
+        let (study, error) = find_study(&state);
+        self.study = study;
+        if error.is_some() {
+            self.message = error;
+        }
         self.state = state;
         self.file = file;
         self.stages.reset();
@@ -582,4 +593,13 @@ fn save_region(image: &ColorImage, rect: Rect, ppp: f32, path: &std::path::Path)
     }
     let buffer = image::RgbImage::from_raw(w as u32, h as u32, rgb).ok_or("screenshot buffer size")?;
     buffer.save(path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// The study of `state`'s scene and, when one exists but does not read, why.
+fn find_study(state: &ViewerState) -> (Option<Study>, Option<String>) {
+    match Study::find(state.path.as_deref()) {
+        Some(Ok(s)) => (Some(s), None),
+        Some(Err(e)) => (None, Some(format!("study not shown: {e}"))),
+        None => (None, None),
+    }
 }

@@ -20,6 +20,7 @@ pub mod reference_job;
 pub mod scene_io;
 pub mod stages;
 pub mod state;
+pub mod study_chart;
 
 use std::path::PathBuf;
 

@@ -471,4 +471,11 @@ fn timings(app: &mut ViewerApp, ui: &mut Ui) {
         "A light edit re-runs the light pass; a camera edit only the view pass and compositor (light levels come \
          from the shadow buffer, not the camera).",
     );
+    if let Some(study) = &app.study {
+        ui.separator();
+        ui.label(format!("speed against accuracy ({})", study.path.display()));
+        let seconds = if app.frame_times.is_empty() { t.total() } else { median(&app.frame_times) };
+        let (settings, _) = app.state.frame_settings(app.frame_mode.0, app.view_size);
+        study.show(ui, seconds, study.error_for(&settings));
+    }
 }

@@ -181,7 +181,14 @@ impl Chart {
                 .label(s.name.clone())
                 .legend(move |(x, y)| mark(marker, (x + 9, y), color));
         }
+        // Labels of front points closer than 60 px to the last labelled one would overprint it.
+        let mut last: Option<(i32, i32)> = None;
         for (x, y, label) in &self.front {
+            let at = chart.backend_coord(&(*x, *y));
+            if last.is_some_and(|l| (l.0 - at.0).pow(2) + (l.1 - at.1).pow(2) < 60 * 60) {
+                continue;
+            }
+            last = Some(at);
             let text = Text::new(label.clone(), (6, -16), (FAMILY, 12).into_font());
             chart.draw_series(std::iter::once(EmptyElement::at((*x, *y)) + text)).map_err(err::<DB>)?;
         }

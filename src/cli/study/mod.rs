@@ -158,8 +158,8 @@ pub const SUBCOMMAND: Subcommand = subcommand!("study", Args, run);
 
 fn run(args: Args) -> Result<()> {
     if args.scenes.iter().any(|s| s == "core:list") {
-        for (name, _) in suite::CORE_SCENES {
-            println!("core:{name}");
+        for s in suite::CORE_SCENES {
+            println!("core:{}", s.name);
         }
         return Ok(());
     }
@@ -210,8 +210,8 @@ pub struct Options {
 /// A scene by file path or `core:NAME`, with its display name.
 fn load(name: &str) -> Result<(String, Scene)> {
     if let Some(core) = name.strip_prefix("core:") {
-        let build = suite::CORE_SCENES.iter().find(|(n, _)| *n == core).map(|(_, f)| f).ok_or_else(|| {
-            let names: Vec<&str> = suite::CORE_SCENES.iter().map(|(n, _)| *n).collect();
+        let build = suite::CORE_SCENES.iter().find(|s| s.name == core).map(|s| s.build).ok_or_else(|| {
+            let names: Vec<&str> = suite::CORE_SCENES.iter().map(|s| s.name).collect();
             anyhow::anyhow!("core:{core} is not a built-in scene: one of {}", names.join(", "))
         })?;
         return Ok((name.to_owned(), build()));
@@ -434,18 +434,25 @@ fn mitsuba_cannot_express(scene: &Scene, dir: &Path) -> Option<String> {
     }
 }
 
+/// What a point is measured against: the scene, the compared pixels, the converged reference
+/// of those pixels, and the folder its pictures go to.
+struct Against<'a> {
+    scene: &'a Scene,
+    region: &'a Region,
+    reference: &'a Image,
+    dir: &'a Path,
+}
+
 /// The metrics of a rendered point against the reference, and its pictures.
 fn measure(
-    scene_name: &str,
+    name: &str,
     method: &str,
     label: &str,
     settings: String,
     r: &Rendered,
-    region: &Region,
-    reference: &Image,
-    scene: &Scene,
-    dir: &Path,
+    against: &Against<'_>,
 ) -> Result<Point> {
+    let Against { scene, region, reference, dir } = *against;
     let a = region.cut(&r.image);
     let faults = metrics::pixel_faults(&a, reference)?;
     let flip = FlipSettings { background: scene.background, exposure: scene.film.exposure, ..FlipSettings::default() };
@@ -460,7 +467,7 @@ fn measure(
         ToneMap { background: Vec3::ZERO, exposure: 0.0 },
     )?;
     Ok(Point {
-        scene: scene_name.to_owned(),
+        scene: name.to_owned(),
         method: method.to_owned(),
         label: label.to_owned(),
         settings,
@@ -540,19 +547,16 @@ fn today() -> String {
 }
 
 /// Runs `jobs` on `scene` against `reference`, each point printed as it ends.
-#[allow(clippy::too_many_arguments)]
 fn run_jobs(
     name: &str,
-    scene: &Scene,
     jobs: Vec<(&'static str, String, Job)>,
-    region: &Region,
-    reference: &Image,
-    dir: &Path,
+    against: &Against<'_>,
     opts: &Options,
     started: Instant,
     compositor: &mut Compositor,
     skipped: &mut Vec<String>,
 ) -> Result<Vec<Point>> {
+    let Against { scene, region, dir, .. } = *against;
     let mitsuba_reason = if region.tiles.is_some() {
         Some("Mitsuba renders the whole film, which takes hours for a scene this large".to_owned())
     } else {
@@ -586,7 +590,7 @@ fn run_jobs(
             }
             Err(e) => return Err(e.context(format!("{name}: {tag}"))),
         };
-        let p = measure(name, method, &label, settings, &rendered, region, reference, scene, dir)?;
+        let p = measure(name, method, &label, settings, &rendered, against)?;
         eprintln!(
             "kasumi study: {name} [{}/{total}] {tag}: {:.3} s, relL2 {:.2}%, FLIP {:.4}{}",
             k + 1,
@@ -624,7 +628,8 @@ pub(super) fn trade_off(
     );
     let mut skipped = Vec::new();
     let jobs = trade_off_jobs(scene, opts.quick);
-    let mut points = run_jobs(name, scene, jobs, &region, &reference, dir, opts, started, compositor, &mut skipped)?;
+    let against = Against { scene, region: &region, reference: &reference, dir };
+    let mut points = run_jobs(name, jobs, &against, opts, started, compositor, &mut skipped)?;
     point::mark_front(&mut points);
     point::write_csv(&dir.join("points.csv"), &points)?;
     point::write_json(&dir.join("points.json"), &points)?;
@@ -808,7 +813,8 @@ pub(super) fn stability(
                 Job::Splat(x) => serde_json::to_string(x)?,
                 _ => "{\"spp\":1,\"step\":1}".into(),
             };
-            let mut p = measure(name, method, &format!("{label}@{v}"), settings, &r, &region, &reference, &s, dir)?;
+            let against = Against { scene: &s, region: &region, reference: &reference, dir };
+            let mut p = measure(name, method, &format!("{label}@{v}"), settings, &r, &against)?;
             p.param = Some(f64::from(v));
             eprintln!(
                 "kasumi study: {name} [{}/{}] {} = {v}: {method} relL2 {:.2}% in {:.3} s",

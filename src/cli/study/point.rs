@@ -1,48 +1,11 @@
-//! One measured point of a study, and its files: `points.csv` and `points.json`.
+//! The files of a study's points ([`kasumi_core::study::StudyPoint`]): `points.csv` and
+//! `points.json`.
 
 use std::path::Path;
 
 use anyhow::{Context, Result};
 use kasumi_core::io::image_io::write_atomic;
-use serde::{Deserialize, Serialize};
-
-/// One method at one setting on one scene, measured: a row of `points.csv`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Point {
-    /// Scene name (the file's stem, or `core:NAME`).
-    pub scene: String,
-    /// `splat`, `reference` or `mitsuba`.
-    pub method: String,
-    /// Short name of the setting, unique within the scene (`default`, `bias=4`, `spp=1,step=1`).
-    pub label: String,
-    /// Every setting of the method, as JSON (the full `SplatSettings`, or the reference's and
-    /// Mitsuba's numbers).
-    pub settings: String,
-    /// The swept parameter's value, for stability sweeps; empty otherwise.
-    pub param: Option<f64>,
-    /// Wall-clock seconds of the render (load and metrics excluded).
-    pub wall_seconds: f64,
-    /// CPU seconds of the render, all threads (`None` off Linux, or for Mitsuba's process).
-    pub cpu_seconds: Option<f64>,
-    /// relL2 against the converged reference.
-    pub rel_l2: f64,
-    /// relL2 after averaging 4×4 pixel blocks (Monte Carlo noise filtered out).
-    pub rel_l2_blocks: f64,
-    /// Mean FLIP over the scene's background at its exposure.
-    pub flip: f64,
-    /// Peak resident memory of the process during the render, bytes.
-    pub peak_memory_bytes: Option<u64>,
-    /// Splats drawn (splat method only).
-    pub splats: Option<usize>,
-    /// Pixels with NaN, ∞ or negative values, and black holes where the reference is lit.
-    pub faulty_pixels: usize,
-    /// On the Pareto front of time against relL2 among the scene's points.
-    pub on_front: bool,
-    /// The point's thumbnail and error map, relative to the scene's folder.
-    pub thumbnail: String,
-    /// The error map (|a − r| over the reference's peak, false colour), relative to the folder.
-    pub error_map: String,
-}
+pub use kasumi_core::study::{StudyPoint as Point, mark_front};
 
 /// Writes `points` as CSV (a header, then one row a point).
 pub fn write_csv(path: &Path, points: &[Point]) -> Result<()> {
@@ -67,17 +30,6 @@ pub fn write_json(path: &Path, points: &[Point]) -> Result<()> {
     let json = serde_json::to_string_pretty(points).context("cannot serialise the study points")?;
     write_atomic(path, |f| std::io::Write::write_all(f, format!("{json}\n").as_bytes()))?;
     Ok(())
-}
-
-/// Marks the Pareto front of wall seconds against relL2 ([`kasumi_core::metrics::pareto_front`]).
-pub fn mark_front(points: &mut [Point]) {
-    let pairs: Vec<(f64, f64)> = points.iter().map(|p| (p.wall_seconds, p.rel_l2)).collect();
-    for p in points.iter_mut() {
-        p.on_front = false;
-    }
-    for i in kasumi_core::metrics::pareto_front(&pairs) {
-        points[i].on_front = true;
-    }
 }
 
 #[cfg(test)]

@@ -15,17 +15,41 @@ use super::{Args, Options, Sweep, folder_name, load, orbit, stability, trade_off
 use crate::cli::table::Compositor;
 
 /// The built-in scenes `core:NAME` names: kasumi-core's test scenes at 128×128.
-pub const CORE_SCENES: &[(&str, fn() -> Scene)] = &[
-    ("homogeneous_cube", || test_scenes::homogeneous_cube(128, 128)),
-    ("hg_medium", || test_scenes::hg_medium(128, 128)),
-    ("overlapping_spheres", || test_scenes::overlapping_spheres(128, 128)),
-    ("emissive_in_scattering", || test_scenes::emissive_in_scattering(128, 128)),
-    ("point_light", || test_scenes::point_light(128, 128)),
-    ("phong_sphere", || test_scenes::phong_sphere(128, 128)),
-    ("thin_voxels", || test_scenes::thin_voxels(128, 128)),
-    ("asymmetric_two_lights", || test_scenes::asymmetric_two_lights(128, 128)),
-    ("gaussian_blob", || test_scenes::gaussian_blob(128, 128)),
+pub const CORE_SCENES: &[CoreScene] = &[
+    CoreScene { name: "homogeneous_cube", build: || test_scenes::homogeneous_cube(128, 128) },
+    CoreScene { name: "hg_medium", build: || test_scenes::hg_medium(128, 128) },
+    CoreScene { name: "overlapping_spheres", build: || test_scenes::overlapping_spheres(128, 128) },
+    CoreScene { name: "emissive_in_scattering", build: || test_scenes::emissive_in_scattering(128, 128) },
+    CoreScene { name: "point_light", build: || test_scenes::point_light(128, 128) },
+    CoreScene { name: "phong_sphere", build: || test_scenes::phong_sphere(128, 128) },
+    CoreScene { name: "thin_voxels", build: || test_scenes::thin_voxels(128, 128) },
+    CoreScene { name: "asymmetric_two_lights", build: || test_scenes::asymmetric_two_lights(128, 128) },
+    CoreScene { name: "gaussian_blob", build: || test_scenes::gaussian_blob(128, 128) },
 ];
+
+/// A built-in scene: its name after `core:` and how to build it.
+pub struct CoreScene {
+    /// The name.
+    pub name: &'static str,
+    /// Builds the scene.
+    pub build: fn() -> Scene,
+}
+
+/// One stability map of the suite.
+struct SuiteSweep {
+    /// The failure class it charts.
+    class: &'static str,
+    /// The scene.
+    scene: &'static str,
+    /// Film size override.
+    size: Option<[u32; 2]>,
+    /// The parameter and its range.
+    sweep: Sweep,
+}
+
+const fn sweep(class: &'static str, scene: &'static str, param: Param, from: f32, to: f32, steps: u32) -> SuiteSweep {
+    SuiteSweep { class, scene, size: None, sweep: Sweep { param, from, to, steps } }
+}
 
 /// The trade-off studies of the suite: (scene, film size override).
 const TRADE_OFFS: &[(&str, Option<[u32; 2]>)] = &[
@@ -44,14 +68,14 @@ const TRADE_OFFS: &[(&str, Option<[u32; 2]>)] = &[
 ];
 
 /// One stability map per failure class: (class, scene, film override, sweep).
-const SWEEPS: &[(&str, &str, Option<[u32; 2]>, Param, f32, f32, u32)] = &[
-    ("dense media", "core:hg_medium", None, Param::Tau, 0.01, 8.0, 8),
-    ("point light near or inside the medium", "core:gaussian_blob", None, Param::PointLight, -4.0, 32.0, 7),
-    ("sub-pixel and edge-on voxels", "core:thin_voxels", None, Param::Footprint, 0.1, 30.0, 7),
-    ("light angle", "core:gaussian_blob", None, Param::LightAngle, 0.0, 180.0, 7),
-    ("number of lights", "core:asymmetric_two_lights", None, Param::Lights, 1.0, 8.0, 4),
-    ("interpenetrating boxes", "core:overlapping_spheres", None, Param::Overlap, 0.0, 1.0, 5),
-    ("camera moving into the medium", "core:gaussian_blob", None, Param::CameraDistance, 1.0, 0.05, 6),
+const SWEEPS: &[SuiteSweep] = &[
+    sweep("dense media", "core:hg_medium", Param::Tau, 0.01, 8.0, 8),
+    sweep("point light near or inside the medium", "core:gaussian_blob", Param::PointLight, -4.0, 32.0, 7),
+    sweep("sub-pixel and edge-on voxels", "core:thin_voxels", Param::Footprint, 0.1, 30.0, 7),
+    sweep("light angle", "core:gaussian_blob", Param::LightAngle, 0.0, 180.0, 7),
+    sweep("number of lights", "core:asymmetric_two_lights", Param::Lights, 1.0, 8.0, 4),
+    sweep("interpenetrating boxes", "core:overlapping_spheres", Param::Overlap, 0.0, 1.0, 5),
+    sweep("camera moving into the medium", "core:gaussian_blob", Param::CameraDistance, 1.0, 0.05, 6),
 ];
 
 /// The orbit of the suite, at 64×64 so that its 60 converged references take minutes.
@@ -88,11 +112,11 @@ pub fn run(args: &Args, compositor: &mut Compositor) -> Result<()> {
         let _ = writeln!(index, "- [{label}]({}/report.md): {}", folder_name(&label), front.join(" → "));
     }
     let _ = writeln!(index, "\n## Stability\n");
-    for &(class, name, size, param, from, to, steps) in SWEEPS {
-        let (label, scene) = scene_at(name, size)?;
-        let sweep = Sweep { param, from, to, steps };
+    for SuiteSweep { class, scene: name, size, sweep } in SWEEPS {
+        let (label, scene) = scene_at(name, *size)?;
+        let param = sweep.param;
         let sub = format!("{}/sweep-{param}", folder_name(&label));
-        let points = stability(&label, &scene, &sweep, &args.out.join(&sub), &opts, compositor)
+        let points = stability(&label, &scene, sweep, &args.out.join(&sub), &opts, compositor)
             .with_context(|| format!("suite: {class}"))?;
         let log_x = param.is_logarithmic();
         let curve: Vec<(f64, f64)> =
