@@ -32,6 +32,11 @@ fn main() -> ExitCode {
     match cli::dispatch(SUBCOMMANDS, std::env::args_os()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
+            // `compare --fail-above` measured too large an error: a verdict, with its own status.
+            if let Some(above) = e.downcast_ref::<cli::compare::AboveThreshold>() {
+                eprintln!("kasumi: {above}");
+                return ExitCode::from(cli::compare::AboveThreshold::EXIT_CODE);
+            }
             eprintln!("kasumi: error: {}", message(&e));
             ExitCode::FAILURE
         }

@@ -88,6 +88,8 @@ struct Frame {
 
 fn run(args: Args) -> Result<()> {
     ensure!(args.views >= 1, "--views must be ≥ 1");
+    let outputs: Vec<_> = args.json.as_deref().map(|p| ("--json", p)).into_iter().collect();
+    super::paths::check_outputs(&[("--scene", &args.scene)], &outputs)?;
     let settings = args.row.settings();
     let mut compositor = Compositor::new(args.backend, settings.tile)?;
     let counts: Vec<Option<u32>> =

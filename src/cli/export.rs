@@ -9,12 +9,12 @@
 //! resampling error stated. The paper look (`render --paper-mode`) is a render option, not part
 //! of the scene: Mitsuba always computes the physical model. See docs/VALIDATION.md.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, anyhow};
 use kasumi_scenes::mitsuba::{self, ExportOptions};
 
-use super::{Subcommand, subcommand};
+use super::{Subcommand, paths, subcommand};
 
 /// Export a scene file to another renderer's format (Mitsuba 3).
 #[derive(Clone, Debug, clap::Args)]
@@ -37,10 +37,24 @@ pub struct Args {
 }
 
 fn run(args: Args) -> Result<()> {
-    let scene = kasumi_scenes::file::load(&args.scene)?;
+    let scene_file = kasumi_scenes::file::read(&args.scene)?;
+    let inputs = paths::scene_inputs(&args.scene, &scene_file);
+    let xml = ("--mitsuba", args.mitsuba.as_path());
+    paths::check_outputs(&paths::named(&inputs), &[xml])?;
+    let scene = scene_file.build(&args.scene)?;
     let options = ExportOptions { spp: args.spp, max_depth: args.max_depth, max_baked_cells: args.max_baked_cells };
-    let export = mitsuba::export(&scene, &args.mitsuba, &options)
-        .with_context(|| format!("exporting {} to {}", args.scene.display(), args.mitsuba.display()))?;
+    let context = || format!("exporting {} to {}", args.scene.display(), args.mitsuba.display());
+    // Built first and written after a second check: the grid files' names, beside OUT.xml,
+    // are known only once the export is built, and they must not overwrite the scene's grids.
+    let stem = args.mitsuba.file_stem().and_then(|s| s.to_str()).unwrap_or("scene");
+    let export = mitsuba::build(&scene, stem, &options).with_context(context)?;
+    let dir = args.mitsuba.parent().unwrap_or(Path::new(""));
+    let grids: Vec<PathBuf> = export.grids.iter().map(|(name, _)| dir.join(name)).collect();
+    let outputs: Vec<_> =
+        std::iter::once(xml).chain(grids.iter().map(|p| ("grid file beside --mitsuba", p.as_path()))).collect();
+    paths::check_outputs(&paths::named(&inputs), &outputs)
+        .map_err(|e| anyhow!("{e} (the grid files are named after the --mitsuba file: give it another name)"))?;
+    export.write(&args.mitsuba).with_context(context)?;
     for w in &export.warnings {
         eprintln!("kasumi: warning: {w}");
     }

@@ -7,6 +7,7 @@
 pub mod bench;
 pub mod compare;
 pub mod export;
+pub mod paths;
 pub mod progress;
 pub mod render;
 pub mod stats;

@@ -12,7 +12,7 @@
 //! the scene's background at the film's exposure. Files are written atomically: a failed
 //! render leaves any existing file untouched and no partial file behind.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -25,7 +25,9 @@ use kasumi_core::merge::MergeSettings;
 use kasumi_core::occlusion::OcclusionSettings;
 use kasumi_core::pipeline::{self, Quality, SplatSettings};
 use kasumi_core::reference::{self, ReferenceSettings};
+use kasumi_scenes::file::SceneFile;
 
+use super::paths;
 use super::progress::Bar;
 use super::stats::{Stats, peak_memory_bytes};
 use super::{Subcommand, subcommand};
@@ -175,7 +177,9 @@ fn run(args: Args) -> Result<()> {
     };
 
     let t = Instant::now();
-    let mut scene = kasumi_scenes::file::load(&args.scene)?;
+    let scene_file = kasumi_scenes::file::read(&args.scene)?;
+    check_outputs(&args, &scene_file)?;
+    let mut scene = scene_file.build(&args.scene)?;
     if let Some([w, h]) = args.size {
         scene.film.width = w;
         scene.film.height = h;
@@ -212,7 +216,7 @@ fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// Refuses contradictory options and unwritable outputs before any work is done.
+/// Refuses contradictory options before any work is done.
 fn check_args(args: &Args) -> Result<()> {
     ImageFormat::from_path(&args.output)?;
     if args.method == Method::Reference && args.backend == Some(Backend::Gpu) {
@@ -230,13 +234,16 @@ fn check_args(args: &Args) -> Result<()> {
     if args.method == Method::Splat && (args.spp.is_some() || args.step.is_some()) {
         bail!("--spp and --step set the reference renderer's quality: use them with --method reference");
     }
-    for path in std::iter::once(&args.output).chain(&args.stats) {
-        let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        if !dir.is_dir() {
-            bail!("{}: the folder {} does not exist", path.display(), dir.display());
-        }
-    }
     Ok(())
+}
+
+/// Refuses outputs that cannot be written or would overwrite the scene, a grid it reads or
+/// each other, once the scene file (which names the grids) is read and before it is built.
+fn check_outputs(args: &Args, scene_file: &SceneFile) -> Result<()> {
+    let inputs = paths::scene_inputs(&args.scene, scene_file);
+    let outputs: Vec<_> =
+        std::iter::once(("-o", args.output.as_path())).chain(args.stats.as_deref().map(|p| ("--stats", p))).collect();
+    paths::check_outputs(&paths::named(&inputs), &outputs)
 }
 
 fn render_reference(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> {

@@ -40,7 +40,7 @@
 //! of those reduced scenes and the table says so.
 
 use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail, ensure};
@@ -316,15 +316,27 @@ pub(super) fn splat_settings(level: Option<u32>) -> SplatSettings {
 fn run(args: Args) -> Result<()> {
     ensure!(args.tiles >= 1 && args.tile_size >= 1, "--tiles and --tile-size must be ≥ 1");
     ensure!(!args.sizes.is_empty() && !args.scenes.is_empty(), "give at least one scene and one size");
-    for path in args.markdown.iter().chain(&args.json) {
-        let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        ensure!(dir.is_dir(), "{}: the folder {} does not exist", path.display(), dir.display());
-    }
     for (flag, dir) in [("--previews", &args.previews), ("--cache", &args.cache)] {
         if let Some(dir) = dir {
             ensure!(dir.is_dir(), "{flag} {}: no such folder", dir.display());
         }
     }
+    // The --json file is read too, but on purpose (rows are merged into it): not an input here.
+    let scenes: Vec<PathBuf> = args.scenes.iter().map(|name| args.assets.join(format!("{name}.ron"))).collect();
+    let mut previews: Vec<PathBuf> = match &args.previews {
+        Some(dir) => args.scenes.iter().map(|name| dir.join(format!("{name}.png"))).collect(),
+        None => Vec::new(),
+    };
+    // A scene listed twice rewrites its own preview, which is not a clash between outputs.
+    previews.sort();
+    previews.dedup();
+    let inputs: Vec<_> = scenes.iter().map(|p| ("scene file", p.as_path())).collect();
+    let outputs: Vec<_> = [("--markdown", &args.markdown), ("--json", &args.json)]
+        .into_iter()
+        .filter_map(|(flag, p)| Some((flag, p.as_deref()?)))
+        .chain(previews.iter().map(|p| ("--previews image", p.as_path())))
+        .collect();
+    super::paths::check_outputs(&inputs, &outputs)?;
     let settings = ReferenceSettings::default();
     let mut report = match &args.json {
         Some(path) if path.exists() => {

@@ -1,5 +1,6 @@
 //! Helpers shared by the CLI tests: running the binary and writing small scenes.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -48,4 +49,19 @@ pub fn write_box_scene(dir: &Path, extra: &str) -> PathBuf {
     let path = dir.join("box.ron");
     std::fs::write(&path, text).unwrap();
     path
+}
+
+/// Every entry of `dir` (not recursive) with its file's bytes (`None` for a folder or another
+/// kind of entry): equal before and after a command, it shows that the command changed no file
+/// there and left nothing new behind (no output, temporary or probe file).
+#[allow(dead_code, reason = "used by some test files only; each compiles its own copy")]
+pub fn snapshot(dir: &Path) -> BTreeMap<String, Option<Vec<u8>>> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            let bytes = e.file_type().unwrap().is_file().then(|| std::fs::read(e.path()).unwrap());
+            (e.file_name().to_string_lossy().into_owned(), bytes)
+        })
+        .collect()
 }

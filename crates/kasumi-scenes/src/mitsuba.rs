@@ -137,15 +137,33 @@ pub struct Export {
 }
 
 impl Export {
-    /// Writes the scene file to `xml_path` and the grids beside it.
+    /// Writes the scene file to `xml_path` and the grids beside it. When a write fails, the
+    /// files already written are removed: a partial export would look like a whole one.
     pub fn write(&self, xml_path: &Path) -> Result<(), MitsubaError> {
         let dir = xml_path.parent().unwrap_or(Path::new(""));
-        for (name, grid) in &self.grids {
-            let path = dir.join(name);
-            std::fs::write(&path, grid.to_bytes()).map_err(|source| MitsubaError::Io { path, source })?;
+        let mut written = Vec::new();
+        let result = self
+            .grids
+            .iter()
+            .try_for_each(|(name, grid)| write_file(&dir.join(name), &grid.to_bytes(), &mut written))
+            .and_then(|()| write_file(xml_path, self.xml.as_bytes(), &mut written));
+        if result.is_err() {
+            for path in &written {
+                // Best effort: the write's own error is the one to report.
+                let _ = std::fs::remove_file(path);
+            }
         }
-        std::fs::write(xml_path, &self.xml).map_err(|source| MitsubaError::Io { path: xml_path.to_owned(), source })
+        result
     }
+}
+
+/// Writes `bytes` to `path`, adding it to `written` as soon as it is created (a failure after
+/// that leaves a partial file to remove).
+fn write_file(path: &Path, bytes: &[u8], written: &mut Vec<PathBuf>) -> Result<(), MitsubaError> {
+    let io = |source| MitsubaError::Io { path: path.to_owned(), source };
+    let mut file = std::fs::File::create(path).map_err(io)?;
+    written.push(path.to_owned());
+    std::io::Write::write_all(&mut file, bytes).map_err(io)
 }
 
 /// Builds the export of `scene` and writes it to `xml_path`, grids beside it named after the
@@ -867,5 +885,29 @@ impl Lattice {
         }
         let rel = |d: f64, n: f64| if n > 0.0 { (d / n).sqrt() } else { 0.0 };
         (rel(dt, nt), rel(ds, ns))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failed_write_removes_the_grids_it_wrote() {
+        let dir = tempfile::tempdir().unwrap();
+        let grid = VolGrid { dims: UVec3::ONE, channels: 1, bbox: (Vec3::ZERO, Vec3::ONE), data: vec![1.0] };
+        let export = Export {
+            xml: "<scene/>".into(),
+            grids: vec![("out_a.vol".into(), grid.clone()), ("out_b.vol".into(), grid)],
+            warnings: Vec::new(),
+            bakes: Vec::new(),
+        };
+        // A folder where the XML goes: the grids are written, then the XML fails.
+        let xml = dir.path().join("out.xml");
+        std::fs::create_dir(&xml).unwrap();
+        let e = export.write(&xml).unwrap_err();
+        assert!(e.to_string().contains("out.xml"), "{e}");
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(left, ["out.xml"], "only the folder that was there before is left");
     }
 }

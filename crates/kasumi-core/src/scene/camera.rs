@@ -76,8 +76,17 @@ impl Camera {
         if f.length() < 1e-6 {
             return Err(ModelError::new(format!("{path}.target"), "must differ from position"));
         }
-        if f.normalize().cross(self.up.normalize_or_zero()).length() < 1e-4 {
-            return Err(ModelError::new(format!("{path}.up"), "must not be parallel to the view direction"));
+        // Both cases fail the same rule but need different fixes, so the message names which.
+        let rule = "up must be a non-zero vector not parallel to the view direction";
+        let up = self.up.normalize_or_zero();
+        if up == Vec3::ZERO {
+            return Err(ModelError::new(format!("{path}.up"), format!("is the zero vector; {rule}, e.g. (0, 1, 0)")));
+        }
+        if f.normalize().cross(up).length() < 1e-4 {
+            return Err(ModelError::new(
+                format!("{path}.up"),
+                format!("is parallel to the view direction (target − position); {rule}"),
+            ));
         }
         match self.projection {
             Projection::Perspective { fov_y_deg } if !(fov_y_deg > 0.0 && fov_y_deg < 179.0) => {
