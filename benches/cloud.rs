@@ -60,7 +60,8 @@ fn cloud(c: &mut Criterion) {
     group.bench_function("end_to_end_cpu", |b| {
         let mut compositor = CpuCompositor::new(settings.tile);
         b.iter(|| {
-            let (view, stream, _) = pipeline::splat_stream(&scene, &settings).expect("renders");
+            let pipeline::StreamReport { view, stream, .. } =
+                pipeline::splat_stream(&scene, &settings).expect("renders");
             let mut image = Image::new(view.width, view.height);
             compositor.composite(&view, &stream, settings.compositing, &mut image);
             black_box(image)
@@ -71,7 +72,8 @@ fn cloud(c: &mut Criterion) {
             let mut renderer = HeadlessRenderer::new(gpu);
             group.bench_function("end_to_end_gpu", |b| {
                 b.iter(|| {
-                    let (view, stream, _) = pipeline::splat_stream(&scene, &settings).expect("renders");
+                    let pipeline::StreamReport { view, stream, .. } =
+                        pipeline::splat_stream(&scene, &settings).expect("renders");
                     black_box(renderer.render(&view, &stream, settings.compositing).expect("composites"))
                 });
             });

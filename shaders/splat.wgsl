@@ -13,6 +13,9 @@
 //   and premultiplied colour α·J; emissive splats (σ = 0) give F·ε with α = 0.
 // The blend state (premultiplied over by default) is chosen by the host. `fs_occluded` also
 // reads an engine's depth buffer and ends each pixel's integral at the opaque surface there.
+// The target may be one tile of the image (`view.tile`): every computation is in image pixels,
+// only the clip position and the fragment position are moved by the tile's whole-pixel origin,
+// so a tiled image equals the untiled one.
 
 struct Splat {
     centre_x: f32,
@@ -42,6 +45,9 @@ struct ViewUniform {
     width: f32,
     up: vec3<f32>,
     height: f32,
+    // The target's place in the image, in pixels: origin (xy) and the target's size (zw); the
+    // whole image is (0, 0, width, height).
+    tile: vec4<f32>,
     // Inverse of the engine's projection: its clip space (depth buffer) back to the world.
     world_from_clip: mat4x4<f32>,
 }
@@ -277,16 +283,24 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
         // snapping (both keep it convex).
         pixel = pc.pixel + (project(corner).pixel - pc.pixel) * ((1.0 + MARGIN) / dilation.z);
     }
-    out.position = vec4<f32>(2.0 * pixel.x / view.width - 1.0, 1.0 - 2.0 * pixel.y / view.height, 0.5, 1.0);
+    let local = pixel - view.tile.xy;
+    out.position = vec4<f32>(2.0 * local.x / view.tile.z - 1.0, 1.0 - 2.0 * local.y / view.tile.w, 0.5, 1.0);
     return out;
+}
+
+// The fragment's pixel centre in image pixels (the tile's origin is whole pixels, so this is
+// exact).
+fn image_pixel(in: VertexOut) -> vec2<f32> {
+    return in.position.xy + view.tile.xy;
 }
 
 // `splat_fragment` for the pixel at `position`, its kernel integral ended at `t_max` along the
 // (possibly dilated) pixel ray.
 fn shade(in: VertexOut, t_max: f32) -> vec4<f32> {
     // `View::ray` at the kernel's pixel, in kernel coordinates.
-    let sx = in.position.x * in.image_plane.x + in.image_plane.y;
-    let sy = in.position.y * in.image_plane.z + in.image_plane.w;
+    let pixel = image_pixel(in);
+    let sx = pixel.x * in.image_plane.x + in.image_plane.y;
+    let sy = pixel.y * in.image_plane.z + in.image_plane.w;
     let side = sx * in.m_right + sy * in.m_up;
     var p = in.p0;
     var q = in.m_forward;
@@ -309,10 +323,11 @@ fn shade(in: VertexOut, t_max: f32) -> vec4<f32> {
 // The pixel position at which the kernel is evaluated: the pixel centre, moved towards the
 // splat's projected centre for dilated splats (`dilate`).
 fn splat_pixel(in: VertexOut) -> vec2<f32> {
+    let pixel = image_pixel(in);
     if in.dilation.z < 1.0 {
-        return in.dilation.xy + (in.position.xy - in.dilation.xy) * in.dilation.z;
+        return in.dilation.xy + (pixel - in.dilation.xy) * in.dilation.z;
     }
-    return in.position.xy;
+    return pixel;
 }
 
 // The amplitude factor of a dilated splat, which keeps its image-plane integral.
@@ -329,11 +344,13 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
 }
 
 // With an engine's depth buffer: the surface point stored at this pixel, unprojected, gives the
-// ray parameter where the opaque geometry starts; the volume behind it contributes nothing.
+// ray parameter where the opaque geometry starts; the volume behind it contributes nothing. The
+// depth texture is the target's size, so it is read at the target's pixel.
 @fragment
 fn fs_occluded(in: VertexOut) -> @location(0) vec4<f32> {
     let d = textureLoad(engine_depth, vec2<u32>(in.position.xy), 0);
-    let ndc = vec2<f32>(2.0 * in.position.x / view.width - 1.0, 1.0 - 2.0 * in.position.y / view.height);
+    let pixel = image_pixel(in);
+    let ndc = vec2<f32>(2.0 * pixel.x / view.width - 1.0, 1.0 - 2.0 * pixel.y / view.height);
     let h = view.world_from_clip * vec4<f32>(ndc, d, 1.0);
     var t_max = BIG;
     // w → 0: a depth at infinity (reversed infinite projections), nothing is hidden.

@@ -230,3 +230,162 @@ fn a_zero_camera_up_is_not_called_parallel() {
     let out = refused(dir.path(), &["render", s(&scene), "-o", s(&o), "--method", "reference"], &["box.ron", rule]);
     assert!(out.stderr.contains("camera.up: is parallel to the view direction"), "{}", out.stderr);
 }
+
+#[test]
+fn sizes_beyond_f32_precision_are_refused_in_the_scene_files_words() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "");
+    let text = std::fs::read_to_string(&scene).unwrap();
+    let o = dir.path().join("o.png");
+    std::fs::write(&scene, text.replace("size: (2, 2, 2)", "size: (1e30, 2, 2)")).unwrap();
+    let out = refused(dir.path(), &["render", s(&scene), "-o", s(&o)], &["box.ron", "volumes[0].transform.size: "]);
+    assert!(out.stderr.contains("1e6") && out.stderr.contains("f32"), "{}", out.stderr);
+    assert!(!out.stderr.contains("scale"), "the file's field is size: {}", out.stderr);
+    std::fs::write(&scene, text.replace("position: (0, 0, 5)", "position: (0, 0, 5e12)")).unwrap();
+    refused(dir.path(), &["render", s(&scene), "-o", s(&o)], &["camera.position: ", "±1e6"]);
+}
+
+#[test]
+fn a_byte_order_mark_at_the_start_of_a_scene_file_is_skipped() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "");
+    let text = std::fs::read_to_string(&scene).unwrap();
+    std::fs::write(&scene, format!("\u{feff}{text}")).unwrap();
+    let o = dir.path().join("o.exr");
+    let out = kasumi(&["render", s(&scene), "-o", s(&o), "--method", "reference", "--spp", "1"]);
+    assert!(out.status.success(), "{}", out.stderr);
+}
+
+#[test]
+fn grid_files_outside_the_scene_folder_get_a_note() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "");
+    let o = dir.path().join("o.exr");
+    let render = |scene: &Path| kasumi(&["render", s(scene), "-o", s(&o), "--method", "reference", "--spp", "1"]);
+    let out = render(&scene);
+    assert!(out.status.success() && !out.stderr.contains("note"), "{}", out.stderr);
+    let sub = dir.path().join("sub");
+    std::fs::create_dir(&sub).unwrap();
+    let text = std::fs::read_to_string(&scene).unwrap();
+    std::fs::write(sub.join("up.ron"), text.replace("\"box.vol\"", "\"../box.vol\"")).unwrap();
+    let out = render(&sub.join("up.ron"));
+    assert!(out.status.success(), "{}", out.stderr);
+    assert!(out.stderr.contains("note") && out.stderr.contains("../box.vol"), "{}", out.stderr);
+    assert!(out.stderr.contains("outside the scene's folder"), "{}", out.stderr);
+    let absolute = dir.path().join("box.vol");
+    let text = text.replace("\"box.vol\"", &format!("{:?}", absolute.display().to_string()));
+    std::fs::write(sub.join("abs.ron"), text).unwrap();
+    let out = render(&sub.join("abs.ron"));
+    assert!(out.status.success() && out.stderr.contains(s(&absolute)), "{}", out.stderr);
+}
+
+#[test]
+fn a_vol_file_of_another_kind_is_shown_as_hex() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "");
+    let mut bytes = b"<!DOCTYPE html>\n\x1b[31m".to_vec();
+    bytes.resize(4096, b'x');
+    std::fs::write(dir.path().join("box.vol"), bytes).unwrap();
+    let o = dir.path().join("o.png");
+    let out = refused(dir.path(), &["render", s(&scene), "-o", s(&o)], &["box.vol", "3c 21 44 4f 43 54 59 50,"]);
+    assert!(!out.stderr.contains("DOCTYPE") && !out.stderr.contains('\x1b'), "{}", out.stderr);
+}
+
+#[test]
+fn absurd_reference_work_is_refused_unless_forced() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "");
+    let o = dir.path().join("o.exr");
+    let reference =
+        |extra: &[&'static str]| [&["render", s(&scene), "-o", s(&o), "--method", "reference"], extra].concat();
+    let out = refused(dir.path(), &reference(&["--spp", "100000"]), &["box.ron", "estimated", "--force"]);
+    assert!(out.stderr.contains("100000² rays"), "{}", out.stderr);
+    refused(dir.path(), &reference(&["--step", "1e-9"]), &["estimated", "steps", "--force"]);
+    // --force lets the time through; the memory limit still applies, and is checked first.
+    refused(dir.path(), &reference(&["--step", "1e-9", "--force", "--memory-limit", "1K"]), &["--memory-limit"]);
+}
+
+#[test]
+fn renders_beyond_the_memory_limit_are_refused_with_the_estimate() {
+    let dir = tempfile::tempdir().unwrap();
+    // 1000 instances of one 512³ grid, each filling a 1024² image: terabytes of splats.
+    let volumes: Vec<String> =
+        (0..1000).map(|_| "(grid: \"big\", material: \"m\", transform: (size: (4, 4, 4)))".to_owned()).collect();
+    let text = format!(
+        r#"(version: 1, film: (width: 1024, height: 1024),
+    camera: (position: (0, 0, 5), target: (0, 0, 0), up: (0, 1, 0), projection: Orthographic(height: 4)),
+    lights: [Directional(direction: (0, -1, 0), irradiance: (1, 1, 1))],
+    materials: [(name: "m", gamma: 0.01, kind: Phase(albedo: (0.8, 0.8, 0.8), phase: Isotropic))],
+    grids: [(name: "big", source: Constant(dims: (512, 512, 512), density: 1))],
+    volumes: [{}])"#,
+        volumes.join(",\n")
+    );
+    let scene = dir.path().join("big.ron");
+    std::fs::write(&scene, text).unwrap();
+    let o = dir.path().join("o.png");
+    let out = refused(dir.path(), &["render", s(&scene), "-o", s(&o)], &["big.ron", "needs an estimated", "TiB"]);
+    assert!(out.stderr.contains("--memory-limit BYTES|NG"), "{}", out.stderr);
+    // The box scene fits by default, not in a kibibyte.
+    let small = write_box_scene(dir.path(), "");
+    let o = dir.path().join("s.exr");
+    let args = ["render", s(&small), "-o", s(&o), "--backend", "cpu"];
+    refused(dir.path(), &[&args[..], &["--memory-limit", "1K"]].concat(), &["above 1.0 KiB (--memory-limit)"]);
+    refused(dir.path(), &[&args[..], &["--memory-limit", "lots"]].concat(), &["\"lots\"", "8G"]);
+    let out = kasumi(&[&args[..], &["--memory-limit", "0.5G"]].concat());
+    assert!(out.status.success(), "{}", out.stderr);
+}
+
+#[test]
+fn long_renders_print_progress_lines_when_stderr_is_not_a_terminal() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "");
+    let o = dir.path().join("o.exr");
+    // A line at every tile rather than every 10 s, so that a short render shows them.
+    let args = ["render", s(&scene), "-o", s(&o), "--method", "reference", "--size", "64x64"];
+    let out = common::kasumi_env(&args, &[("KASUMI_PROGRESS_SECONDS", Some("0"))]);
+    assert!(out.status.success(), "{}", out.stderr);
+    assert!(out.stderr.contains("kasumi: reference: ") && out.stderr.contains("% ("), "{}", out.stderr);
+}
+
+#[test]
+fn no_xdg_runtime_dir_message_without_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "");
+    let o = dir.path().join("o.png");
+    // The splat method looks for a GPU adapter, which loads the Vulkan and Wayland libraries.
+    let out = common::kasumi_env(&["render", s(&scene), "-o", s(&o)], &[("XDG_RUNTIME_DIR", None)]);
+    assert!(out.status.success(), "{}", out.stderr);
+    assert!(!out.stderr.contains("XDG_RUNTIME_DIR"), "{}", out.stderr);
+}
+
+/// SIGTERM (as `kill` sends) during a render: the run ends with status 130, leaves no
+/// temporary file and no output (an interrupted write would leave the old file).
+#[cfg(unix)]
+#[test]
+fn a_terminated_render_leaves_no_temporary_files() {
+    use std::io::BufRead;
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "");
+    let o = dir.path().join("o.exr");
+    // Estimated well above a minute, so the estimate is printed: the signal comes after it, once
+    // the handler is surely installed, while the render runs.
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_kasumi"))
+        .args(["render", s(&scene), "-o", s(&o), "--method", "reference", "--size", "2000x2000", "--spp", "16"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut seen = String::new();
+    while !seen.contains("estimated time") {
+        let mut line = String::new();
+        assert!(stderr.read_line(&mut line).unwrap() > 0, "kasumi ended before estimating: {seen}");
+        seen += &line;
+    }
+    let kill = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "{status:?}: {seen}");
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(!left.iter().any(|n| n.to_string_lossy().ends_with(".tmp")), "{left:?}");
+    assert!(!o.exists(), "no output from an interrupted render");
+}

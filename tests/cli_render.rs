@@ -140,8 +140,8 @@ fn the_gpu_backend_matches_the_cpu_compositor() {
     let (cpu, gpu, stats) = (dir.path().join("cpu.exr"), dir.path().join("gpu.exr"), dir.path().join("gpu.json"));
     let out = kasumi(&["render", s(&scene), "-o", s(&gpu), "--backend", "gpu", "--stats", s(&stats)]);
     if !out.status.success() && out.stderr.contains("no GPU adapter") {
-        assert!(std::env::var("CI").as_deref() != Ok("true"), "CI needs lavapipe: {}", out.stderr);
-        eprintln!("skipped: no GPU adapter (apt-get install -y mesa-vulkan-drivers): {}", out.stderr);
+        let why = format!("no GPU adapter (apt-get install -y mesa-vulkan-drivers): {}", out.stderr);
+        kasumi_testkit::skip_or_fail("the_gpu_backend_matches_the_cpu_compositor", why);
         return;
     }
     assert!(out.status.success(), "{}", out.stderr);

@@ -132,3 +132,29 @@ fn study_refuses_bad_arguments_clearly() {
     let o = kasumi(&["study", "core:list"]);
     assert!(o.status.success() && o.stdout.contains("core:thin_voxels"), "{}", o.stdout);
 }
+
+/// The documented suite of docs/ACCURACY.md end to end (about an hour on 2 cores):
+/// `cargo test --release --test cli_study -- --ignored --nocapture`, or the same with
+/// `kasumi study --suite --out docs/study` to regenerate the page's charts.
+#[test]
+#[ignore = "the whole study suite: about an hour on 2 cores"]
+fn the_documented_suite() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("suite");
+    let o = kasumi(&["study", "--suite", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", o.stderr);
+    let index = std::fs::read_to_string(out.join("index.md")).unwrap();
+    for part in ["## Fronts", "## Stability", "## Popping", "core:point_light", "dense media"] {
+        assert!(index.contains(part), "{part} missing from index.md:\n{index}");
+    }
+    for p in std::fs::read_dir(&out).unwrap() {
+        let scene = p.unwrap().path();
+        if scene.join("points.json").is_file() {
+            for point in points(&scene.join("points.json")) {
+                if point["method"] != "mitsuba" {
+                    assert_eq!(point["faulty_pixels"], 0, "{}: {point}", scene.display());
+                }
+            }
+        }
+    }
+}

@@ -3,46 +3,58 @@
 //! quad that cuts through a cloud, and then has kasumi record the cloud into the same encoder,
 //! each pixel's volume ended at the surface in that depth buffer. The result is a PNG.
 //!
+//! The cloud is a kasumi scene (a lumpy ball of scattering medium lit by a low sun) run through
+//! the same stages the CLI and the viewer use (`kasumi_core::stages::Stages`): the first frame
+//! runs the light pass and the view pass, and a camera move re-runs only the view pass.
+//!
 //! ```text
 //! cargo run --release -p kasumi-gpu --example engine_embed [-- out.png]
 //! ```
 
 mod opaque;
 
-use glam::{Mat3, Vec3, Vec4};
-use kasumi_core::scene::{Camera, Projection};
-use kasumi_core::splat::{Splat, SplatFrame, SplatStream};
+use std::sync::Arc;
+
+use glam::{Quat, UVec3, Vec3, Vec4};
+use kasumi_core::pipeline::SplatSettings;
+use kasumi_core::procedural;
+use kasumi_core::scene::{Camera, Film, Light, Material, MaterialKind, Phase, Projection, Scene, Transform, Volume};
+use kasumi_core::stages::Stages;
 use kasumi_gpu::{EngineDepth, SplatRenderer, TargetDesc, clip_from_world};
 
-/// A 32³ ball of cloud, brighter on top, sorted back to front for a camera at `eye`.
-fn cloud(eye: Vec3, forward: Vec3) -> SplatStream {
-    let n = 32;
-    let cell = 1.6 / n as f32;
-    let mut splats = Vec::new();
-    for k in 0..n {
-        for j in 0..n {
-            for i in 0..n {
-                let u = (Vec3::new(i as f32, j as f32, k as f32) + 0.5) / n as f32 * 2.0 - 1.0;
-                let r = u.length();
-                // A lumpy ball: a few sine lobes on the radius.
-                let lobes = 0.15 * ((5.0 * u.x).sin() * (4.0 * u.y).cos() + (6.0 * u.z).sin());
-                let density = (1.0 - r + lobes).clamp(0.0, 0.4) / 0.4;
-                if density <= 0.0 {
-                    continue;
-                }
-                let light = 0.25 + 0.75 * (0.5 + 0.5 * u.y).powi(2);
-                splats.push(Splat {
-                    centre: (u * 0.8).into(),
-                    frame: 0,
-                    sigma: 6.0 * density,
-                    colour: (Vec3::new(1.0, 0.97, 0.92) * light).into(),
-                });
-            }
-        }
-    }
-    let depth = |s: &Splat| (Vec3::from(s.centre) - eye).dot(forward);
-    splats.sort_by(|a, b| depth(b).total_cmp(&depth(a)));
-    SplatStream { frames: vec![SplatFrame::from_cell_axes(Mat3::from_diagonal(Vec3::splat(cell)))], splats }
+/// A 32³ lumpy ball of cloud (a few sine lobes on the radius) in a 1.6-unit box at the origin,
+/// lit by a low sun.
+fn cloud_scene(camera: Camera, width: u32, height: u32) -> Result<Scene, kasumi_core::ModelError> {
+    let grid = procedural::sample_unit(UVec3::splat(32), |u| {
+        let u = u * 2.0 - 1.0;
+        let lobes = 0.15 * ((5.0 * u.x).sin() * (4.0 * u.y).cos() + (6.0 * u.z).sin());
+        (1.0 - u.length() + lobes).clamp(0.0, 0.4) / 0.4
+    })?;
+    Ok(Scene {
+        grids: vec![Arc::new(grid)],
+        materials: vec![Material {
+            name: "cloud".into(),
+            gamma: 6.0,
+            kind: MaterialKind::Phase { albedo: Vec3::splat(0.9), phase: Phase::HenyeyGreenstein { g: 0.3 } },
+            emission: Vec3::ZERO,
+            attenuation: None,
+        }],
+        volumes: vec![Volume {
+            name: "cloud".into(),
+            grid: 0,
+            material: 0,
+            transform: Transform::centred(Vec3::ZERO, Vec3::splat(1.6), Quat::IDENTITY),
+            density_scale: 1.0,
+        }],
+        lights: vec![Light::Directional {
+            direction: Vec3::new(0.5, -0.6, -0.4).normalize(),
+            irradiance: Vec3::new(6.0, 5.8, 5.4),
+        }],
+        ambient: Vec3::new(0.15, 0.2, 0.3),
+        background: Vec3::ZERO,
+        camera,
+        film: Film { width, height, exposure: 0.0 },
+    })
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -83,8 +95,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // kasumi, told the engine's target format and blend, and given its depth buffer.
     let desc = TargetDesc { format, blend: wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING, engine_depth: true };
     let mut kasumi = SplatRenderer::new(&device, &desc);
-    let stream = cloud(view.position, view.forward);
-    kasumi.prepare(&device, &queue, &view, Some(EngineDepth { view: &depth_view, clip_from_world: clip }), &stream)?;
+    // The engine keeps one `Stages` for the life of the scene. A first look from further round
+    // runs both passes; the real camera then re-runs only the view pass (the shadow buffers do
+    // not depend on the camera).
+    let settings = SplatSettings::default();
+    let mut scene = cloud_scene(camera, width, height)?;
+    let mut stages = Stages::new();
+    scene.camera.position = Vec3::new(-2.0, 0.8, 2.2);
+    let first = stages.update(&scene, [width, height], &settings, false)?;
+    scene.camera = camera;
+    let moved = stages.update(&scene, [width, height], &settings, false)?;
+    println!(
+        "first frame: light pass {}, view pass {}; after the camera move: light pass {}, view pass {}",
+        first.light_pass, first.view, moved.light_pass, moved.view
+    );
+    let (stream_view, stream) = stages.stream().ok_or("the stages drew no view")?;
+    debug_assert_eq!(stream_view.position, view.position);
+    kasumi.prepare(&device, &queue, &view, Some(EngineDepth { view: &depth_view, clip_from_world: clip }), stream)?;
     println!(
         "{} splats in {} draw(s)",
         stream.splats.len(),

@@ -17,14 +17,15 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, ensure};
 use glam::{Quat, Vec3};
-use kasumi_core::lod::Lod;
 use kasumi_scenes::file;
 use kasumi_scenes::generator::Generator;
 use serde::Serialize;
 
-use super::render::{Backend, parse_size};
+use super::compositing;
+use super::compositing::Backend;
+use super::render::parse_size;
+use super::row::RowSettings;
 use super::stats::peak_memory_bytes;
-use super::table::{Compositor, RowSettings};
 use super::{Subcommand, subcommand};
 
 /// Time the splat pipeline over particle counts and an orbit of views.
@@ -91,7 +92,7 @@ fn run(args: Args) -> Result<()> {
     let outputs: Vec<_> = args.json.as_deref().map(|p| ("--json", p)).into_iter().collect();
     super::paths::check_outputs(&[("--scene", &args.scene)], &outputs)?;
     let settings = args.row.settings();
-    let mut compositor = Compositor::new(args.backend, settings.tile)?;
+    let mut compositor = compositing::compositor(args.backend, settings.tile)?;
     let counts: Vec<Option<u32>> =
         if args.particles.is_empty() { vec![None] } else { args.particles.iter().copied().map(Some).collect() };
     let mut frames = Vec::new();
@@ -118,21 +119,16 @@ fn run(args: Args) -> Result<()> {
             let turn = Quat::from_axis_angle(camera.up.normalize_or(Vec3::Y), azimuth.to_radians());
             scene.camera.position = camera.target + turn * (camera.position - camera.target);
             let t = Instant::now();
-            let (_, stages, splats) = compositor.render(&scene, &settings)?;
+            let (_, stages, drawn) = compositing::render(&mut compositor, &scene, &settings)?;
             let seconds = t.elapsed().as_secs_f64();
-            let (drawn, _) = kasumi_core::pipeline::merged_scene(&scene, &settings)?;
-            let drawn = &*drawn;
-            let drawn_level_voxels = match &settings.lod {
-                Some(lod) => Lod::new(drawn, lod)?.apply(drawn, &drawn.view(), lod).0.voxel_count(),
-                None => drawn.voxel_count(),
-            };
+            let (splats, drawn_level_voxels) = (drawn.splats, drawn.drawn_voxels);
             let f = Frame {
                 particles: count,
                 view: k,
                 azimuth_deg: azimuth,
                 width: scene.film.width,
                 height: scene.film.height,
-                backend: compositor.backend().to_owned(),
+                backend: compositor.kind().name().to_owned(),
                 adapter: compositor.adapter(),
                 level: args.row.level,
                 volumes: scene.volumes.len(),

@@ -6,13 +6,16 @@
 
 pub mod bench;
 pub mod compare;
+pub mod compositing;
 pub mod export;
 pub mod paths;
 pub mod progress;
 pub mod render;
+pub mod row;
 pub mod stats;
 pub mod study;
 pub mod table;
+pub mod tiles;
 pub mod view;
 
 use std::ffi::OsString;

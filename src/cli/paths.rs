@@ -55,6 +55,34 @@ pub fn scene_inputs(scene: &Path, file: &SceneFile) -> Vec<(&'static str, PathBu
     std::iter::once(("scene file", scene.to_owned())).chain(grids).collect()
 }
 
+/// The grid files (`.vol`, `.vdb`, `.nvdb`) that `file` names by an absolute path or one that
+/// leaves the scene's folder (`../`), each with its grid's name: such a scene does not travel
+/// with its folder.
+pub fn grids_outside_the_scene_folder(file: &SceneFile) -> Vec<(&str, &Path)> {
+    file.grids
+        .iter()
+        .filter_map(|g| match &g.source {
+            GridSource::Vol { path, .. } | GridSource::Vdb { path, .. } => Some((g.name.as_str(), path.as_path())),
+            _ => None,
+        })
+        .filter(|(_, path)| path.has_root() || leaves_its_folder(path))
+        .collect()
+}
+
+/// True when the relative `path` climbs above its starting folder at some point
+/// (`../g.vol`, `a/../../g.vol`; not `a/../g.vol`).
+fn leaves_its_folder(path: &Path) -> bool {
+    let mut depth = 0i64;
+    path.components().any(|c| {
+        match c {
+            Component::ParentDir => depth -= 1,
+            Component::Normal(_) => depth += 1,
+            _ => {}
+        }
+        depth < 0
+    })
+}
+
 /// Borrows owned named paths as [`Named`]s.
 pub fn named<'a>(paths: &'a [(&'a str, PathBuf)]) -> Vec<Named<'a>> {
     paths.iter().map(|(label, path)| (*label, path.as_path())).collect()
@@ -198,5 +226,13 @@ mod tests {
         }
         check_outputs(&[("scene file", &input)], &[("-o", &fresh)]).unwrap();
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 3, "the probe is removed");
+    }
+
+    #[test]
+    fn grid_files_outside_the_scene_folder_are_found() {
+        assert!(leaves_its_folder(Path::new("../g.vol")));
+        assert!(leaves_its_folder(Path::new("a/../../g.vol")));
+        assert!(!leaves_its_folder(Path::new("a/../g.vol")));
+        assert!(!leaves_its_folder(Path::new("./data/g.vol")));
     }
 }

@@ -11,6 +11,10 @@
 //! the background (32-bit float RGBA, alpha = 1 − T); `.png` the tone-mapped sRGB image over
 //! the scene's background at the film's exposure. Files are written atomically: a failed
 //! render leaves any existing file untouched and no partial file behind.
+//!
+//! Before any work the render's time and memory are estimated from the scene's sizes
+//! ([`work_estimate`], [`memory_needed`]): a render estimated above [`MAX_SECONDS`] is refused
+//! unless `--force`, one above `--memory-limit` (default 80% of the machine's memory) always.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -25,8 +29,10 @@ use kasumi_core::merge::MergeSettings;
 use kasumi_core::occlusion::OcclusionSettings;
 use kasumi_core::pipeline::{self, Quality, SplatSettings};
 use kasumi_core::reference::{self, ReferenceSettings};
+use kasumi_gpu::CompositorKind;
 use kasumi_scenes::file::SceneFile;
 
+use super::compositing::{self, Backend};
 use super::paths;
 use super::progress::Bar;
 use super::stats::{Stats, peak_memory_bytes};
@@ -74,6 +80,13 @@ pub struct Args {
     /// Reference: eye-ray step as a fraction of the finest cell along the ray (default 0.25).
     #[arg(long)]
     pub step: Option<f32>,
+    /// Render even when the estimated time is above 24 hours.
+    #[arg(long)]
+    pub force: bool,
+    /// Refuse a render whose estimated memory is above this: bytes, or a number with K, M, G
+    /// or T (powers of 1024) such as 8G (default: 80% of MemTotal in /proc/meminfo).
+    #[arg(long, value_parser = parse_bytes, value_name = "BYTES|NG")]
+    pub memory_limit: Option<u64>,
 }
 
 /// How to render.
@@ -85,29 +98,11 @@ pub enum Method {
     Splat,
 }
 
-/// Where the splat method composites.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum Backend {
-    /// The multithreaded CPU compositor.
-    Cpu,
-    /// wgpu (needs an adapter with FLOAT32_BLENDABLE).
-    Gpu,
-}
-
 impl Method {
     fn name(self) -> &'static str {
         match self {
             Self::Reference => "reference",
             Self::Splat => "splat",
-        }
-    }
-}
-
-impl Backend {
-    fn name(self) -> &'static str {
-        match self {
-            Self::Cpu => "cpu",
-            Self::Gpu => "gpu",
         }
     }
 }
@@ -171,7 +166,7 @@ fn run(args: Args) -> Result<()> {
     let mut stats = Stats {
         scene: args.scene.display().to_string(),
         method: args.method.name().into(),
-        backend: args.backend.unwrap_or(Backend::Cpu).name().into(),
+        backend: CompositorKind::Cpu.name().into(),
         paper_mode: args.paper_mode,
         ..Stats::default()
     };
@@ -179,6 +174,13 @@ fn run(args: Args) -> Result<()> {
     let t = Instant::now();
     let scene_file = kasumi_scenes::file::read(&args.scene)?;
     check_outputs(&args, &scene_file)?;
+    for (name, path) in paths::grids_outside_the_scene_folder(&scene_file) {
+        eprintln!(
+            "kasumi: note: {}: grid {name:?} reads {}, outside the scene's folder: copying the folder does not take it along",
+            args.scene.display(),
+            path.display()
+        );
+    }
     let mut scene = scene_file.build(&args.scene)?;
     if let Some([w, h]) = args.size {
         scene.film.width = w;
@@ -189,6 +191,7 @@ fn run(args: Args) -> Result<()> {
     stats.width = scene.film.width;
     stats.height = scene.film.height;
 
+    check_cost(&scene, &args)?;
     let image = match args.method {
         Method::Reference => render_reference(&scene, &args, &mut stats)?,
         Method::Splat => render_splat(&scene, &args, &mut stats)?,
@@ -246,13 +249,215 @@ fn check_outputs(args: &Args, scene_file: &SceneFile) -> Result<()> {
     paths::check_outputs(&paths::named(&inputs), &outputs)
 }
 
-fn render_reference(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> {
+/// The reference settings `args` ask for.
+fn reference_settings(args: &Args) -> ReferenceSettings {
     let defaults = ReferenceSettings::default();
-    let settings = ReferenceSettings {
-        spp: args.spp.unwrap_or(defaults.spp),
-        step: args.step.unwrap_or(defaults.step),
-        ..defaults
+    ReferenceSettings { spp: args.spp.unwrap_or(defaults.spp), step: args.step.unwrap_or(defaults.step), ..defaults }
+}
+
+/// The splat settings `args` ask for (`--paper-mode`, `--quality`, `--occlusion`, `--merge`).
+fn splat_settings(args: &Args) -> SplatSettings {
+    let mut settings = if args.paper_mode { SplatSettings::paper() } else { SplatSettings::default() };
+    if let Some(q) = args.quality {
+        let chosen = q.settings();
+        // The level's detail, shadow resolution and culling; --paper-mode's ordering and blending stay.
+        settings = SplatSettings {
+            light: LightPassSettings { mode: settings.light.mode, ..chosen.light },
+            compositing: settings.compositing,
+            ..chosen
+        };
+    }
+    if let Some(c) = args.occlusion {
+        c.apply(&mut settings);
+    }
+    settings.merge = args.merge.map(MergeSettings::with_cells);
+    settings
+}
+
+/// Renders estimated above this many seconds are refused without `--force`: a day, beyond
+/// which a render is far more likely a typo (`--spp 100000`, `--step 1e-9`) than meant.
+pub const MAX_SECONDS: f64 = 86_400.0;
+
+/// Estimates above this many seconds are printed before the render starts.
+const SAY_ABOVE_SECONDS: f64 = 60.0;
+
+/// Reference: seconds per eye-ray sample and light on one thread, measured on the box and
+/// cloud scenes of the tests (docs/cli.md); a sample with no light costs as one with one.
+const REFERENCE_SECONDS_PER_SAMPLE: f64 = 60e-9;
+
+/// Splat: seconds per drawn voxel on one thread through the light pass, the view pass and the
+/// CPU compositor (docs/lod.md measures the passes; docs/cli.md).
+const SPLAT_SECONDS_PER_VOXEL: f64 = 400e-9;
+
+/// The estimated seconds of the render `args` ask for, and how the estimate was made.
+///
+/// Reference: pixels × spp² rays, each of at most `extent / (step × finest cell)` samples (the
+/// scene's diagonal over the eye step, the longest ray through the scene), times
+/// [`REFERENCE_SECONDS_PER_SAMPLE`] per light. Splat: the voxels level of detail draws
+/// ([`pipeline::drawn_voxel_estimate`]) times [`SPLAT_SECONDS_PER_VOXEL`]. Both divided by the
+/// worker threads. Empty space, early ray termination and culling make renders faster, never
+/// slower: the estimate is an upper bound within the per-unit costs.
+pub fn work_estimate(scene: &Scene, args: &Args) -> (f64, String) {
+    let threads = rayon::current_num_threads().max(1) as f64;
+    let lights = scene.lights.len().max(1) as f64;
+    match args.method {
+        Method::Reference => {
+            let settings = reference_settings(args);
+            let b = scene.bounds();
+            let diagonal = f64::from((b.max - b.min).length());
+            let finest = scene
+                .volumes
+                .iter()
+                .map(|v| (v.transform.scale / scene.grid_of(v).dims().as_vec3()).min_element())
+                .fold(f32::INFINITY, f32::min);
+            let steps = (diagonal / (f64::from(settings.step) * f64::from(finest))).max(1.0);
+            let steps = if steps.is_finite() { steps } else { 1.0 };
+            let pixels = f64::from(scene.film.width) * f64::from(scene.film.height);
+            let rays = pixels * f64::from(settings.spp).powi(2);
+            let seconds = rays * steps * lights * REFERENCE_SECONDS_PER_SAMPLE / threads;
+            let how = format!(
+                "{}×{} pixels × {}² rays × up to {steps:.3e} steps (the scene's diagonal over the step of {} × the finest cell) × {lights} light(s) × {:.0} ns on {threads} threads",
+                scene.film.width,
+                scene.film.height,
+                settings.spp,
+                settings.step,
+                REFERENCE_SECONDS_PER_SAMPLE * 1e9
+            );
+            (seconds, how)
+        }
+        Method::Splat => {
+            let voxels = pipeline::drawn_voxel_estimate(scene, &splat_settings(args)) as f64;
+            let seconds = voxels * SPLAT_SECONDS_PER_VOXEL / threads;
+            let how =
+                format!("{voxels:.3e} voxels drawn × {:.0} ns on {threads} threads", SPLAT_SECONDS_PER_VOXEL * 1e9);
+            (seconds, how)
+        }
+    }
+}
+
+/// Bytes of the render `args` ask for, estimated before anything is allocated.
+///
+/// Splat: [`pipeline::memory_estimate`], plus, when the GPU may composite, the stream's upload
+/// and the compositor's copies (96 B per voxel: docs/lod.md §4 measures 148–178 B per voxel
+/// for the whole process on lavapipe) and the target and its read-back (32 B per pixel).
+/// Reference: the grids (4 B per value), its acceleration structure
+/// ([`reference::acceleration_memory_bytes`]) and the film (16 B per pixel).
+pub fn memory_needed(scene: &Scene, args: &Args) -> Result<u64> {
+    let pixels = u64::from(scene.film.width) * u64::from(scene.film.height);
+    Ok(match args.method {
+        Method::Splat => {
+            let settings = splat_settings(args);
+            let core = pipeline::memory_estimate(scene, &settings);
+            if args.backend == Some(Backend::Cpu) {
+                core
+            } else {
+                core + 96 * pipeline::drawn_voxel_estimate(scene, &settings) + 32 * pixels
+            }
+        }
+        Method::Reference => {
+            let grids: u64 = scene
+                .grids
+                .iter()
+                .map(|g| {
+                    let channels = 1
+                        + 3 * u64::from(g.normals().is_some())
+                        + u64::from(g.temperature().is_some())
+                        + 3 * u64::from(g.emission().is_some());
+                    g.len() as u64 * 4 * channels
+                })
+                .sum();
+            grids + reference::acceleration_memory_bytes(scene)? as u64 + 16 * pixels
+        }
+    })
+}
+
+/// The default `--memory-limit`: 80% of `MemTotal` in `/proc/meminfo`, which leaves room for
+/// the rest of the machine; `None` (no limit) where that file cannot be read.
+fn default_memory_limit() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024 / 5 * 4)
+}
+
+/// `1.5 GiB`, `300.0 MiB`, `12 B`.
+pub fn bytes_text(bytes: u64) -> String {
+    let b = bytes as f64;
+    match bytes {
+        0..1024 => format!("{bytes} B"),
+        1024..0x10_0000 => format!("{:.1} KiB", b / 1024.0),
+        0x10_0000..0x4000_0000 => format!("{:.1} MiB", b / 1048576.0),
+        _ if b < 1099511627776.0 => format!("{:.1} GiB", b / 1073741824.0),
+        _ => format!("{:.1} TiB", b / 1099511627776.0),
+    }
+}
+
+/// Parses `--memory-limit`: bytes, or a number with `K`, `M`, `G` or `T` (powers of 1024, an
+/// optional `B` or `iB` after it).
+pub fn parse_bytes(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let t = t.strip_suffix("iB").or_else(|| t.strip_suffix('B')).unwrap_or(t);
+    let (number, unit) = match t.char_indices().last() {
+        Some((i, c)) if c.is_ascii_alphabetic() => (&t[..i], c.to_ascii_uppercase()),
+        _ => (t, ' '),
     };
+    let scale: f64 = match unit {
+        ' ' => 1.0,
+        'K' => 1024.0,
+        'M' => 1048576.0,
+        'G' => 1073741824.0,
+        'T' => 1099511627776.0,
+        _ => return Err(format!("{s:?}: the unit must be K, M, G or T (powers of 1024), e.g. 8G")),
+    };
+    match number.trim().parse::<f64>() {
+        Ok(n) if n.is_finite() && n > 0.0 && n * scale < 1.8e19 => Ok((n * scale) as u64),
+        _ => Err(format!("{s:?} is not a number of bytes > 0 such as 8G, 512M or 1000000")),
+    }
+}
+
+/// Refuses a render whose estimated memory is above the limit, or whose estimated time is
+/// above [`MAX_SECONDS`] without `--force`, and says the time when it is above a minute.
+fn check_cost(scene: &Scene, args: &Args) -> Result<()> {
+    let needed = memory_needed(scene, args)?;
+    let (limit, what) = match args.memory_limit {
+        Some(l) => (Some(l), "--memory-limit".to_owned()),
+        None => (default_memory_limit(), "the default limit, 80% of this machine's memory".to_owned()),
+    };
+    if let Some(limit) = limit
+        && needed > limit
+    {
+        bail!(
+            "{}: the {} render needs an estimated {} of memory, above {} ({what}); make the scene or --size smaller{}, or raise the limit with --memory-limit BYTES|NG (e.g. --memory-limit {}G)",
+            args.scene.display(),
+            args.method.name(),
+            bytes_text(needed),
+            bytes_text(limit),
+            if args.method == Method::Splat { ", draw it coarser (--quality low, --merge 256)" } else { "" },
+            needed.div_ceil(1 << 30)
+        );
+    }
+    let (seconds, how) = work_estimate(scene, args);
+    if seconds > MAX_SECONDS && !args.force {
+        bail!(
+            "{}: the {} render would take an estimated {} ({how}), above the limit of {}; lower --spp, raise --step or make --size smaller, or pass --force to render anyway",
+            args.scene.display(),
+            args.method.name(),
+            super::progress::duration_text(seconds),
+            super::progress::duration_text(MAX_SECONDS)
+        );
+    }
+    if seconds > SAY_ABOVE_SECONDS {
+        eprintln!(
+            "kasumi: estimated time: up to {} ({how}); estimated memory: {}",
+            super::progress::duration_text(seconds),
+            bytes_text(needed)
+        );
+    }
+    Ok(())
+}
+
+fn render_reference(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> {
+    let settings = reference_settings(args);
     stats.adapter = cpu_adapter();
     let t = Instant::now();
     let bar = Bar::new("reference");
@@ -263,15 +468,8 @@ fn render_reference(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Ima
 }
 
 fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> {
-    let mut settings = if args.paper_mode { SplatSettings::paper() } else { SplatSettings::default() };
+    let settings = splat_settings(args);
     if let Some(q) = args.quality {
-        let chosen = q.settings();
-        // The level's detail, shadow resolution and culling; --paper-mode's ordering and blending stay.
-        settings = SplatSettings {
-            light: LightPassSettings { mode: settings.light.mode, ..chosen.light },
-            compositing: settings.compositing,
-            ..chosen
-        };
         let p = q.point();
         eprintln!(
             "kasumi: quality {} (adds at most {}% relL2 on the sweep scenes): LOD bias {} px, {} shadow texels per cell, occlusion culling {}",
@@ -282,10 +480,6 @@ fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> 
             p.occlusion.map_or("off".to_string(), |e| format!("at ε = {e}"))
         );
     }
-    if let Some(c) = args.occlusion {
-        c.apply(&mut settings);
-    }
-    settings.merge = args.merge.map(MergeSettings::with_cells);
     let voxels = scene.voxel_count();
     if settings.merge.is_none() && voxels > LARGE_SCENE_VOXELS {
         eprintln!(
@@ -296,39 +490,13 @@ fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> 
     }
     let context = || format!("{}: the splat render failed", args.scene.display());
     let t = Instant::now();
-    let gpu = match args.backend {
-        Some(Backend::Cpu) => None,
-        Some(Backend::Gpu) => Some(
-            kasumi_gpu::GpuContext::new(&kasumi_gpu::AdapterRequest::from_env())
-                .context("no GPU adapter for --backend gpu; use --backend cpu (same image, CPU compositor)")?,
-        ),
-        None => match kasumi_gpu::GpuContext::new(&kasumi_gpu::AdapterRequest::from_env()) {
-            Ok(gpu) => Some(gpu),
-            Err(e) => {
-                eprintln!("kasumi: warning: {e}; compositing on the CPU instead (same image)");
-                None
-            }
-        },
-    };
-    let (image, times) = match gpu {
-        None => {
-            stats.backend = Backend::Cpu.name().into();
-            stats.adapter = cpu_adapter();
-            pipeline::render_splat(scene, &settings).with_context(context)?
-        }
-        Some(gpu) => {
-            stats.backend = Backend::Gpu.name().into();
-            stats.adapter = gpu.adapter_name();
-            let mut renderer = kasumi_gpu::HeadlessRenderer::new(gpu);
-            stats.stage_seconds.insert("gpu_setup".into(), t.elapsed().as_secs_f64());
-            // The same stages as the CPU path, with the wgpu compositor at the end.
-            let (view, stream, mut times) = pipeline::splat_stream(scene, &settings).with_context(context)?;
-            let t = Instant::now();
-            let image = renderer.render(&view, &stream, settings.compositing).with_context(context)?;
-            times.composite = t.elapsed().as_secs_f64();
-            (image, times)
-        }
-    };
+    let mut compositor = compositing::compositor(args.backend, settings.tile)?;
+    stats.backend = compositor.kind().name().into();
+    stats.adapter = compositor.adapter();
+    if compositor.kind() == CompositorKind::Gpu {
+        stats.stage_seconds.insert("gpu_setup".into(), t.elapsed().as_secs_f64());
+    }
+    let (image, times, _) = compositing::render(&mut compositor, scene, &settings).with_context(context)?;
     stats.stage_seconds.insert("light_pass".into(), times.light_pass);
     stats.stage_seconds.insert("view_pass".into(), times.view_pass);
     stats.stage_seconds.insert("composite".into(), times.composite);

@@ -3,6 +3,7 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::time::Instant;
 
 use anyhow::{Context, Result};
 use kasumi_core::Scene;
@@ -71,4 +72,25 @@ pub fn peak_memory_bytes() -> Option<u64> {
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kib: u64 = line.trim_start_matches("VmHWM:").trim().trim_end_matches("kB").trim().parse().ok()?;
     Some(kib * 1024)
+}
+
+/// CPU seconds (user + system, all threads) this process has used, from `/proc/self/stat`
+/// (Linux, at the usual 100 ticks a second); `None` elsewhere. Beside wall-clock times it shows
+/// how much a loaded machine slowed a run down.
+pub fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are the 14th and 15th.
+    let rest = stat.rsplit_once(')')?.1;
+    let mut fields = rest.split_whitespace().skip(11);
+    let utime: f64 = fields.next()?.parse().ok()?;
+    let stime: f64 = fields.next()?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
+/// Wall-clock and CPU seconds of `f`.
+pub fn timed<T>(f: impl FnOnce() -> T) -> (T, f64, Option<f64>) {
+    let (t, cpu) = (Instant::now(), cpu_seconds());
+    let out = f();
+    let cpu = cpu.zip(cpu_seconds()).map(|(a, b)| b - a);
+    (out, t.elapsed().as_secs_f64(), cpu)
 }

@@ -41,24 +41,25 @@
 
 use std::io::Write as _;
 use std::path::PathBuf;
-use std::time::Instant;
 
 use anyhow::{Context, Result, bail, ensure};
-use glam::{Vec2, Vec3};
+use glam::Vec3;
 use kasumi_core::Scene;
-use kasumi_core::compositor::CpuCompositor;
 use kasumi_core::image::Image;
 use kasumi_core::io::image_io::{self, ToneMap};
-use kasumi_core::lod::{LightLevels, Lod, LodSettings};
 use kasumi_core::metrics::{self, FlipSettings};
-use kasumi_core::pipeline::{self, SplatSettings, StageTimes};
+use kasumi_core::pipeline::{SplatSettings, StageTimes};
 use kasumi_core::reference::{self, ReferenceSettings};
 use kasumi_scenes::file::{self, SceneFile};
 use kasumi_scenes::generator::Generator;
 use serde::{Deserialize, Serialize};
 
+use super::compositing::{self, Backend};
 use super::progress::Bar;
-use super::render::{Backend, parse_size};
+use super::render::parse_size;
+use super::row::RowSettings;
+use super::stats::timed;
+use super::tiles::{covered_rect, emitter_tiles, strip, tiles};
 use super::{Subcommand, subcommand};
 
 /// Reproduce the seed paper's Table 1: splat vs reference times and the splat's error.
@@ -103,34 +104,6 @@ pub struct Args {
     /// Keep (and reuse) each row's reference tiles in this folder.
     #[arg(long, value_name = "DIR")]
     pub cache: Option<PathBuf>,
-}
-
-/// The splat settings a row (of `table`) or a frame (of `bench`) is measured at.
-#[derive(Clone, Debug, clap::Args)]
-pub struct RowSettings {
-    /// Draw every instance at this voxel level in both passes (0 = full resolution) instead of
-    /// the automatic level of detail.
-    #[arg(long, value_name = "N")]
-    pub level: Option<u32>,
-    /// Occlusion culling, `off` or its ε (default: on at 0.001, as `kasumi render`).
-    #[arg(long, value_parser = super::render::parse_occlusion, value_name = "off|ε")]
-    pub occlusion: Option<super::render::Culling>,
-    /// Merge each group of many instances of one absorbing material into one grid of this many
-    /// cells along its longest axis (as `kasumi render --merge`).
-    #[arg(long, value_name = "CELLS")]
-    pub merge: Option<u32>,
-}
-
-impl RowSettings {
-    /// [`splat_settings`] at the level, with the merging and culling asked for.
-    pub(super) fn settings(&self) -> SplatSettings {
-        let mut settings = splat_settings(self.level);
-        if let Some(c) = self.occlusion {
-            c.apply(&mut settings);
-        }
-        settings.merge = self.merge.map(kasumi_core::merge::MergeSettings::with_cells);
-        settings
-    }
 }
 
 /// The `table` subcommand.
@@ -201,8 +174,17 @@ struct TileError {
     splat_alpha: f64,
 }
 
-/// [`Row::variant`].
-type Variant<'a> = (&'a str, bool, Option<u32>, Option<u32>, Option<u32>);
+/// What a row measures apart from its size ([`Row::variant`]); ordered by its fields, for the
+/// size-ratio lines.
+#[derive(PartialEq, Eq, PartialOrd, Ord)]
+struct Variant<'a> {
+    scene: &'a str,
+    quick: bool,
+    level: Option<u32>,
+    /// Culling's ε as bits (an exact key).
+    occlusion_bits: Option<u32>,
+    merge_cells: Option<u32>,
+}
 
 impl Row {
     /// Rows with the same key measure the same thing; a later one replaces an earlier one.
@@ -213,7 +195,13 @@ impl Row {
     /// What a row measures apart from its size (scene, quick, level, culling's ε, merged
     /// cells): one variant at two sizes gives the size ratio.
     fn variant(&self) -> Variant<'_> {
-        (self.scene.as_str(), self.quick, self.level, self.occlusion_epsilon.map(f32::to_bits), self.merge_cells)
+        Variant {
+            scene: &self.scene,
+            quick: self.quick,
+            level: self.level,
+            occlusion_bits: self.occlusion_epsilon.map(f32::to_bits),
+            merge_cells: self.merge_cells,
+        }
     }
 }
 
@@ -236,81 +224,6 @@ struct CachedTiles {
     seconds: f64,
     cpu_seconds: Option<f64>,
     convergence_rel_l2: Option<f64>,
-}
-
-/// Where the splats are composited for the whole run (shared with `kasumi bench`).
-pub(super) enum Compositor {
-    Cpu(CpuCompositor),
-    Gpu(Box<kasumi_gpu::HeadlessRenderer>),
-}
-
-impl Compositor {
-    /// The GPU unless `--backend cpu`; without an adapter the CPU, saying why (or an error with
-    /// `--backend gpu`).
-    pub(super) fn new(backend: Option<Backend>, tile: u32) -> Result<Self> {
-        let request = kasumi_gpu::AdapterRequest::from_env();
-        match backend {
-            Some(Backend::Cpu) => Ok(Self::Cpu(CpuCompositor::new(tile))),
-            Some(Backend::Gpu) => Ok(Self::Gpu(Box::new(kasumi_gpu::HeadlessRenderer::new(
-                kasumi_gpu::GpuContext::new(&request)
-                    .context("no GPU adapter for --backend gpu; use --backend cpu (same image, CPU compositor)")?,
-            )))),
-            None => match kasumi_gpu::GpuContext::new(&request) {
-                Ok(gpu) => Ok(Self::Gpu(Box::new(kasumi_gpu::HeadlessRenderer::new(gpu)))),
-                Err(e) => {
-                    eprintln!("kasumi: {e}; compositing on the CPU instead (same image)");
-                    Ok(Self::Cpu(CpuCompositor::new(tile)))
-                }
-            },
-        }
-    }
-
-    pub(super) fn backend(&self) -> &'static str {
-        match self {
-            Self::Cpu(_) => "cpu",
-            Self::Gpu(_) => "gpu",
-        }
-    }
-
-    pub(super) fn adapter(&self) -> String {
-        match self {
-            Self::Cpu(_) => format!("cpu ({} threads)", rayon::current_num_threads()),
-            Self::Gpu(r) => r.context().adapter_name(),
-        }
-    }
-
-    /// The splat image of `scene`, the seconds of each stage and the splats drawn.
-    pub(super) fn render(&mut self, scene: &Scene, settings: &SplatSettings) -> Result<(Image, StageTimes, usize)> {
-        let (view, stream, mut times) = pipeline::splat_stream(scene, settings)?;
-        let t = Instant::now();
-        let image = match self {
-            Self::Cpu(c) => {
-                let mut image = Image::new(view.width, view.height);
-                c.composite(&view, &stream, settings.compositing, &mut image);
-                image
-            }
-            Self::Gpu(r) => r.render(&view, &stream, settings.compositing)?,
-        };
-        times.composite = t.elapsed().as_secs_f64();
-        Ok((image, times, stream.splats.len()))
-    }
-}
-
-/// The splat settings of a row: the defaults (automatic level of detail), or every instance at
-/// `level` in both passes — the view's level in the light pass too, a bias no footprint reaches
-/// and no optical-depth cap, so the only bound left is `max_level`.
-pub(super) fn splat_settings(level: Option<u32>) -> SplatSettings {
-    let mut settings = SplatSettings::default();
-    if let Some(level) = level {
-        settings.lod = Some(LodSettings {
-            bias: 1e12,
-            light_bias: 1e12,
-            max_level: level,
-            max_tau: f32::INFINITY,
-            light_levels: LightLevels::SameAsView,
-        });
-    }
-    settings
 }
 
 fn run(args: Args) -> Result<()> {
@@ -354,8 +267,8 @@ fn run(args: Args) -> Result<()> {
     report.reference_step = settings.step;
     report.flip_pixels_per_degree = FlipSettings::default().pixels_per_degree;
     let splat_settings = args.row.settings();
-    let mut compositor = Compositor::new(args.backend, splat_settings.tile)?;
-    eprintln!("kasumi table: compositing on {} ({})", compositor.backend(), compositor.adapter());
+    let mut compositor = compositing::compositor(args.backend, splat_settings.tile)?;
+    eprintln!("kasumi table: compositing on {} ({})", compositor.kind().name(), compositor.adapter());
     for name in &args.scenes {
         let path = args.assets.join(format!("{name}.ron"));
         let mut scene_file = file::read(&path)?;
@@ -420,112 +333,6 @@ fn reduce(scene: &mut SceneFile) {
     }
 }
 
-/// Film rectangle `[x0, y0, x1, y1]` covered by the projection of the corners of `scene`'s
-/// bounds, clamped to the film; the whole film when a corner is behind the camera.
-pub(super) fn covered_rect(scene: &Scene) -> [u32; 4] {
-    let view = scene.view();
-    let (w, h) = (scene.film.width, scene.film.height);
-    let b = scene.bounds();
-    let mut lo = Vec2::splat(f32::INFINITY);
-    let mut hi = Vec2::splat(f32::NEG_INFINITY);
-    for i in 0..8 {
-        let c = Vec3::new(
-            if i & 1 == 0 { b.min.x } else { b.max.x },
-            if i & 2 == 0 { b.min.y } else { b.max.y },
-            if i & 4 == 0 { b.min.z } else { b.max.z },
-        );
-        match view.project(c) {
-            Some((p, _)) => {
-                lo = lo.min(p);
-                hi = hi.max(p);
-            }
-            None => return [0, 0, w, h],
-        }
-    }
-    let clamp = |v: f32, n: u32| v.clamp(0.0, n as f32) as u32;
-    let r = [clamp(lo.x.floor(), w), clamp(lo.y.floor(), h), clamp(hi.x.ceil(), w), clamp(hi.y.ceil(), h)];
-    if r[0] < r[2] && r[1] < r[3] { r } else { [0, 0, w, h] }
-}
-
-/// The fixed reference tiles: a `n × n` grid of `s`-pixel squares centred in the cells of the
-/// same grid over `rect`, each clamped into the film.
-pub(super) fn tiles(rect: [u32; 4], n: u32, s: u32, film: [u32; 2]) -> Vec<[u32; 4]> {
-    let [x0, y0, x1, y1] = rect.map(|v| v as f32);
-    let s = s.min(film[0]).min(film[1]);
-    let mut out = Vec::with_capacity((n * n) as usize);
-    for j in 0..n {
-        for i in 0..n {
-            let cx = x0 + (x1 - x0) * (i as f32 + 0.5) / n as f32;
-            let cy = y0 + (y1 - y0) * (j as f32 + 0.5) / n as f32;
-            let tx = ((cx - 0.5 * s as f32).round().max(0.0) as u32).min(film[0] - s);
-            let ty = ((cy - 0.5 * s as f32).round().max(0.0) as u32).min(film[1] - s);
-            out.push([tx, ty, tx + s, ty + s]);
-        }
-    }
-    out
-}
-
-/// Tiles laid on the scene's non-absorbing emitters (a lightning channel), which a grid over
-/// the whole scene misses: `n` of `s`-pixel squares centred on the projected centres of the
-/// emitting volumes at evenly spaced ranks of the scene's volume list (`(k + ½)·m/n` of `m`),
-/// clamped into the film. None when the scene has no such volume.
-pub(super) fn emitter_tiles(scene: &Scene, n: u32, s: u32, film: [u32; 2]) -> Vec<[u32; 4]> {
-    let view = scene.view();
-    let emitters: Vec<Vec2> = scene
-        .volumes
-        .iter()
-        .filter(|v| !scene.material_of(v).absorbs())
-        .filter_map(|v| view.project(v.transform.to_world(Vec3::splat(0.5))).map(|(p, _)| p))
-        .collect();
-    if emitters.is_empty() {
-        return Vec::new();
-    }
-    let s = s.min(film[0]).min(film[1]);
-    (0..n)
-        .map(|k| {
-            let p = emitters[((k as f32 + 0.5) * emitters.len() as f32 / n as f32) as usize];
-            let clamp = |c: f32, n: u32| ((c - 0.5 * s as f32).round().max(0.0) as u32).min(n - s);
-            let (tx, ty) = (clamp(p.x, film[0]), clamp(p.y, film[1]));
-            [tx, ty, tx + s, ty + s]
-        })
-        .collect()
-}
-
-/// The pixels of `tiles` of `image`, side by side in one strip (tiles of equal size).
-pub(super) fn strip(image: &Image, tiles: &[[u32; 4]]) -> Image {
-    let s = tiles[0][2] - tiles[0][0];
-    let mut out = Image::new(s * tiles.len() as u32, s);
-    for (k, &[x0, y0, _, _]) in tiles.iter().enumerate() {
-        for y in 0..s {
-            for x in 0..s {
-                out.set(k as u32 * s + x, y, image.get(x0 + x, y0 + y));
-            }
-        }
-    }
-    out
-}
-
-/// CPU seconds (user + system, all threads) this process has used, from `/proc/self/stat`
-/// (Linux, at the usual 100 ticks a second); `None` elsewhere. Beside wall-clock times it shows
-/// how much a loaded machine slowed a run down.
-pub(super) fn cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the parenthesised command name; utime and stime are the 14th and 15th.
-    let rest = stat.rsplit_once(')')?.1;
-    let mut fields = rest.split_whitespace().skip(11);
-    let utime: f64 = fields.next()?.parse().ok()?;
-    let stime: f64 = fields.next()?.parse().ok()?;
-    Some((utime + stime) / 100.0)
-}
-
-/// Wall-clock and CPU seconds of `f`.
-fn timed<T>(f: impl FnOnce() -> T) -> (T, f64, Option<f64>) {
-    let (t, cpu) = (Instant::now(), cpu_seconds());
-    let out = f();
-    let cpu = cpu.zip(cpu_seconds()).map(|(a, b)| b - a);
-    (out, t.elapsed().as_secs_f64(), cpu)
-}
-
 /// Which scene a row measures.
 #[derive(Clone, Copy)]
 struct RowName<'a> {
@@ -539,20 +346,20 @@ fn measure(
     args: &Args,
     settings: &ReferenceSettings,
     splat_settings: &SplatSettings,
-    compositor: &mut Compositor,
+    compositor: &mut kasumi_gpu::Compositor,
 ) -> Result<(Row, Image)> {
-    let (splat, splat_seconds, splat_cpu_seconds) = timed(|| compositor.render(scene, splat_settings));
-    let (splat, stages, splats) = splat?;
+    let (splat, splat_seconds, splat_cpu_seconds) = timed(|| compositing::render(compositor, scene, splat_settings));
+    let (splat, stages, drawn) = splat?;
+    let splats = drawn.splats;
     eprintln!(
         "kasumi table: splat {splat_seconds:.2} s (light {:.2} + view {:.2} + composite {:.2}), {splats} splats",
         stages.light_pass, stages.view_pass, stages.composite
     );
-    // The levels the view pass drew, outside the timing (the pipeline does the same work).
-    let (drawn, merged) = pipeline::merged_scene(scene, splat_settings)?;
-    let drawn = &*drawn;
-    let instances_per_level = match &splat_settings.lod {
-        Some(lod) => Lod::new(drawn, lod)?.apply(drawn, &drawn.view(), lod).1.per_level,
-        None => vec![drawn.volumes.len()],
+    // The levels the view pass drew (all at level 0 without level of detail).
+    let instances_per_level = if drawn.instances_per_level.is_empty() {
+        vec![scene.volumes.len()]
+    } else {
+        drawn.instances_per_level.clone()
     };
 
     let film = [scene.film.width, scene.film.height];
@@ -620,7 +427,7 @@ fn measure(
         quick: name.quick,
         width: film[0],
         height: film[1],
-        backend: compositor.backend().to_owned(),
+        backend: compositor.kind().name().to_owned(),
         adapter: compositor.adapter(),
         level: args.row.level,
         instances_per_level,
@@ -629,7 +436,7 @@ fn measure(
         splats,
         occlusion_epsilon: splat_settings.occlusion.map(|o| o.epsilon),
         // Only where something was merged (the explosion's temperature grids never are).
-        merge_cells: splat_settings.merge.filter(|_| merged.groups > 0).map(|m| m.cells),
+        merge_cells: splat_settings.merge.filter(|_| drawn.merge.groups > 0).map(|m| m.cells),
         splat_seconds,
         splat_cpu_seconds,
         splat_stage_seconds: stages,
@@ -772,7 +579,7 @@ fn markdown(report: &Report) -> String {
         if let (Some(small), Some(large)) = (rows.iter().copied().min_by_key(px), rows.iter().copied().max_by_key(px))
             && px(&small) != px(&large)
         {
-            let (name, quick, level, culling, merge) = key;
+            let Variant { scene: name, quick, level, occlusion_bits: culling, merge_cells: merge } = key;
             s.push_str(&format!(
                 "\n{name}{} at level {}{}{}: splat time {}×{} / {}×{} = {:.2}",
                 if quick { " (quick)" } else { "" },
@@ -794,24 +601,9 @@ fn markdown(report: &Report) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use kasumi_core::test_scenes;
 
     #[test]
-    fn a_fixed_level_draws_every_instance_at_it_in_both_passes() {
-        let scene = test_scenes::many_boxes(40, 64, 48);
-        let settings = splat_settings(Some(2));
-        let lod = settings.lod.expect("a fixed level is a level-of-detail setting");
-        assert_eq!(lod.light_levels, LightLevels::SameAsView);
-        let stats = Lod::new(&scene, &lod).unwrap().apply(&scene, &scene.view(), &lod).1;
-        assert_eq!(stats.per_level, vec![0, 0, 40]);
-        assert_eq!(splat_settings(None), SplatSettings::default());
-    }
-
-    #[test]
-    fn tiles_stay_in_the_film_and_black_tiles_have_no_error() {
-        let t = tiles([0, 0, 20, 10], 3, 8, [20, 10]);
-        assert_eq!(t.len(), 9);
-        assert!(t.iter().all(|&[x0, y0, x1, y1]| x1 - x0 == 8 && y1 - y0 == 8 && x1 <= 20 && y1 <= 10));
+    fn black_tiles_have_no_error() {
         let mut reference = Image::new(8, 4);
         let mut splat = Image::new(8, 4);
         for y in 0..4 {
@@ -823,23 +615,6 @@ mod tests {
         let e = tile_errors(&splat, &reference, &[[0, 0, 4, 4], [4, 0, 8, 4]]);
         assert!((e[0].rel_l2.unwrap() - 0.1).abs() < 1e-5 && (e[0].radiance_ratio.unwrap() - 1.1).abs() < 1e-5);
         assert_eq!((e[1].rel_l2, e[1].radiance_ratio), (None, None));
-    }
-
-    #[test]
-    fn emitter_tiles_sit_on_the_emitters_and_only_where_there_are_some() {
-        let scene = test_scenes::emissive_in_scattering(64, 48);
-        let view = scene.view();
-        let t = emitter_tiles(&scene, 3, 8, [64, 48]);
-        assert_eq!(t.len(), 3);
-        let on_an_emitter = |&[x0, y0, x1, y1]: &[u32; 4]| {
-            scene.volumes.iter().filter(|v| !scene.material_of(v).absorbs()).any(|v| {
-                view.project(v.transform.to_world(Vec3::splat(0.5))).is_some_and(|(p, _)| {
-                    (x0 as f32..=x1 as f32).contains(&p.x) && (y0 as f32..=y1 as f32).contains(&p.y)
-                })
-            })
-        };
-        assert!(t.iter().all(|r| r[2] - r[0] == 8 && r[3] - r[1] == 8 && r[2] <= 64 && r[3] <= 48 && on_an_emitter(r)));
-        assert!(emitter_tiles(&test_scenes::many_boxes(40, 64, 48), 3, 8, [64, 48]).is_empty());
     }
 
     #[test]

@@ -19,7 +19,22 @@ pub struct Output {
 
 /// Runs the `kasumi` binary built for these tests.
 pub fn kasumi(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_kasumi")).args(args).output().expect("the kasumi binary runs");
+    kasumi_env(args, &[])
+}
+
+/// Runs the `kasumi` binary with its environment changed: `(name, Some(value))` sets a
+/// variable, `(name, None)` removes it.
+#[allow(dead_code, reason = "used by some test files only; each compiles its own copy")]
+pub fn kasumi_env(args: &[&str], env: &[(&str, Option<&str>)]) -> Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_kasumi"));
+    command.args(args);
+    for &(name, value) in env {
+        match value {
+            Some(v) => command.env(name, v),
+            None => command.env_remove(name),
+        };
+    }
+    let out = command.output().expect("the kasumi binary runs");
     Output {
         status: out.status,
         stdout: String::from_utf8_lossy(&out.stdout).into_owned(),

@@ -37,6 +37,36 @@
 //! interpolated weighted by density, so the emitted power is trilinear in the cells' powers
 //! ([`shading::emission_at`]).
 
+//! ## Usage
+//!
+//! Build a scene (here a built-in test scene; scene files load through `kasumi-scenes`),
+//! render it with the splat method on the CPU and with the reference, compare, and write the
+//! image:
+//!
+//! ```
+//! use kasumi_core::io::image_io::{ToneMap, write_image};
+//! use kasumi_core::pipeline::{SplatSettings, render_splat};
+//! use kasumi_core::progress::NoProgress;
+//! use kasumi_core::reference::{self, ReferenceSettings};
+//! use kasumi_core::{metrics, test_scenes};
+//!
+//! let scene = test_scenes::hg_medium(48, 48);
+//! let (splat, times) = render_splat(&scene, &SplatSettings::default())?;
+//! let truth = reference::render(&scene, &ReferenceSettings::default(), &NoProgress)?;
+//! let error = metrics::rel_l2(&splat, &truth)?;
+//! assert!(error < 0.1, "{error}");
+//! println!("splat in {:.3} s, {:.2}% from the reference", times.total(), 100.0 * error);
+//!
+//! let out = std::env::temp_dir().join("kasumi-doc-hg-medium.png");
+//! write_image(&out, &splat, ToneMap { background: scene.background, exposure: scene.film.exposure })?;
+//! # std::fs::remove_file(out)?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! A viewer or engine keeps a [`stages::Stages`] instead of calling [`pipeline::render_splat`],
+//! so that a camera move re-runs only the view pass, and draws [`stages::Stages::stream`] with
+//! its own compositor (kasumi-gpu's `SplatRenderer` on its device, or [`compositor`]).
+
 pub mod blackbody;
 pub mod compositor;
 pub mod error;
@@ -56,6 +86,7 @@ pub mod reference;
 pub mod scene;
 pub mod shading;
 pub mod splat;
+pub mod stages;
 pub mod study;
 pub mod test_scenes;
 pub mod variation;

@@ -260,12 +260,7 @@ pub fn light_level(texel: f32, cell: f32, tau_per_cell: &[f32], settings: &LodSe
 pub fn outside_view(view: &View, bounds: &Aabb, margin_px: f32) -> bool {
     let ay = view.half_extent * (1.0 + 2.0 * margin_px / view.height as f32);
     let ax = view.half_extent * view.aspect() * (1.0 + 2.0 * margin_px / view.width as f32);
-    let corners = (0..8).map(|i| {
-        let c = Vec3::new(
-            if i & 1 == 0 { bounds.min.x } else { bounds.max.x },
-            if i & 2 == 0 { bounds.min.y } else { bounds.max.y },
-            if i & 4 == 0 { bounds.min.z } else { bounds.max.z },
-        );
+    let corners = bounds.corners().into_iter().map(|c| {
         let d = c - view.position;
         (d.dot(view.right), d.dot(view.up), d.dot(view.forward))
     });
@@ -377,21 +372,39 @@ impl Lod {
 
     fn apply_levels(&self, scene: &Scene, settings: &LodSettings, level: impl Fn(usize) -> u32) -> (Scene, LodStats) {
         let mut out = scene.clone();
-        out.grids.clear();
-        let mut slot: Vec<Vec<Option<usize>>> = self.chains.iter().map(|c| vec![None; c.levels().len()]).collect();
+        let levels: Vec<u32> = (0..scene.volumes.len()).map(|i| self.clamp_level(scene, i, level(i))).collect();
         let mut stats = LodStats { per_level: vec![0; settings.max_level as usize + 1], chain_voxels: 0 };
         stats.chain_voxels = self.chains.iter().map(MipChain::voxel_count).sum();
-        for i in 0..scene.volumes.len() {
+        self.write_levels(scene, &mut out, &levels, &mut stats.per_level);
+        (out, stats)
+    }
+
+    /// `level` clamped to the levels the chain of volume `i`'s grid holds.
+    #[must_use]
+    pub fn clamp_level(&self, scene: &Scene, i: usize, level: u32) -> u32 {
+        level.min(self.chains[scene.volumes[i].grid].levels().len() as u32 - 1)
+    }
+
+    /// Rewrites `out`, a copy of `scene` (the scene the chains were built from), in place so
+    /// that volume `i` draws level `levels[i]` (clamped, [`Self::clamp_level`]) of its grid's
+    /// chain: `out.grids` become the used (template, level) pairs in the order of first use,
+    /// shared by the instances at the same pair. `per_level` (one count per level, zeroed
+    /// here) receives the instances at each level.
+    pub fn write_levels(&self, scene: &Scene, out: &mut Scene, levels: &[u32], per_level: &mut [usize]) {
+        per_level.fill(0);
+        let mut slot: Vec<Vec<Option<usize>>> = self.chains.iter().map(|c| vec![None; c.levels().len()]).collect();
+        out.grids.clear();
+        for (i, &level) in levels.iter().enumerate() {
             let g = scene.volumes[i].grid;
-            let level = (level(i) as usize).min(self.chains[g].levels().len() - 1);
-            stats.per_level[level] += 1;
-            let index = *slot[g][level].get_or_insert_with(|| {
+            let level = level as usize;
+            if let Some(n) = per_level.get_mut(level) {
+                *n += 1;
+            }
+            out.volumes[i].grid = *slot[g][level].get_or_insert_with(|| {
                 out.grids.push(self.chains[g].levels()[level].clone());
                 out.grids.len() - 1
             });
-            out.volumes[i].grid = index;
         }
-        (out, stats)
     }
 }
 

@@ -62,7 +62,7 @@ impl MergeSettings {
 }
 
 /// What [`merge_instances`] did.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct MergeStats {
     /// Merged grids made.
     pub groups: usize,

@@ -57,7 +57,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use glam::{Mat3, UVec3, Vec2, Vec3};
 use rayon::prelude::*;
 
-use crate::scene::{Grid, Scene, View};
+use crate::scene::{Aabb, Grid, Scene, View};
 use crate::splat::{MIN_FOOTPRINT_PX, Splat, SplatFrame, SplatStream, box_pixel_bounds};
 
 /// Occlusion-culling settings.
@@ -117,8 +117,24 @@ struct Band {
     pending: VecDeque<Pending>,
 }
 
-/// Block minima per (template grid, block edge) ([`block_minima`]).
-type BlockMinima = (Arc<Grid>, u32, Arc<Vec<f32>>);
+/// The block minima of one template grid at one block edge ([`block_minima`]).
+#[derive(Clone, Debug)]
+struct BlockMinima {
+    /// The template.
+    grid: Arc<Grid>,
+    /// Block edge in cells.
+    block: u32,
+    /// The minima, `x` fastest.
+    minima: Arc<Vec<f32>>,
+}
+
+/// [`Probes`] once filled, read by every band.
+#[derive(Clone, Copy)]
+struct ProbeSlices<'a> {
+    lo: &'a [u32],
+    hi: &'a [u32],
+    reach: &'a [u32],
+}
 
 /// What every band reads.
 struct Shared<'a> {
@@ -270,7 +286,7 @@ impl Occlusion {
         }
         let probes = Probes { lo: &mut rect_lo[..n], hi: &mut rect_hi[..n], reach: &mut reach[..n] };
         probes.fill(view, k, &self.info, &stream.splats);
-        let probes = (&rect_lo[..n], &rect_hi[..n], &reach[..n]);
+        let probes = ProbeSlices { lo: &rect_lo[..n], hi: &rect_hi[..n], reach: &reach[..n] };
         self.kept.0.clear();
         self.kept.0.resize_with(n.div_ceil(64), || AtomicU64::new(0));
         let bands = (4 * rayon::current_num_threads()).clamp(1, th.max(1) as usize) as u32;
@@ -345,13 +361,12 @@ impl Occlusion {
             let z = (centre - view.position).dot(view.forward);
             let px = frame.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
             let block = block_cells(px, k);
-            let slot = match minima.iter().position(|(m, b, _): &(Arc<Grid>, u32, _)| *b == block && Arc::ptr_eq(m, g))
-            {
+            let slot = match minima.iter().position(|m: &BlockMinima| m.block == block && Arc::ptr_eq(&m.grid, g)) {
                 Some(j) => j,
                 None => {
-                    let found = self.minima.iter().find(|(m, b, _)| *b == block && Arc::ptr_eq(m, g));
-                    let d = found.map_or_else(|| Arc::new(block_minima(g, block)), |(_, _, d)| d.clone());
-                    minima.push((g.clone(), block, d));
+                    let found = self.minima.iter().find(|m| m.block == block && Arc::ptr_eq(&m.grid, g));
+                    let d = found.map_or_else(|| Arc::new(block_minima(g, block)), |m| m.minima.clone());
+                    minima.push(BlockMinima { grid: g.clone(), block, minima: d });
                     minima.len() - 1
                 }
             };
@@ -380,21 +395,14 @@ impl Occlusion {
 impl Band {
     /// Walks the whole stream front to back and sets the kept bit of every voxel that this
     /// band's rows do not hide (and, in band 0, of voxels off screen).
-    fn walk(
-        &mut self,
-        sh: &Shared,
-        first: bool,
-        splats: &[Splat],
-        probes: (&[u32], &[u32], &[u32]),
-        kept: &[AtomicU64],
-    ) {
+    fn walk(&mut self, sh: &Shared, first: bool, splats: &[Splat], probes: ProbeSlices<'_>, kept: &[AtomicU64]) {
         let (r0, r1) = self.rows;
         if r0 >= r1 {
             return;
         }
         let view = sh.view;
         let n = splats.len();
-        let (lo, hi, reach) = probes;
+        let ProbeSlices { lo, hi, reach } = probes;
         for rank in 0..n {
             if lo[rank] == OFF_SCREEN {
                 if first {
@@ -449,7 +457,7 @@ impl Band {
         let dims = info.dims;
         let nb = (dims + info.block - 1) / info.block;
         let b = c / info.block;
-        let sigma = info.sigma_scale * sh.minima[info.minima].2[((b.z * nb.y + b.y) * nb.x + b.x) as usize];
+        let sigma = info.sigma_scale * sh.minima[info.minima].minima[((b.z * nb.y + b.y) * nb.x + b.x) as usize];
         if sigma <= 0.0 {
             return;
         }
@@ -467,9 +475,8 @@ impl Band {
         let v = &sh.scene.volumes[p.volume as usize];
         let info = &sh.info[p.volume as usize];
         let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
-        for i in 0..8 {
-            let c = Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32);
-            let Some((q, _)) = sh.view.project(v.transform.to_world(p.lo + c * p.size)) else { return };
+        for c in Aabb::new(p.lo, p.lo + p.size).corners() {
+            let Some((q, _)) = sh.view.project(v.transform.to_world(c)) else { return };
             lo = lo.min(q);
             hi = hi.max(q);
         }

@@ -1,11 +1,13 @@
-//! The splat method end to end on the CPU: light pass → lit volumes → view pass → compositor,
-//! with the seconds spent in each stage. The CLI's `--method splat --backend cpu` calls
-//! [`render_splat`]; a viewer or engine calls the stages itself to skip the light pass when
-//! only the camera moves: [`light_stage`] (the light pass at the instances' light levels,
-//! which with [`LightLevels::Separate`] do not depend on the camera) and [`view_stage`] (the
-//! view pass at their view levels, reading `Ti` across levels).
+//! The splat method end to end: light pass → lit volumes → view pass → compositor, with the
+//! seconds spent in each stage. Everything before compositing runs through
+//! [`crate::stages::Stages`], the one implementation of the stage sequence: one-shot callers
+//! (`kasumi render`, `table`, `bench`, `study`) through [`splat_stream`] and [`render_splat`]
+//! (which adds the CPU compositor); the viewer and engines keep a `Stages` so that a camera
+//! move re-runs only the view pass. [`light_stage`] and [`view_stage`] are the two passes as
+//! plain functions over caller-held buffers (the light pass at the instances' light levels,
+//! which with [`LightLevels::Separate`] do not depend on the camera; the view pass at their
+//! view levels, reading `Ti` across levels), for measuring one pass alone.
 
-use std::borrow::Cow;
 use std::time::Instant;
 
 use crate::compositor::{CpuCompositor, DEFAULT_TILE};
@@ -14,10 +16,11 @@ use crate::image::Image;
 use crate::light_pass::{self, LightPassSettings};
 use crate::lit::LitScene;
 use crate::lod::{LightLevels, Lod, LodSettings};
-use crate::merge::{MergeSettings, MergeStats, merge_instances};
+use crate::merge::{MergeSettings, MergeStats};
 use crate::occlusion::OcclusionSettings;
 use crate::scene::{Scene, View};
 use crate::splat::{Compositing, SplatStream};
+use crate::stages::Stages;
 use crate::view_pass::ViewPass;
 
 /// Settings of the splat method.
@@ -199,7 +202,7 @@ impl StageTimes {
 /// Renders `scene` with the splat method on the CPU. The scene is validated first; errors name
 /// the offending scene or settings field.
 pub fn render_splat(scene: &Scene, settings: &SplatSettings) -> Result<(Image, StageTimes), ModelError> {
-    let (view, stream, mut times) = splat_stream(scene, settings)?;
+    let StreamReport { view, stream, mut times, .. } = splat_stream(scene, settings)?;
     let t = Instant::now();
     let mut image = Image::new(view.width, view.height);
     CpuCompositor::new(settings.tile).composite(&view, &stream, settings.compositing, &mut image);
@@ -265,37 +268,213 @@ pub fn view_stage(
     }
 }
 
-/// The scene the splat stages draw: `scene` itself, or merged by `settings.merge`
-/// ([`crate::merge`]), with what merging did.
-pub fn merged_scene<'a>(
-    scene: &'a Scene,
-    settings: &SplatSettings,
-) -> Result<(Cow<'a, Scene>, MergeStats), ModelError> {
-    match &settings.merge {
-        Some(m) => merge_instances(scene, m).map(|(s, stats)| (Cow::Owned(s), stats)),
-        None => Ok((Cow::Borrowed(scene), MergeStats::default())),
-    }
+/// What the stages before compositing made and did ([`splat_stream`]).
+#[derive(Clone, Debug)]
+pub struct StreamReport {
+    /// The camera resolved for the film.
+    pub view: View,
+    /// The shaded splats, back to front.
+    pub stream: SplatStream,
+    /// Seconds per stage (`composite` zero: the caller composites).
+    pub times: StageTimes,
+    /// What the passes drew.
+    pub stats: StreamStats,
 }
 
-/// Every stage before compositing (validation, instance merging, level of detail, light pass, view pass): the
-/// view and the sorted, shaded stream that a compositor — this crate's or kasumi-gpu's —
-/// draws. `composite` is left at zero in the returned times.
-pub fn splat_stream(scene: &Scene, settings: &SplatSettings) -> Result<(View, SplatStream, StageTimes), ModelError> {
-    scene.validate()?;
-    let mut times = StageTimes::default();
-    let t = Instant::now();
-    // Merging, like the mip chains, counts as light pass time.
-    let (scene, _) = merged_scene(scene, settings)?;
-    let scene = &*scene;
-    let view = scene.view();
-    // The mip chains and the level choice count as light pass time.
-    let lod = settings.lod.as_ref().map(|ls| Lod::new(scene, ls)).transpose()?;
-    let light = light_stage(scene, lod.as_ref(), settings, &view)?;
-    times.light_pass = t.elapsed().as_secs_f64();
+/// Counts of what the stages drew, for reports (`kasumi table`, `bench`, `--stats`).
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct StreamStats {
+    /// Instances per view level (empty without level of detail).
+    pub instances_per_level: Vec<usize>,
+    /// Instances per light level (empty without level of detail).
+    pub instances_per_light_level: Vec<usize>,
+    /// Voxels of the scene at the view levels (the merged scene's, with merging).
+    pub drawn_voxels: usize,
+    /// What instance merging did.
+    #[serde(skip)]
+    pub merge: MergeStats,
+    /// Voxels occlusion culling left out.
+    pub occluded: usize,
+    /// Splats in the stream.
+    pub splats: usize,
+}
 
+/// Every stage before compositing (validation, instance merging, level of detail, light pass,
+/// view pass), run once through [`Stages`]: the view and the sorted, shaded stream that a
+/// compositor — this crate's or kasumi-gpu's — draws, and what was drawn. Merging, the mip
+/// chains and the choice of levels count as light-pass time.
+pub fn splat_stream(scene: &Scene, settings: &SplatSettings) -> Result<StreamReport, ModelError> {
+    scene.validate()?;
     let t = Instant::now();
-    let mut stream = SplatStream::default();
-    view_stage(scene, lod.as_ref(), settings, &light, &view, &mut ViewPass::new(), &mut stream);
-    times.view_pass = t.elapsed().as_secs_f64();
-    Ok((view, stream, times))
+    let mut stages = Stages::new();
+    stages.update(scene, [scene.film.width, scene.film.height], settings, false)?;
+    let total = t.elapsed().as_secs_f64();
+    let mut times = stages.times();
+    times.light_pass = (total - times.view_pass).max(0.0);
+    let stats = StreamStats {
+        instances_per_level: stages.instances_per_level().to_vec(),
+        instances_per_light_level: stages.instances_per_light_level().to_vec(),
+        drawn_voxels: stages.drawn_voxels(),
+        merge: stages.merge_stats(),
+        occluded: stages.occluded(),
+        splats: stages.splat_count(),
+    };
+    let (view, stream) = stages.into_stream().ok_or_else(|| ModelError::new("scene", "the stages drew no view"))?;
+    Ok(StreamReport { view, stream, times, stats })
+}
+
+/// Bytes per drawn voxel at the peak of a one-shot render, besides its `Ti` records: the 32 B
+/// splat, 16 B of sort keys and order, and the light pass's sort buffers (docs/lod.md §4
+/// measures 55.9 B per drawn splat).
+const BYTES_PER_DRAWN_VOXEL: u64 = 56;
+
+/// Bytes of one `Ti` record (unorm16) per voxel and light.
+const BYTES_PER_TI: u64 = 2;
+
+/// Estimated peak bytes of a splat render of `scene` with `settings` on the CPU, computed from
+/// the scene's sizes alone (cheap: nothing is allocated, the grids' largest densities are read
+/// once), so that a caller can refuse a render that cannot fit before it starts. It adds:
+///
+/// - the grids (density and their channels, 4 B a value) and, with level of detail, their mip
+///   chains (1/7 more) and occupancies (4 B a cell);
+/// - per instance, its voxels at the level that [`crate::lod`] would draw it (the screen
+///   footprint and the optical depth per cell, estimated from the grid's largest density)
+///   times [`BYTES_PER_DRAWN_VOXEL`] plus 2 B of `Ti` per light;
+/// - one shadow buffer per light (six faces for a point light) and its copy, 4 B a texel;
+/// - the film (16 B a pixel).
+///
+/// Frustum and occlusion culling and instance merging only lower the peak, and are not counted.
+#[must_use]
+pub fn memory_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
+    let lights = scene.lights.len() as u64;
+    let mip = |bytes: u64| if settings.lod.is_some() { bytes + bytes / 7 } else { bytes };
+    let grids: u64 = scene
+        .grids
+        .iter()
+        .map(|g| {
+            let channels = 1
+                + 3 * u64::from(g.normals().is_some())
+                + u64::from(g.temperature().is_some())
+                + 3 * u64::from(g.emission().is_some());
+            mip(g.len() as u64 * (4 * channels + 4))
+        })
+        .sum();
+    let voxels = drawn_voxel_estimate(scene, settings);
+    let extent = {
+        let b = scene.bounds();
+        (b.max - b.min).max_element()
+    };
+    let finest = scene
+        .volumes
+        .iter()
+        .map(|v| (v.transform.scale / scene.grid_of(v).dims().as_vec3()).min_element())
+        .fold(f32::INFINITY, f32::min);
+    let side = match settings.light.resolution {
+        light_pass::BufferResolution::Auto { texels_per_cell } => (extent / finest * texels_per_cell).ceil(),
+        light_pass::BufferResolution::Texels(n) => n as f32,
+    };
+    let side = if side.is_finite() { (side as u64).clamp(1, u64::from(settings.light.max_side)) } else { 1 };
+    let buffers: u64 = scene
+        .lights
+        .iter()
+        .map(|l| if matches!(l, crate::scene::Light::Point { .. }) { 6 } else { 1 } * side * side * 4 * 2)
+        .sum();
+    let film = u64::from(scene.film.width) * u64::from(scene.film.height) * 16;
+    grids + voxels * (BYTES_PER_DRAWN_VOXEL + BYTES_PER_TI * lights) + buffers + film
+}
+
+/// The voxels a splat render of `scene` draws, estimated as [`memory_estimate`] does: every
+/// instance at the level of detail its screen footprint and optical depth per cell allow
+/// (level 0 without level of detail), before culling and merging.
+#[must_use]
+pub fn drawn_voxel_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
+    let view = scene.view();
+    let lod = settings.lod;
+    let max_density: Vec<f32> = scene.grids.iter().map(|g| g.max_density()).collect();
+    (0..scene.volumes.len())
+        .map(|i| {
+            let v = &scene.volumes[i];
+            let dims = scene.grid_of(v).dims();
+            let level = lod.map_or(0, |ls| {
+                // What `Lod::level` decides, without building the mip chains: the footprint at
+                // the nearest depth, and the optical depth of a cell at the grid's peak density
+                // (a coarser cell of the chain is at most as dense, twice as long).
+                let bounds = scene.volume_bounds(i);
+                let radius = 0.5 * (bounds.max - bounds.min).length();
+                let nearest = (bounds.centre() - view.position).dot(view.forward) - radius;
+                let pixel = if view.orthographic || nearest > 0.0 { view.pixel_world_size(nearest) } else { 0.0 };
+                let cell = (v.transform.scale / dims.as_vec3()).max_element();
+                let tau0 = scene.material_of(v).gamma * v.density_scale * max_density[v.grid] * cell;
+                let by_tau = (0..ls.max_level).take_while(|&l| tau0 * (2u32 << l) as f32 <= ls.max_tau).count();
+                crate::lod::view_level(pixel, cell, ls.bias, ls.max_level).min(by_tau as u32)
+            });
+            (dims.as_u64vec3() >> u64::from(level)).max(glam::U64Vec3::ONE).element_product()
+        })
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Linux `/proc/self/status` field `key` (`VmHWM:`, `VmRSS:`) in bytes.
+    fn status(key: &str) -> u64 {
+        let s = std::fs::read_to_string("/proc/self/status").expect("Linux /proc/self/status");
+        let line = s.lines().find(|l| l.starts_with(key)).expect("a VmHWM/VmRSS line");
+        line.split_whitespace().nth(1).and_then(|v| v.parse::<u64>().ok()).expect("kB") * 1024
+    }
+
+    /// Set in the test binary this test runs again, alone, to measure.
+    const CHILD: &str = "KASUMI_MEMORY_ESTIMATE_CHILD";
+
+    /// The estimate against the measured peak (`VmHWM` reset through `/proc/self/clear_refs`)
+    /// of a render of 64 overlapping 32³ boxes, 2.1 M voxels drawn at level 0. The peak is the
+    /// whole process's, so the test runs itself again in a process of its own, where no other
+    /// test allocates.
+    #[test]
+    fn memory_estimate_is_within_a_factor_of_two_of_the_measured_peak() {
+        if std::env::var_os(CHILD).is_none() {
+            let name = "pipeline::tests::memory_estimate_is_within_a_factor_of_two_of_the_measured_peak";
+            let out = std::process::Command::new(std::env::current_exe().unwrap())
+                .args(["--exact", name, "--test-threads=1", "--nocapture"])
+                .env(CHILD, "1")
+                .output()
+                .unwrap();
+            let text = String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+            assert!(out.status.success() && text.contains("1 passed"), "{text}");
+            return;
+        }
+        use std::sync::Arc;
+
+        use glam::{Quat, UVec3, Vec3};
+
+        use crate::scene::{Transform, Volume};
+        let mut scene = crate::test_scenes::homogeneous_cube(320, 240);
+        scene.grids = vec![Arc::new(crate::procedural::constant_box(UVec3::splat(32), 0.5).unwrap())];
+        let template = scene.volumes[0].clone();
+        scene.volumes = (0..64)
+            .map(|k| Volume {
+                name: format!("box{k}"),
+                transform: Transform::centred(
+                    Vec3::new((k % 8) as f32 - 3.5, (k / 8) as f32 - 3.5, 0.0) * 0.1,
+                    Vec3::splat(1.0),
+                    Quat::IDENTITY,
+                ),
+                grid: 0,
+                ..template.clone()
+            })
+            .collect();
+        let settings = SplatSettings { occlusion: None, ..SplatSettings::default() };
+        let estimate = memory_estimate(&scene, &settings);
+        let base = status("VmRSS:");
+        std::fs::write("/proc/self/clear_refs", "5").expect("/proc/self/clear_refs");
+        let (image, _) = render_splat(&scene, &settings).unwrap();
+        // The scene's grids were loaded before the reset; the estimate counts them.
+        let grids: u64 = scene.grids.iter().map(|g| g.len() as u64 * 4).sum();
+        let measured = status("VmHWM:").saturating_sub(base) + grids;
+        drop(image);
+        let ratio = estimate as f64 / measured as f64;
+        println!("estimate {estimate} B, measured {measured} B: ratio {ratio:.2}");
+        assert!((0.5..=2.0).contains(&ratio), "estimate {estimate} B, measured {measured} B: ratio {ratio:.2}");
+    }
 }

@@ -12,7 +12,7 @@
 //! | [`Param::Tau`] | optical depth per cell | every volume's `density_scale`, by one factor, so the largest `γ·ρ·cell` over absorbing volumes equals the value |
 //! | [`Param::DensityScale`] | factor | every volume's `density_scale` multiplied by the value |
 //! | [`Param::LightAngle`] | degrees | one directional light (the scene's lights' total irradiance) travelling at this angle to the camera's forward axis, turned about the camera's right axis: 0 lights the side the camera sees (front-lit), 90 grazes, 180 comes straight at the camera (back-lit) |
-//! | [`Param::Footprint`] | pixels per cell | the film, scaled so that the finest cell at the scene's centre spans this many pixels (the film is clamped to 4..=2048 pixels a side) |
+//! | [`Param::Footprint`] | pixels per cell | the film, scaled so that the finest cell at the scene's centre spans this many pixels (the film is clamped to 4..=512 pixels a side, which keeps the converged reference to seconds) |
 //! | [`Param::PointLight`] | cells | one point light on the line from the scene's centre towards its first light, this many of the finest cells outside the volumes' bounding box (negative: inside it); its intensity gives the centre the first light's irradiance |
 //! | [`Param::Lights`] | count | the first light replaced by this many directional lights in a 30° cone around it, each with its share of the irradiance |
 //! | [`Param::Overlap`] | fraction in `[0, 1]` | every volume moved towards the centre of all volumes' centres: 0 keeps the layout, 1 puts every centre on it (the boxes interpenetrate fully) |
@@ -134,7 +134,7 @@ impl Param {
                     return Err(ModelError::new(field, "the scene's centre is behind the camera"));
                 }
                 let k = value / now;
-                let side = |n: u32| ((n as f32 * k).round() as u32).clamp(4, 2048);
+                let side = |n: u32| ((n as f32 * k).round() as u32).clamp(4, 512);
                 s.film.width = side(scene.film.width);
                 s.film.height = side(scene.film.height);
             }
@@ -227,7 +227,8 @@ impl FromStr for Param {
 }
 
 /// `count` values from `from` to `to` (both included): geometric when the parameter
-/// [`Param::is_logarithmic`] and both ends are positive, else evenly spaced.
+/// [`Param::is_logarithmic`] and both ends are positive, else evenly spaced; whole and
+/// distinct for [`Param::Lights`].
 #[must_use]
 pub fn values(param: Param, from: f32, to: f32, count: u32) -> Vec<f32> {
     let count = count.max(1);
@@ -235,11 +236,17 @@ pub fn values(param: Param, from: f32, to: f32, count: u32) -> Vec<f32> {
         return vec![from];
     }
     let t = |k: u32| k as f32 / (count - 1) as f32;
-    if param.is_logarithmic() && from > 0.0 && to > 0.0 {
+    let mut v: Vec<f32> = if param.is_logarithmic() && from > 0.0 && to > 0.0 {
         (0..count).map(|k| from * (to / from).powf(t(k))).collect()
     } else {
         (0..count).map(|k| from + (to - from) * t(k)).collect()
+    };
+    if param == Param::Lights {
+        // A count: whole numbers, each once.
+        v.iter_mut().for_each(|x| *x = x.round());
+        v.dedup();
     }
+    v
 }
 
 /// The largest optical depth across one cell, `γ·density_scale·ρmax·cell edge` (the longest
@@ -365,6 +372,7 @@ mod tests {
         let v = values(Param::Tau, 0.01, 1.0, 3);
         assert!((v[1] - 0.1).abs() < 1e-6);
         assert_eq!(values(Param::LightAngle, 0.0, 180.0, 3), vec![0.0, 90.0, 180.0]);
+        assert_eq!(values(Param::Lights, 1.0, 8.0, 4), vec![1.0, 3.0, 6.0, 8.0]);
     }
 
     #[test]

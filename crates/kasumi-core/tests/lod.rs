@@ -169,7 +169,8 @@ fn lod_on_many_sub_pixel_spheres() {
     let mut merged = Vec::new();
     for cells in [16, 32, 64] {
         let settings = SplatSettings { merge: Some(MergeSettings::with_cells(cells)), ..SplatSettings::default() };
-        let (stream_view, stream, _) = kasumi_core::pipeline::splat_stream(&s, &settings).unwrap();
+        let kasumi_core::pipeline::StreamReport { view: stream_view, stream, .. } =
+            kasumi_core::pipeline::splat_stream(&s, &settings).unwrap();
         let (img, t) = render_splat(&s, &settings).unwrap();
         let e = rel_l2(&img, &reference).unwrap();
         println!(
@@ -231,7 +232,7 @@ fn same_level_in_both_passes_is_the_single_level_pipeline() {
     {
         let lod = LodSettings { light_levels: LightLevels::SameAsView, bias: 1.0, ..LodSettings::default() };
         let settings = SplatSettings { lod: Some(lod), ..SplatSettings::default() };
-        let (view, stream, _) = splat_stream(&s, &settings).unwrap();
+        let kasumi_core::pipeline::StreamReport { view, stream, .. } = splat_stream(&s, &settings).unwrap();
         let (coarse, stats) = Lod::new(&s, &lod).unwrap().apply(&s, &view, &lod);
         let mut lit = LitScene::new(&coarse);
         light_pass::run(&coarse, &settings.light, &mut lit).unwrap();

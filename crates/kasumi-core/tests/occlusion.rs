@@ -25,7 +25,7 @@ struct Run {
 
 fn run(s: &Scene, occlusion: Option<OcclusionSettings>) -> Run {
     let settings = SplatSettings { occlusion, ..SplatSettings::default() };
-    let (view, stream, times) = splat_stream(s, &settings).unwrap();
+    let kasumi_core::pipeline::StreamReport { view, stream, times, .. } = splat_stream(s, &settings).unwrap();
     let t = Instant::now();
     let mut image = Image::new(view.width, view.height);
     CpuCompositor::default().composite(&view, &stream, settings.compositing, &mut image);
@@ -72,7 +72,7 @@ fn culling_keeps_its_bound_on_opaque_media() {
         for m in &mut s.materials {
             m.gamma *= gamma_factor;
         }
-        let (_, stream, _) = splat_stream(&s, &SplatSettings::default()).unwrap();
+        let stream = splat_stream(&s, &SplatSettings::default()).unwrap().stream;
         let j_max = stream.splats.iter().map(|p| p.colour.iter().copied().fold(0.0, f32::max)).fold(0.0, f32::max);
         let off = run(&s, None);
         for texel_px in [1, 2, 4] {

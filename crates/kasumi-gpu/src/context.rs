@@ -6,6 +6,13 @@
 //! on Mesa the GL llvmpipe adapter lacks the feature while the Vulkan one has it). The device is
 //! requested with the adapter's own limits, since `Limits::default()` caps buffers at 256 MiB.
 //! `KASUMI_ADAPTER=substring` (or [`AdapterRequest::name_contains`]) picks an adapter by name.
+//!
+//! wgpu's default handler of errors that no error scope catches panics, and a lost device is
+//! only announced to a callback. The device gets its own handler and callback instead, which
+//! record the first such error for [`GpuContext::take_uncaptured_error`] and the loss for
+//! [`GpuContext::check_lost`]; the headless renderer returns both as [`GpuError`]s.
+
+use std::sync::{Arc, Mutex, PoisonError};
 
 use crate::error::GpuError;
 
@@ -57,6 +64,16 @@ pub struct GpuContext {
     /// Its queue.
     pub queue: wgpu::Queue,
     info: wgpu::AdapterInfo,
+    faults: Arc<Faults>,
+}
+
+/// What the device's handlers recorded.
+#[derive(Debug, Default)]
+struct Faults {
+    /// The first error no scope caught since the last [`GpuContext::take_uncaptured_error`].
+    uncaptured: Mutex<Option<GpuError>>,
+    /// Why and how the device was lost: (reason, message).
+    lost: Mutex<Option<(String, String)>>,
 }
 
 fn device_rank(t: wgpu::DeviceType) -> u8 {
@@ -120,7 +137,34 @@ impl GpuContext {
             })
             .await
             .map_err(|source| GpuError::RequestDevice { adapter: info.name.clone(), source })?;
-        Ok(Self { adapter, device, queue, info })
+        let faults = Arc::new(Faults::default());
+        let sink = Arc::clone(&faults);
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            let mut first = sink.uncaptured.lock().unwrap_or_else(PoisonError::into_inner);
+            // The first error is the cause; later ones are usually its consequences.
+            if first.is_none() {
+                *first = Some(GpuError::from_wgpu("outside kasumi's error scopes", &e));
+            }
+        }));
+        let sink = Arc::clone(&faults);
+        device.set_device_lost_callback(move |reason, message| {
+            *sink.lost.lock().unwrap_or_else(PoisonError::into_inner) = Some((format!("{reason:?}"), message));
+        });
+        Ok(Self { adapter, device, queue, info, faults })
+    }
+
+    /// The first wgpu error on this device that no error scope caught (from any thread) since
+    /// the last call, which wgpu's default handler would have turned into a panic.
+    pub fn take_uncaptured_error(&self) -> Option<GpuError> {
+        self.faults.uncaptured.lock().unwrap_or_else(PoisonError::into_inner).take()
+    }
+
+    /// [`GpuError::DeviceLost`] once the device is lost (it stays lost).
+    pub fn check_lost(&self) -> Result<(), GpuError> {
+        match &*self.faults.lost.lock().unwrap_or_else(PoisonError::into_inner) {
+            Some((reason, message)) => Err(GpuError::DeviceLost { reason: reason.clone(), message: message.clone() }),
+            None => Ok(()),
+        }
     }
 
     /// `name (backend)`, for `--stats`: `llvmpipe (LLVM 15.0.6, 256 bits) (Vulkan)`.

@@ -10,6 +10,11 @@
 //! every fragment is zero; for rotated cells about 60% of its bounding rectangle), so the output
 //! matches the CPU compositor.
 //!
+//! The target may also be one tile of a larger image ([`Tile`], used by the headless renderer
+//! for films beyond the device's texture and buffer limits): the shader works in image pixels
+//! and only moves the clip and fragment positions by the tile's whole-pixel origin, so each
+//! tile holds exactly the pixels of the untiled image.
+//!
 //! # Output convention
 //!
 //! With [`wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING`] (the physical model) the target
@@ -24,9 +29,8 @@ use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec2, Vec3};
 use kasumi_core::scene::View;
 use kasumi_core::splat::{Compositing, MIN_FOOTPRINT_PX, Splat, SplatFrame, SplatStream};
-use wgpu::util::DeviceExt;
 
-use crate::error::GpuError;
+use crate::error::{GpuError, checked};
 use crate::passes::{ShaderPipeline, colour_pass};
 
 /// The WGSL of the splat pipeline.
@@ -89,7 +93,26 @@ struct ViewUniform {
     width: f32,
     up: [f32; 3],
     height: f32,
+    tile: [f32; 4],
     world_from_clip: [[f32; 4]; 4],
+}
+
+/// Where a target lies in the image, in pixels: the target's texel `(x, y)` is the image's
+/// pixel `(origin[0] + x, origin[1] + y)`, and the target is `size` texels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Tile {
+    /// The image pixel at the target's texel (0, 0).
+    pub origin: [u32; 2],
+    /// The target's size in texels.
+    pub size: [u32; 2],
+}
+
+impl Tile {
+    /// The target that is the whole image of `view`.
+    #[must_use]
+    pub fn whole(view: &View) -> Self {
+        Self { origin: [0, 0], size: [view.width, view.height] }
+    }
 }
 
 /// A projection matrix (wgpu clip space, depth 0 at `near`, 1 at `far`) that agrees with `view`:
@@ -276,8 +299,27 @@ impl SplatRenderer {
         frames: &[SplatFrame],
         splats: &[Splat],
     ) -> Result<(), GpuError> {
+        self.prepare_tile(device, queue, view, Tile::whole(view), depth, frames, splats)
+    }
+
+    /// [`SplatRenderer::prepare_splats`] into a target that is `tile` of `view`'s image. Out
+    /// of memory and other wgpu errors of the upload are returned, not raised on the device.
+    #[allow(clippy::too_many_arguments, reason = "prepare_splats' arguments and the tile")]
+    pub fn prepare_tile(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        view: &View,
+        tile: Tile,
+        depth: Option<EngineDepth<'_>>,
+        frames: &[SplatFrame],
+        splats: &[Splat],
+    ) -> Result<(), GpuError> {
         check_view(view)?;
         check_frames(frames, splats)?;
+        if tile.size[0] == 0 || tile.size[1] == 0 {
+            return Err(GpuError::Target(format!("tile size {}×{} must be at least 1×1", tile.size[0], tile.size[1])));
+        }
         let world_from_clip = match (&self.depth_layout, depth) {
             (Some(layout), Some(d)) => {
                 let inverse = d.clip_from_world.inverse();
@@ -306,11 +348,18 @@ impl SplatRenderer {
                 ));
             }
         };
-        queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&view_uniform(view, world_from_clip)));
-        self.upload_frames(device, queue, frames);
-        self.upload_splats(device, queue, splats);
-        self.bind(device);
-        Ok(())
+        let during = || format!("uploading {} splats and {} frames", splats.len(), frames.len());
+        checked(device, during, || {
+            queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&view_uniform(view, tile, world_from_clip)));
+            self.upload_frames(device, queue, frames);
+            self.upload_splats(device, queue, splats);
+            self.bind(device);
+        })
+        .inspect_err(|_| {
+            // Buffers that failed to allocate are invalid: draw nothing, reallocate next time.
+            self.frames = None;
+            self.chunks.clear();
+        })
     }
 
     fn upload_frames(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, frames: &[SplatFrame]) {
@@ -342,11 +391,15 @@ impl SplatRenderer {
             if reuse {
                 queue.write_buffer(&self.chunks[i].buffer, 0, bytemuck::cast_slice(run));
             } else {
-                let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                // Not `create_buffer_init`: it maps the new buffer and `expect`s the mapping, so
+                // a failed allocation panics; a written buffer reports it to the error scope.
+                let buffer = device.create_buffer(&wgpu::BufferDescriptor {
                     label: Some("kasumi splats"),
-                    contents: bytemuck::cast_slice(run),
+                    size: bytes,
                     usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
                 });
+                queue.write_buffer(&buffer, 0, bytemuck::cast_slice(run));
                 let chunk = Chunk { buffer, bind_group: None, count: 0 };
                 if i < self.chunks.len() {
                     self.chunks[i] = chunk;
@@ -401,22 +454,12 @@ impl SplatRenderer {
     /// Records the prepared stream into `encoder` as one render pass over `target`, keeping
     /// what is there (`LoadOp::Load`).
     pub fn record(&self, encoder: &mut wgpu::CommandEncoder, target: &wgpu::TextureView) {
-        self.record_pass(encoder, target, wgpu::LoadOp::Load);
-    }
-
-    /// One render pass over `target` with `load`, drawing the prepared stream.
-    pub(crate) fn record_pass(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        target: &wgpu::TextureView,
-        load: wgpu::LoadOp<wgpu::Color>,
-    ) {
-        let mut pass = colour_pass(encoder, "kasumi splats", target, load);
+        let mut pass = colour_pass(encoder, "kasumi splats", target, wgpu::LoadOp::Load);
         self.draw(&mut pass);
     }
 }
 
-fn view_uniform(view: &View, world_from_clip: Mat4) -> ViewUniform {
+fn view_uniform(view: &View, tile: Tile, world_from_clip: Mat4) -> ViewUniform {
     ViewUniform {
         position: view.position.into(),
         half_extent: view.half_extent,
@@ -426,6 +469,7 @@ fn view_uniform(view: &View, world_from_clip: Mat4) -> ViewUniform {
         width: view.width as f32,
         up: view.up.into(),
         height: view.height as f32,
+        tile: [tile.origin[0] as f32, tile.origin[1] as f32, tile.size[0] as f32, tile.size[1] as f32],
         world_from_clip: world_from_clip.to_cols_array_2d(),
     }
 }
@@ -442,7 +486,7 @@ pub(crate) fn check_frames(frames: &[SplatFrame], splats: &[Splat]) -> Result<()
     }
 }
 
-fn check_view(view: &View) -> Result<(), GpuError> {
+pub(crate) fn check_view(view: &View) -> Result<(), GpuError> {
     let axes_finite = [view.position, view.forward, view.right, view.up].iter().all(|v| v.is_finite());
     if view.width == 0 || view.height == 0 {
         return Err(GpuError::Target(format!("view size {}×{} must be at least 1×1", view.width, view.height)));

@@ -369,6 +369,9 @@ struct VersionProbe {
 
 /// Parses scene-file text; `path` names the file in errors.
 pub fn parse(text: &str, path: &Path) -> Result<SceneFile, SceneFileError> {
+    // Editors on Windows may start UTF-8 files with a byte-order mark, which ron reads as a
+    // stray character ("Expected opening `(`"); it carries no meaning in UTF-8.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let parse_error = |e: ron::error::SpannedError, field: String| SceneFileError::Parse {
         path: path.to_owned(),
         line: e.span.start.line,
@@ -471,11 +474,45 @@ impl SceneFile {
             camera: self.camera,
             film: self.film,
         };
+        // Which generator made which volumes, to name it when one of them fails validation.
+        let mut made_by = Vec::with_capacity(self.generators.len());
         for (i, g) in self.generators.iter().enumerate() {
+            let first = scene.volumes.len();
             g.append_to(&mut scene).map_err(|e| model(e.within(&format!("generators[{i}]"))))?;
+            made_by.push(first..scene.volumes.len());
         }
-        scene.validate().map_err(model)?;
+        scene.validate().map_err(|e| model(self.in_file_terms(e, &made_by)))?;
         Ok(scene)
+    }
+
+    /// A core error about `volumes[N]` in the file's words: the file writes `size` where the
+    /// core has `Transform::scale` and `centre` or `corner` where it has `translation`, and
+    /// volumes past the file's own were made by a generator (`made_by[k]` holds generator
+    /// `k`'s volumes).
+    fn in_file_terms(&self, mut e: ModelError, made_by: &[std::ops::Range<usize>]) -> ModelError {
+        let Some((n, rest)) = e
+            .path
+            .strip_prefix("volumes[")
+            .and_then(|r| r.split_once(']'))
+            .and_then(|(n, rest)| Some((n.parse::<usize>().ok()?, rest.to_owned())))
+        else {
+            return e;
+        };
+        if let Some(entry) = self.volumes.get(n) {
+            if let Some(field) = rest.strip_prefix(".transform.scale") {
+                e.path = format!("volumes[{n}].transform.size{field}");
+            } else if let Some(field) = rest.strip_prefix(".transform.translation") {
+                let given = if entry.transform.corner.is_some() { "corner" } else { "centre" };
+                e.path = format!("volumes[{n}].transform.{given}{field}");
+                if given == "centre" {
+                    e.reason =
+                        format!("{} (the value is the box's corner u = 0 that the centre and size give)", e.reason);
+                }
+            }
+        } else if let Some(k) = made_by.iter().position(|r| r.contains(&n)) {
+            e.path = format!("generators[{k}]: volumes[{n}]{rest}");
+        }
+        e
     }
 
     /// The file as pretty RON text, which [`parse`] reads back to the same value.

@@ -28,12 +28,23 @@ pub enum Generator {
 }
 
 impl Generator {
-    /// Appends what the generator makes to `scene`; errors name the generator's field.
+    /// Appends what the generator makes to `scene`; errors name the generator's field as the
+    /// scene file spells it (`Cloud.particles`, like the parser's `generators[0].Cloud.particles`).
     pub fn append_to(&self, scene: &mut Scene) -> Result<(), ModelError> {
-        match self {
-            Self::Cloud(p) => p.append_to(scene),
-            Self::Lightning(p) => p.append_to(scene),
-            Self::Explosion(p) => p.append_to(scene),
-        }
+        let (result, module, variant) = match self {
+            Self::Cloud(p) => (p.append_to(scene), "cloud", "Cloud"),
+            Self::Lightning(p) => (p.append_to(scene), "lightning", "Lightning"),
+            Self::Explosion(p) => (p.append_to(scene), "explosion", "Explosion"),
+        };
+        // The parameter types name their fields after their module (`cloud.particles`), as
+        // Rust callers of `cloud::Params` see them; a scene file names the variant instead.
+        result.map_err(|mut e| {
+            if let Some(rest) = e.path.strip_prefix(module)
+                && (rest.is_empty() || rest.starts_with(['.', '[']))
+            {
+                e.path = format!("{variant}{rest}");
+            }
+            e
+        })
     }
 }

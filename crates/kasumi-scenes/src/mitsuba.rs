@@ -50,7 +50,7 @@ use glam::{IVec3, Mat4, UVec3, Vec3};
 use kasumi_core::ModelError;
 use kasumi_core::io::vol::{VolError, VolGrid};
 use kasumi_core::scene::volume::trilinear;
-use kasumi_core::scene::{Light, Material, MaterialKind, Phase, Projection, Scene, Transform, Volume};
+use kasumi_core::scene::{Aabb, Light, Material, MaterialKind, Phase, Projection, Scene, Transform, Volume};
 use thiserror::Error;
 
 /// Why a scene could not be exported.
@@ -769,9 +769,8 @@ impl Lattice {
         let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
         for m in group {
             let pad = 0.5 / m.dims.as_vec3();
-            for i in 0..8 {
-                let c = Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32);
-                let p = frame(m.transform.to_world(c * (1.0 + 2.0 * pad) - pad));
+            for c in Aabb::new(-pad, Vec3::ONE + pad).corners() {
+                let p = frame(m.transform.to_world(c));
                 (lo, hi) = (lo.min(p), hi.max(p));
             }
         }
@@ -804,9 +803,8 @@ impl Lattice {
         let local = self.to_world.inverse();
         let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
         let pad = 0.5 / m.dims.as_vec3();
-        for i in 0..8 {
-            let c = Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32);
-            let p = local.transform_point3(m.transform.to_world(c * (1.0 + 2.0 * pad) - pad)) * self.dims.as_vec3();
+        for c in Aabb::new(-pad, Vec3::ONE + pad).corners() {
+            let p = local.transform_point3(m.transform.to_world(c)) * self.dims.as_vec3();
             (lo, hi) = (lo.min(p), hi.max(p));
         }
         let lo = (lo - 0.5).floor().max(Vec3::ZERO).as_uvec3();

@@ -50,11 +50,11 @@ fn mitsuba_available() -> bool {
     });
     match status {
         Ok(()) => true,
-        Err(why) if std::env::var("CI").is_ok_and(|v| v == "true") => {
-            panic!("CI=true and Mitsuba 3.9.1 (scalar_rgb) cannot run: {why}")
-        }
         Err(why) => {
-            eprintln!("skipping: Mitsuba 3.9.1 (scalar_rgb) cannot run here: {why}");
+            kasumi_testkit::skip_or_fail(
+                "the Mitsuba comparison",
+                format!("Mitsuba 3.9.1 (scalar_rgb) cannot run: {why}"),
+            );
             false
         }
     }

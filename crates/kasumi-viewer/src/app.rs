@@ -89,7 +89,7 @@ pub struct ViewerApp {
     pub(crate) file: SceneFile,
     pub(crate) stages: SplatStages,
     /// Where the splats are drawn.
-    pub(crate) backend: Backend,
+    pub(crate) draw_path: DrawPath,
     /// The view texture of the CPU path (splat image without a GPU view, reference images).
     texture: Option<TextureHandle>,
     /// The GPU view holds the current stream (the splat view can be painted).
@@ -145,30 +145,33 @@ impl ViewerApp {
         cc.egui_ctx.set_visuals(egui::Visuals::dark());
         let paths = panels::Paths::for_state(&state);
         let (study, study_error) = find_study(&state);
-        let backend = Backend::of(cc.wgpu_render_state.as_ref());
+        let draw_path = DrawPath::of(cc.wgpu_render_state.as_ref());
         // Images are composited for the CPU path and for the reference comparison.
-        let (compositor, no_gpu) = match &backend {
-            Backend::EguiDevice { .. } => (Compositor::Cpu(CpuCompositor::default()), None),
-            Backend::Texture { .. } => Compositor::best(),
+        let (compositor, no_gpu) = match &draw_path {
+            DrawPath::EguiDevice { .. } => (Compositor::Cpu(CpuCompositor::default()), None),
+            DrawPath::Texture { .. } => {
+                let (c, why) = Compositor::auto();
+                (c, why.map(|e| e.to_string()))
+            }
         };
-        let message = match (&backend, no_gpu) {
-            (Backend::Texture { why }, Some(no)) => {
+        let message = match (&draw_path, no_gpu) {
+            (DrawPath::Texture { why }, Some(no)) => {
                 Some(format!("CPU compositor (slow): egui's device {why}, and no other adapter: {no}"))
             }
-            (Backend::Texture { why }, None) => {
+            (DrawPath::Texture { why }, None) => {
                 Some(format!("headless GPU compositor with read-back: egui's device {why}"))
             }
-            (Backend::EguiDevice { .. }, _) => None,
+            (DrawPath::EguiDevice { .. }, _) => None,
         }
         .or(study_error);
         if let Ok(mut o) = outcome.lock() {
-            o.backend = backend.describe();
+            o.backend = draw_path.describe();
         }
         Self {
             state,
             file,
             stages: SplatStages::new(compositor),
-            backend,
+            draw_path,
             texture: None,
             gpu_ready: false,
             frame_mode: (FrameMode::Refined, [0, 0]),
@@ -258,8 +261,8 @@ impl ViewerApp {
             return false;
         }
         self.frame_mode = (mode, size);
-        if let (Backend::EguiDevice { .. }, Some(render_state), Some((view, stream))) =
-            (&self.backend, frame.wgpu_render_state(), self.stages.stream())
+        if let (DrawPath::EguiDevice { .. }, Some(render_state), Some((view, stream))) =
+            (&self.draw_path, frame.wgpu_render_state(), self.stages.stream())
         {
             let t = Instant::now();
             let mut renderer = render_state.renderer.write();
@@ -331,7 +334,7 @@ impl ViewerApp {
 
     /// True when the splat view is drawn by the paint callback (not from a texture).
     fn paints_on_gpu(&self) -> bool {
-        matches!(self.backend, Backend::EguiDevice { .. }) && self.state.method == Method::Splat
+        matches!(self.draw_path, DrawPath::EguiDevice { .. }) && self.state.method == Method::Splat
     }
 
     /// Uploads the shown image as the view texture, tone-mapped like PNG output (the CPU path
@@ -526,7 +529,7 @@ impl eframe::App for ViewerApp {
 }
 
 /// Where the 3D view's splats are drawn.
-pub(crate) enum Backend {
+pub(crate) enum DrawPath {
     /// On egui's own device, by the paint callback.
     EguiDevice {
         /// The adapter's name and backend.
@@ -539,7 +542,7 @@ pub(crate) enum Backend {
     },
 }
 
-impl Backend {
+impl DrawPath {
     /// The GPU view on egui's device when it has `FLOAT32_BLENDABLE` (its [`GpuView`] is put
     /// into `callback_resources`), else the texture path.
     fn of(render_state: Option<&egui_wgpu::RenderState>) -> Self {

@@ -51,7 +51,7 @@ pub struct ScriptTimes {
 
 /// Where the bench draws.
 #[derive(Debug)]
-pub enum BenchBackend {
+pub enum BenchCompositor {
     /// The window's GPU view, on a headless device.
     GpuView(Box<GpuContext>),
     /// The CPU compositor (the window's fallback).
@@ -226,16 +226,16 @@ fn script(
 pub fn run(
     mut state: ViewerState,
     size: [u32; 2],
-    backend: &BenchBackend,
+    backend: &BenchCompositor,
     mode: FrameMode,
 ) -> Result<BenchReport, ViewerError> {
     let mut stages = SplatStages::new(Compositor::Cpu(CpuCompositor::default()));
     let (mut gpu, path) = match backend {
-        BenchBackend::GpuView(context) => (
+        BenchCompositor::GpuView(context) => (
             Some(GpuFrame::new(context, size)),
             format!("GPU view (the paint callback's passes, headless) on {}", context.adapter_name()),
         ),
-        BenchBackend::Cpu => (None, "CPU compositor (the window's fallback)".to_owned()),
+        BenchCompositor::Cpu => (None, "CPU compositor (the window's fallback)".to_owned()),
     };
     let step = core::f32::consts::TAU / FRAMES as f32;
     let orbit = script(&mut state, &mut stages, gpu.as_mut(), size, mode, |s, _| {
@@ -267,10 +267,10 @@ pub fn run(
 /// Both frame modes on the GPU view when an adapter allows it, else on the CPU compositor.
 pub fn run_best(state: ViewerState, size: [u32; 2]) -> Result<Vec<BenchReport>, ViewerError> {
     let backend = match GpuContext::new(&AdapterRequest::from_env()) {
-        Ok(context) => BenchBackend::GpuView(Box::new(context)),
+        Ok(context) => BenchCompositor::GpuView(Box::new(context)),
         Err(e) => {
             eprintln!("no GPU adapter ({e}): timing the CPU compositor");
-            BenchBackend::Cpu
+            BenchCompositor::Cpu
         }
     };
     [FrameMode::Interactive, FrameMode::Refined]

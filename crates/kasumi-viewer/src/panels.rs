@@ -426,7 +426,7 @@ fn method(app: &mut ViewerApp, ui: &mut Ui) {
 }
 
 fn timings(app: &mut ViewerApp, ui: &mut Ui) {
-    ui.label(app.backend.describe());
+    ui.label(app.draw_path.describe());
     ui.horizontal(|ui| {
         ui.label(format!("images: {}", app.stages.compositor().describe()));
         let gpu = matches!(app.stages.compositor(), Compositor::Gpu(_));
@@ -434,7 +434,7 @@ fn timings(app: &mut ViewerApp, ui: &mut Ui) {
             app.stages.set_compositor(Compositor::Cpu(CpuCompositor::default()));
             app.texture_stale = true;
         } else if !gpu && ui.small_button("try GPU").clicked() {
-            let (c, why) = Compositor::best();
+            let (c, why) = Compositor::auto();
             app.message = why.map(|w| format!("no GPU adapter: {w}"));
             app.stages.set_compositor(c);
             app.texture_stale = true;

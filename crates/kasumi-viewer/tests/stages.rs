@@ -13,7 +13,7 @@ use kasumi_core::pipeline::{SplatSettings, render_splat};
 use kasumi_core::splat::Compositing;
 use kasumi_core::test_scenes;
 use kasumi_gpu::{AdapterRequest, GpuContext, HeadlessRenderer};
-use kasumi_viewer::bench::BenchBackend;
+use kasumi_viewer::bench::BenchCompositor;
 use kasumi_viewer::gpu_view::{GpuView, Tone};
 use kasumi_viewer::stages::{Compositor, SplatStages};
 use kasumi_viewer::state::FrameMode;
@@ -199,7 +199,7 @@ fn interactive_frames_are_coarser_and_smaller() {
 #[test]
 fn bench_reports_both_scripts() {
     for mode in [FrameMode::Refined, FrameMode::Interactive] {
-        let report = bench::run(state(), [64, 48], &BenchBackend::Cpu, mode).expect("bench runs");
+        let report = bench::run(state(), [64, 48], &BenchCompositor::Cpu, mode).expect("bench runs");
         assert_eq!(report.size, [64, 48]);
         assert!(report.splats > 0);
         for t in [report.orbit, report.light_sweep] {
@@ -218,14 +218,7 @@ fn bench_reports_both_scripts() {
 
 /// Without an adapter: a failure under `CI=true`, a printed skip elsewhere.
 fn gpu_or_skip(test: &str) -> Option<GpuContext> {
-    match GpuContext::new(&AdapterRequest::from_env()) {
-        Ok(context) => Some(context),
-        Err(e) => {
-            assert!(std::env::var("CI").as_deref() != Ok("true"), "{test}: {e}");
-            eprintln!("skipping {test}: {e}");
-            None
-        }
-    }
+    kasumi_testkit::gpu_context(test)
 }
 
 /// The window's GPU path (accumulate, tone map into an 8-bit target) gives the CPU tone map
@@ -483,10 +476,10 @@ fn cloud_in_the_viewer() {
         }
     }
     let backend = match GpuContext::new(&AdapterRequest::from_env()) {
-        Ok(context) => BenchBackend::GpuView(Box::new(context)),
+        Ok(context) => BenchCompositor::GpuView(Box::new(context)),
         Err(e) => {
             println!("no GPU adapter ({e}): the CPU compositor");
-            BenchBackend::Cpu
+            BenchCompositor::Cpu
         }
     };
     let t = std::time::Instant::now();
@@ -496,7 +489,7 @@ fn cloud_in_the_viewer() {
         println!("refined frame skipped: {refined_splats} splats > KASUMI_CLOUD_MAX_SPLATS = {max_splats}");
         return;
     }
-    let (compositor, why) = Compositor::best();
+    let (compositor, why) = Compositor::auto();
     if let Some(why) = why {
         println!("no GPU compositor ({why})");
     }

@@ -65,11 +65,14 @@ use kasumi_core::progress::NoProgress;
 use kasumi_core::reference::{self, ReferenceSettings};
 use kasumi_core::variation::{self, Param};
 
+use super::compositing::{self, Backend};
 use super::progress::Bar;
-use super::render::{Backend, parse_size};
-use super::table::{Compositor, covered_rect, cpu_seconds, emitter_tiles, strip, tiles};
+use super::render::parse_size;
+use super::stats::cpu_seconds;
+use super::tiles::{covered_rect, emitter_tiles, strip, tiles};
 use super::{Subcommand, subcommand};
 use chart::{Chart, Marker, Series};
+use kasumi_gpu::Compositor;
 use point::Point;
 
 /// Speed against accuracy on your own scenes: charts of error against time, stability maps
@@ -173,7 +176,7 @@ fn run(args: Args) -> Result<()> {
         ensure!((1..=16).contains(&n), "--reference-tiles {n}: use 1 to 16 tiles per side");
     }
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create the folder {}", args.out.display()))?;
-    let mut compositor = Compositor::new(args.backend, kasumi_core::compositor::DEFAULT_TILE)?;
+    let mut compositor = compositing::compositor(args.backend, kasumi_core::compositor::DEFAULT_TILE)?;
     if args.suite {
         return suite::run(&args, &mut compositor);
     }
@@ -365,7 +368,8 @@ fn render(job: &Job, scene: &Scene, region: &Region, dir: &Path, compositor: &mu
     let (t, cpu) = (Instant::now(), cpu_seconds());
     let (image, splats, own_cpu) = match job {
         Job::Splat(settings) => {
-            let (image, _, splats) = compositor.render(scene, settings)?;
+            let (image, _, drawn) = compositing::render(compositor, scene, settings)?;
+            let splats = drawn.splats;
             (image, Some(splats), true)
         }
         Job::Reference(settings) => {
@@ -979,7 +983,7 @@ pub(super) fn orbit(
         let s = orbit_frame(scene, f, frames);
         let region = Region::for_scene(&s, opts.reference_tiles);
         let reference = region.reference(&s, &ReferenceSettings::default(), "reference frame")?;
-        let (image, _, _) = compositor.render(&s, &settings)?;
+        let (image, _, _) = compositing::render(compositor, &s, &settings)?;
         let a = region.cut(&image);
         let err = metrics::rel_l2(&a, &reference).unwrap_or(f64::NAN);
         let change =

@@ -12,7 +12,7 @@ use kasumi_core::test_scenes;
 use kasumi_core::variation::Param;
 
 use super::{Args, Options, Sweep, folder_name, load, orbit, stability, trade_off};
-use crate::cli::table::Compositor;
+use kasumi_gpu::Compositor;
 
 /// The built-in scenes `core:NAME` names: kasumi-core's test scenes at 128×128.
 pub const CORE_SCENES: &[CoreScene] = &[

@@ -12,12 +12,15 @@
 //! Every file is written atomically: the bytes go to a temporary file in the same folder
 //! (`.NAME.PID-N.tmp`), which is renamed over the destination only once complete. A failed
 //! write removes the temporary file and leaves any existing file at the destination untouched;
-//! a reader never sees half a file.
+//! a reader never sees half a file. Temporary files of writes in progress are registered
+//! process-wide so that a binary's signal handler can remove them before it exits
+//! ([`remove_temporary_files`]): an interrupted run leaves no `.tmp` file behind either.
 
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Mutex, MutexGuard, PoisonError};
 
 use glam::{Vec3, Vec4};
 use thiserror::Error;
@@ -155,6 +158,40 @@ pub fn srgb8_to_linear(v: u8) -> f32 {
     if e <= 0.040_45 { e / 12.92 } else { ((e + 0.055) / 1.055).powf(2.4) }
 }
 
+/// Temporary files of the writes in progress. The rename that completes a write happens under
+/// this lock, so a file is either renamed into place or removed by [`remove_temporary_files`],
+/// never both.
+static LIVE_TEMPORARIES: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+fn live_temporaries() -> MutexGuard<'static, Vec<PathBuf>> {
+    // A panic elsewhere while holding the lock leaves the list valid (pushes and removals are
+    // single steps), so a poisoned lock is still usable.
+    LIVE_TEMPORARIES.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// Removes the temporary file of every [`write_atomic`] in progress (they then fail instead of
+/// renaming it into place) and returns how many there were. For a signal handler, just before
+/// the process exits: destinations keep their old contents, and no `.tmp` file is left.
+pub fn remove_temporary_files() -> usize {
+    remove_registered(|_| true)
+}
+
+/// Removes and unregisters the live temporary files that `which` selects.
+fn remove_registered(which: impl Fn(&Path) -> bool) -> usize {
+    let mut live = live_temporaries();
+    let before = live.len();
+    live.retain(|temp| {
+        if which(temp) {
+            // It may not exist yet (registered before creation) or be gone already.
+            let _ = std::fs::remove_file(temp);
+            false
+        } else {
+            true
+        }
+    });
+    before - live.len()
+}
+
 /// Writes a file atomically: `write` fills a buffered temporary file in the destination's
 /// folder, which is then flushed, synced and renamed over `path`. When `write` or any step
 /// fails, the temporary file is removed and `path` is left as it was.
@@ -173,13 +210,22 @@ pub fn write_atomic<E: ToString>(
     })?;
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
     let temp = path.with_file_name(format!(".{}.{}-{n}.tmp", name.to_string_lossy(), std::process::id()));
+    // Registered before it exists, so a signal between creating and registering cannot miss it.
+    live_temporaries().push(temp.clone());
     let result = (|| {
         let mut out = BufWriter::new(File::create(&temp).map_err(io_err)?);
         write(&mut out).map_err(|e| ImageIoError::Format { path: path.to_owned(), reason: e.to_string() })?;
         let file = out.into_inner().map_err(|e| io_err(e.into_error()))?;
         file.sync_all().map_err(io_err)?;
-        std::fs::rename(&temp, path).map_err(io_err)
+        Ok(())
     })();
+    let mut live = live_temporaries();
+    let Some(k) = live.iter().position(|t| *t == temp) else {
+        // remove_temporary_files took it: the process is being interrupted.
+        return Err(ImageIoError::Format { path: path.to_owned(), reason: "the write was interrupted".into() });
+    };
+    live.swap_remove(k);
+    let result = result.and_then(|()| std::fs::rename(&temp, path).map_err(io_err));
     if result.is_err() {
         // The temporary file may not exist (creation failed); nothing else to clean up then.
         let _ = std::fs::remove_file(&temp);
@@ -236,6 +282,27 @@ mod tests {
         assert!(e.to_string().contains("out.exr") && e.to_string().contains("encoder failed"), "{e}");
         assert_eq!(std::fs::read(&p).unwrap(), b"old");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn an_interrupted_write_removes_its_temporary_and_keeps_the_old_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("out.exr");
+        std::fs::write(&p, b"old").unwrap();
+        // Only this test's files: other tests of this binary write in parallel.
+        let ours = |t: &Path| t.starts_with(dir.path());
+        let e = write_atomic(&p, |w| {
+            w.write_all(b"partial").and_then(|()| w.flush()).map_err(|e| e.to_string())?;
+            assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2, "the temporary file exists");
+            // What the binary's signal handler does.
+            assert_eq!(remove_registered(ours), 1);
+            Ok::<(), String>(())
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("interrupted"), "{e}");
+        assert_eq!(std::fs::read(&p).unwrap(), b"old");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary file is left");
+        assert_eq!(remove_registered(ours), 0, "a finished write is unregistered");
     }
 
     #[test]

@@ -71,7 +71,13 @@ impl Header {
             return Err(err(head.len(), format!("file is {file_len} bytes, shorter than the 48-byte header")));
         }
         if &head[0..3] != b"VOL" {
-            return Err(err(0, format!("starts with {:?}, expected the bytes \"VOL\"", &head[0..3])));
+            // Hex, and only the first 8 bytes: the file may be anything, and its bytes as text
+            // could be long or hold control characters that mangle the terminal.
+            let hex: Vec<String> = head[..8].iter().map(|b| format!("{b:02x}")).collect();
+            return Err(err(
+                0,
+                format!("starts with the bytes {}, expected 56 4f 4c (\"VOL\"): not a .vol file", hex.join(" ")),
+            ));
         }
         if head[3] != 3 {
             return Err(err(3, format!("version {}, only version 3 is supported", head[3])));
@@ -203,6 +209,12 @@ mod tests {
         }
         let e = VolGrid::parse(&big, p).unwrap_err().to_string();
         assert!(e.contains("expected more than 2^64"), "{e}");
+        // A file of another kind: its first 8 bytes in hex, never its text.
+        let mut html = b"\x1b[2J<html><body>".to_vec();
+        html.resize(bytes.len(), b' ');
+        let e = VolGrid::parse(&html, p).unwrap_err().to_string();
+        assert!(e.contains("t.vol: byte 0: starts with the bytes 1b 5b 32 4a 3c 68 74 6d, expected 56 4f 4c"), "{e}");
+        assert!(!e.contains("html") && !e.contains('\x1b'), "{e}");
     }
 
     #[test]

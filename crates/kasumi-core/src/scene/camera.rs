@@ -6,6 +6,7 @@
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
+use super::{MAX_SIZE, MIN_SIZE, check_coordinate};
 use crate::error::ModelError;
 
 /// How the camera projects.
@@ -72,6 +73,8 @@ impl Camera {
         if !(self.position.is_finite() && self.target.is_finite() && self.up.is_finite()) {
             return Err(ModelError::new(path, "position, target and up must be finite"));
         }
+        check_coordinate(&format!("{path}.position"), self.position)?;
+        check_coordinate(&format!("{path}.target"), self.target)?;
         let f = self.target - self.position;
         if f.length() < 1e-6 {
             return Err(ModelError::new(format!("{path}.target"), "must differ from position"));
@@ -92,9 +95,11 @@ impl Camera {
             Projection::Perspective { fov_y_deg } if !(fov_y_deg > 0.0 && fov_y_deg < 179.0) => {
                 Err(ModelError::new(format!("{path}.projection.fov_y_deg"), format!("{fov_y_deg} must be in (0, 179)")))
             }
-            Projection::Orthographic { height } if !(height.is_finite() && height > 0.0) => Err(ModelError::new(
+            Projection::Orthographic { height } if !(MIN_SIZE..=MAX_SIZE).contains(&height) => Err(ModelError::new(
                 format!("{path}.projection.height"),
-                format!("{height} must be a finite number > 0"),
+                format!(
+                    "{height} must be in [{MIN_SIZE:e}, {MAX_SIZE:e}] world units: f32 positions (24-bit mantissa) lose the cells beyond it"
+                ),
             )),
             _ => Ok(()),
         }

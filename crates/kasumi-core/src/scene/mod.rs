@@ -20,6 +20,68 @@ pub use volume::{Aabb, Grid, Transform, Volume};
 use crate::error::ModelError;
 use material::{finite_nonneg, finite_nonneg_rgb};
 
+/// Largest absolute world coordinate of a volume's box, the camera's position and target.
+///
+/// Every renderer works in f32 (24-bit mantissa, about 7 decimal digits): at 10⁶ world units a
+/// position is resolved to about 0.06 units, and far beyond that a ray's steps and a splat's
+/// footprint round to nothing (a box of size 10³⁰ renders as nothing in the splat method and
+/// black in the reference). The bound keeps positions where the renderers agree.
+pub const MAX_COORDINATE: f32 = 1e6;
+
+/// Smallest size of a volume's box on any axis, world units (f32 precision, as for
+/// [`MAX_COORDINATE`]).
+pub const MIN_SIZE: f32 = 1e-6;
+
+/// Largest size of a volume's box on any axis, and largest orthographic image height, world
+/// units (f32 precision, as for [`MAX_COORDINATE`]).
+pub const MAX_SIZE: f32 = 1e6;
+
+/// Largest ratio of the scene's extent (volumes and camera) to its smallest cell: f32 has 24
+/// bits (1.7·10⁷ steps over any length), so beyond about 10⁷ a cell is no longer resolved
+/// where the scene reaches farthest.
+pub const MAX_EXTENT_OVER_CELL: f32 = 1e7;
+
+/// Why the ranges exist, appended to their messages.
+const F32_WHY: &str = "f32 positions (24-bit mantissa) lose the cells beyond it";
+
+/// `x` as written in a scene file: plainly, or in exponent form when plain digits would run
+/// long (f32's `Display` writes 1e30 with 31 digits).
+fn number_text(x: f32) -> String {
+    if x == 0.0 || !x.is_finite() || (1e-4..1e7).contains(&x.abs()) { format!("{x}") } else { format!("{x:e}") }
+}
+
+/// `v` as `(x, y, z)`, each as [`number_text`] writes it.
+fn vec_text(v: Vec3) -> String {
+    format!("({}, {}, {})", number_text(v.x), number_text(v.y), number_text(v.z))
+}
+
+/// Checks that every coordinate of `v` is finite and within ±[`MAX_COORDINATE`].
+pub fn check_coordinate(path: &str, v: Vec3) -> Result<(), ModelError> {
+    if v.is_finite() && v.abs().max_element() <= MAX_COORDINATE {
+        Ok(())
+    } else {
+        Err(ModelError::new(
+            path,
+            format!(
+                "{} must be finite and within ±{MAX_COORDINATE:e} world units on every axis: {F32_WHY}",
+                vec_text(v)
+            ),
+        ))
+    }
+}
+
+/// Checks that every component of the size `v` is in [[`MIN_SIZE`], [`MAX_SIZE`]].
+pub fn check_size(path: &str, v: Vec3) -> Result<(), ModelError> {
+    if v.is_finite() && v.min_element() >= MIN_SIZE && v.max_element() <= MAX_SIZE {
+        Ok(())
+    } else {
+        Err(ModelError::new(
+            path,
+            format!("{} must be in [{MIN_SIZE:e}, {MAX_SIZE:e}] world units on every axis: {F32_WHY}", vec_text(v)),
+        ))
+    }
+}
+
 /// Image size and the exposure used when writing 8-bit images.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -76,17 +138,25 @@ impl Scene {
             }
             finite_nonneg(&at("density_scale"), v.density_scale)?;
             let t = &v.transform;
-            if !(t.scale.is_finite() && t.scale.min_element() > 0.0) {
-                return Err(ModelError::new(
-                    at("transform.scale"),
-                    format!("{} must be finite and > 0 on every axis", t.scale),
-                ));
-            }
+            check_size(&at("transform.scale"), t.scale)?;
             if !(t.rotation.is_finite() && (t.rotation.length() - 1.0).abs() < 1e-3) {
                 return Err(ModelError::new(at("transform.rotation"), "must be a finite unit quaternion"));
             }
-            if !t.translation.is_finite() {
-                return Err(ModelError::new(at("transform.translation"), "must be finite"));
+            check_coordinate(&at("transform.translation"), t.translation)?;
+            // The whole box, not only its corner, must stay in range: a centred box of the
+            // largest size reaches half its size beyond its centre.
+            let b = t.world_bounds(Vec3::ZERO);
+            let far = b.min.abs().max(b.max.abs()).max_element();
+            if far > MAX_COORDINATE {
+                return Err(ModelError::new(
+                    at("transform"),
+                    format!(
+                        "the box reaches {} world units from the origin (bounds {} to {}); every point of a volume must be within ±{MAX_COORDINATE:e} on every axis: {F32_WHY}",
+                        number_text(far),
+                        vec_text(b.min),
+                        vec_text(b.max)
+                    ),
+                ));
             }
             if matches!(self.materials[v.material].kind, MaterialKind::Temperature { .. })
                 && self.grids[v.grid].temperature().is_none()
@@ -103,6 +173,7 @@ impl Scene {
         finite_nonneg_rgb("ambient", self.ambient)?;
         finite_nonneg_rgb("background", self.background)?;
         self.camera.validate("camera")?;
+        self.check_extent()?;
         if self.film.width == 0 || self.film.height == 0 || self.film.width > 16384 || self.film.height > 16384 {
             return Err(ModelError::new(
                 "film",
@@ -113,6 +184,32 @@ impl Scene {
             return Err(ModelError::new("film.exposure", "must be finite"));
         }
         Ok(())
+    }
+
+    /// The extent of the volumes and the camera over the smallest cell must stay below
+    /// [`MAX_EXTENT_OVER_CELL`]; the error names the volume with the smallest cell.
+    fn check_extent(&self) -> Result<(), ModelError> {
+        let cell = |i: usize| {
+            let v = &self.volumes[i];
+            (v.transform.scale / self.grid_of(v).dims().as_vec3()).min_element()
+        };
+        let Some(finest) = (0..self.volumes.len()).min_by(|&a, &b| cell(a).total_cmp(&cell(b))) else {
+            return Ok(());
+        };
+        let bounds = self.bounds().union_point(self.camera.position);
+        let extent = (bounds.max - bounds.min).max_element();
+        let ratio = extent / cell(finest);
+        if ratio < MAX_EXTENT_OVER_CELL {
+            return Ok(());
+        }
+        Err(ModelError::new(
+            format!("volumes[{finest}]"),
+            format!(
+                "its cells of {} world units are {ratio:.1e} times smaller than the scene's extent of {} (volumes and camera); the ratio must stay below {MAX_EXTENT_OVER_CELL:e}: {F32_WHY}",
+                number_text(cell(finest)),
+                number_text(extent)
+            ),
+        ))
     }
 
     /// The grid of volume `v`.

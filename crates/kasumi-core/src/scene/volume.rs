@@ -305,12 +305,7 @@ impl Transform {
     /// World-space axis-aligned bounds of the box grown by `pad` (unit-cube units per axis).
     #[must_use]
     pub fn world_bounds(&self, pad: Vec3) -> Aabb {
-        let mut b = Aabb::EMPTY;
-        for i in 0..8 {
-            let c = Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32);
-            b = b.union_point(self.to_world(c * (1.0 + 2.0 * pad) - pad));
-        }
-        b
+        Aabb::new(-pad, Vec3::ONE + pad).corners().into_iter().fold(Aabb::EMPTY, |b, c| b.union_point(self.to_world(c)))
     }
 
     /// Rotation from Euler angles in degrees, applied about world X first, then Y, then Z
@@ -334,6 +329,25 @@ pub struct Aabb {
 impl Aabb {
     /// The empty box (union identity).
     pub const EMPTY: Self = Self { min: Vec3::splat(f32::INFINITY), max: Vec3::splat(f32::NEG_INFINITY) };
+
+    /// The box from `min` to `max`.
+    #[must_use]
+    pub fn new(min: Vec3, max: Vec3) -> Self {
+        Self { min, max }
+    }
+
+    /// The eight corners, corner `i` taking `max` on the axes whose bit is set in `i` (bit 0 x,
+    /// bit 1 y, bit 2 z).
+    #[must_use]
+    pub fn corners(&self) -> [Vec3; 8] {
+        std::array::from_fn(|i| {
+            Vec3::new(
+                if i & 1 == 0 { self.min.x } else { self.max.x },
+                if i & 2 == 0 { self.min.y } else { self.max.y },
+                if i & 4 == 0 { self.min.z } else { self.max.z },
+            )
+        })
+    }
 
     /// Smallest box holding `self` and `p`.
     #[must_use]

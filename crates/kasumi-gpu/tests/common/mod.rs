@@ -3,31 +3,21 @@
 
 #![allow(dead_code)]
 
-use std::path::PathBuf;
 use std::sync::{Mutex, OnceLock};
 
-use glam::{Mat3, Quat, Vec3, Vec4};
+use glam::{Mat3, Quat, Vec3};
 use kasumi_core::compositor::CpuCompositor;
 use kasumi_core::light_pass::{self, LightPassSettings};
 use kasumi_core::lit::LitScene;
-use kasumi_core::metrics::{FlipSettings, flip_mean, rel_l2};
 use kasumi_core::scene::{Camera, Projection, View};
 use kasumi_core::splat::{Compositing, Splat, SplatFrame, SplatStream};
 use kasumi_core::view_pass::ViewPass;
 use kasumi_core::{Image, Scene};
-use kasumi_gpu::{AdapterRequest, GpuContext, HeadlessRenderer};
+use kasumi_gpu::{GpuContext, HeadlessRenderer};
 
-/// The GPU, or `None` (with the reason printed) outside CI when there is none. In CI
-/// (`CI=true`) a missing adapter fails the test.
+/// The GPU, or `None` after [`kasumi_testkit::skip_or_fail`] (a failure under `CI=true`).
 pub fn context() -> Option<GpuContext> {
-    match GpuContext::new(&AdapterRequest::from_env()) {
-        Ok(c) => Some(c),
-        Err(e) if std::env::var("CI").is_ok_and(|v| v == "true") => panic!("CI=true and no GPU adapter: {e}"),
-        Err(e) => {
-            eprintln!("skipping: {e}");
-            None
-        }
-    }
+    kasumi_testkit::gpu_context("GPU test")
 }
 
 /// One headless renderer shared by the tests of a binary (device creation is not free).
@@ -110,41 +100,10 @@ pub fn ball(
     }
 }
 
-/// Where failing images go.
-fn out_dir() -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("kasumi-gpu");
-    std::fs::create_dir_all(&d).expect("create the test output directory");
-    d
-}
-
-fn write_png(path: &PathBuf, img: &Image, exposure: f32) {
-    let bytes = img.to_srgb8(Vec3::ZERO, exposure);
-    image::save_buffer(path, &bytes, img.width(), img.height(), image::ColorType::Rgb8)
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-}
-
-/// FLIP mean and relL2 of `gpu` against `cpu`; writes `NAME-actual.png`, `NAME-expected.png`
-/// and `NAME-difference.png` (|gpu − cpu| × 16) and fails when either exceeds its bound.
+/// FLIP mean and relL2 of `gpu` against `cpu`, within bounds
+/// ([`kasumi_testkit::assert_images_close`]: a failure writes the `-actual`, `-expected` and
+/// `-difference` images).
 pub fn assert_close(name: &str, gpu: &Image, cpu: &Image, flip_max: f64, rel_max: f64) -> (f64, f64) {
-    let flip = flip_mean(gpu, cpu, &FlipSettings::default()).expect("flip");
-    let rel = rel_l2(gpu, cpu).expect("rel_l2");
-    eprintln!("{name}: FLIP mean {flip:.5}, relL2 {rel:.3e}");
-    if !(flip <= flip_max && rel <= rel_max) {
-        let dir = out_dir();
-        write_png(&dir.join(format!("{name}-actual.png")), gpu, 0.0);
-        write_png(&dir.join(format!("{name}-expected.png")), cpu, 0.0);
-        let diff: Vec<Vec4> = gpu
-            .pixels()
-            .iter()
-            .zip(cpu.pixels())
-            .map(|(a, b)| ((*a - *b).abs() * 16.0).truncate().extend(1.0))
-            .collect();
-        let diff = Image::from_pixels(gpu.width(), gpu.height(), diff).expect("same size");
-        write_png(&dir.join(format!("{name}-difference.png")), &diff, 0.0);
-        panic!(
-            "{name}: FLIP mean {flip:.5} (max {flip_max}), relL2 {rel:.3e} (max {rel_max}); images in {}",
-            dir.display()
-        );
-    }
+    let (rel, flip) = kasumi_testkit::assert_images_close(name, gpu, cpu, rel_max, flip_max);
     (flip, rel)
 }

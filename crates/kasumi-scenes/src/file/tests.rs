@@ -109,13 +109,16 @@ fn model_errors_are_reported_with_the_file() {
     let text = minimal("lights: [Directional(direction: (0, -1, 0), irradiance: (1, -1, 1))]");
     assert!(err(&text).starts_with("scene.ron: lights[0].irradiance:"), "{}", err(&text));
     let text = minimal("volumes: [(grid: \"g\", material: \"m\", transform: (size: (1, 0, 1)))]");
-    assert!(err(&text).contains("volumes[0].transform.scale"), "{}", err(&text));
+    assert!(err(&text).contains("volumes[0].transform.size: "), "{}", err(&text));
     let text = minimal(
         "volumes: [(grid: \"g\", material: \"m\", transform: (size: (1, 1, 1), centre: (0, 0, 0), corner: (0, 0, 0)))]",
     );
     assert!(err(&text).contains("volumes[0].transform.corner: give either centre or corner"), "{}", err(&text));
     let text = minimal("generators: [Cloud(particles: 0)]");
-    assert!(err(&text).contains("generators[0].cloud.particles"), "{}", err(&text));
+    assert!(err(&text).contains("generators[0].Cloud.particles"), "{}", err(&text));
+    // The parser spells the variant the same way.
+    let text = minimal("generators: [Cloud(particles: \"many\")]");
+    assert!(err(&text).contains("generators[0].Cloud.particles"), "{}", err(&text));
     let raw = "grids: [(name: \"r\", source: Raw(dims: (2, 1, 1), density: [1.0]))]";
     let text = minimal("").replace("grids: [(name: \"g\", source: Constant(dims: (2, 2, 2), density: 1.0))], ", raw);
     assert!(err(&text).contains("grids[0].source.density: 1 values for 2×1×1"), "{}", err(&text));
@@ -155,4 +158,45 @@ fn vol_files_are_relative_to_the_scene_and_errors_name_both_files() {
 
     let e = load(&dir.path().join("nope.ron")).unwrap_err().to_string();
     assert!(e.contains("nope.ron: cannot read the scene file"), "{e}");
+}
+
+#[test]
+fn a_byte_order_mark_is_skipped() {
+    let text = format!("\u{feff}{}", minimal(""));
+    assert!(parse(&text, Path::new("scene.ron")).is_ok());
+}
+
+#[test]
+fn sizes_and_positions_beyond_f32_precision_are_refused_in_the_files_words() {
+    let volume =
+        |transform: &str| minimal(&format!("volumes: [(grid: \"g\", material: \"m\", transform: {transform})]"));
+    let e = err(&volume("(size: (1e30, 1, 1))"));
+    assert!(e.contains("volumes[0].transform.size: ") && e.contains("1e6") && e.contains("f32"), "{e}");
+    let e = err(&volume("(size: (1e-9, 1, 1))"));
+    assert!(e.contains("volumes[0].transform.size: ") && e.contains("[1e-6, 1e6]"), "{e}");
+    let e = err(&volume("(size: (1, 1, 1), corner: (2e6, 0, 0))"));
+    assert!(e.contains("volumes[0].transform.corner: ") && e.contains("±1e6"), "{e}");
+    let e = err(&volume("(size: (1, 1, 1), centre: (0, -3e7, 0))"));
+    assert!(e.contains("volumes[0].transform.centre: ") && e.contains("±1e6"), "{e}");
+    // In range on its own, but the box reaches beyond.
+    let e = err(&volume("(size: (1e6, 1, 1), centre: (9e5, 0, 0))"));
+    assert!(e.contains("volumes[0].transform: the box reaches"), "{e}");
+    let e = err(&minimal("").replace("position: (0, 0, 5)", "position: (0, 0, 5e9)"));
+    assert!(e.contains("camera.position: ") && e.contains("±1e6"), "{e}");
+    let e = err(&minimal("").replace("target: (0, 0, 0)", "target: (0, 0, -1e7)"));
+    assert!(e.contains("camera.target: "), "{e}");
+    // Each value in range, but a cell of 1e-6 in a scene a few units across is not resolved.
+    let tiny = minimal("volumes: [(grid: \"g\", material: \"m\", transform: (size: (2e-6, 2e-6, 2e-6)))]");
+    let e = err(&tiny.replace("position: (0, 0, 5)", "position: (0, 0, 50)"));
+    assert!(e.contains("volumes[0]: its cells") && e.contains("below 1e7"), "{e}");
+}
+
+#[test]
+fn the_temperature_material_of_the_docs_table_parses() {
+    let docs = std::fs::read_to_string(assets().join("../docs/scene-format.md")).unwrap();
+    let start = docs.find("| `Temperature(").expect("the Temperature row of the materials table") + 3;
+    let kind = &docs[start..start + docs[start..].find('`').unwrap()];
+    let text = minimal("").replace("kind: Phase(albedo: (0.5, 0.5, 0.5), phase: Isotropic)", &format!("kind: {kind}"));
+    let file = parse(&text, Path::new("scene.ron")).unwrap_or_else(|e| panic!("{kind}: {e}"));
+    assert!(matches!(file.materials[0].kind, kasumi_core::scene::MaterialKind::Temperature { .. }));
 }

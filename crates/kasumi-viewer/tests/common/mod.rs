@@ -13,27 +13,19 @@ pub const FLIP_BOUND: f64 = 0.05;
 /// True when a display is there. Without one the test fails under `CI=true` and is skipped
 /// with a printed reason elsewhere.
 pub fn display_or_skip(test: &str) -> bool {
-    let has = |k: &str| std::env::var_os(k).is_some_and(|v| !v.is_empty());
-    if has("DISPLAY") || has("WAYLAND_DISPLAY") {
-        return true;
-    }
-    let reason = "no display (DISPLAY/WAYLAND_DISPLAY unset); run under `xvfb-run -a`";
-    assert!(std::env::var("CI").as_deref() != Ok("true"), "{test}: {reason}");
-    eprintln!("skipping {test}: {reason}");
-    false
+    kasumi_testkit::display(test)
 }
 
 /// A window that could not open: a failure under `CI=true`, a printed skip elsewhere.
 pub fn window_failed_or_skip(test: &str, e: &kasumi_viewer::ViewerError) {
-    assert!(std::env::var("CI").as_deref() != Ok("true"), "{test}: {e}");
-    eprintln!("skipping {test}: {e}");
+    kasumi_testkit::skip_or_fail(test, e);
 }
 
 /// Prints where the window drew the splats; under `CI=true` (lavapipe's Vulkan adapter has
 /// `FLOAT32_BLENDABLE`) it must be the paint callback on egui's device, not the image path.
 pub fn check_backend(test: &str, backend: &str) {
     println!("{test}: {backend}");
-    if std::env::var("CI").as_deref() == Ok("true") {
+    if kasumi_testkit::in_ci() {
         assert!(backend.starts_with("GPU view on egui's device"), "{test}: the window fell back: {backend}");
     }
 }

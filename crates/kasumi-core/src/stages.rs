@@ -1,0 +1,485 @@
+//! The splat pipeline run incrementally: each stage re-run only when its inputs changed.
+//!
+//! The core's stages are plain functions over plain data (`kasumi_core::pipeline`): level of
+//! detail picks mip levels per instance ([`crate::lod`]), the light pass writes shadow
+//! transmittances `Ti` into a [`LitScene`], the view pass shades and sorts the voxels for the
+//! camera into a [`SplatStream`], and a compositor blends that stream. [`Stages`] runs those
+//! steps, keeps their buffers and compares what each step reads with what it read last time;
+//! the viewer, `kasumi render`, `table`, `bench` and engines all call it (one-shot callers
+//! through [`crate::pipeline::splat_stream`]):
+//!
+//! - the **light stage** reads the light positions/directions, the extinction and attenuation
+//!   curve of every material, the light-pass settings and the *light levels*. With
+//!   [`LightLevels::Separate`] (the default) each instance's light level comes from its
+//!   shadow-buffer texel ([`light_pass::texels_at_volumes`], [`Lod::light_level`]), which does
+//!   not read the camera, so the light levels are chosen again only when those inputs change.
+//!   The stage does *not* read irradiance or intensity (the view pass multiplies `Li` in);
+//! - the **view stage** reads everything else that is cheap to compare — camera, image size,
+//!   lights, materials, ambient, compositing, occlusion culling — and the *view levels*
+//!   ([`Lod::level`], from the camera), which it reads `Ti` across
+//!   ([`ViewPass::run_with_light`]).
+//!
+//! So a camera move, even one that changes view levels, never re-runs the light pass, and
+//! dragging a light re-runs the light pass and then the view. While the user drags the caller
+//! may also *hold* the view levels ([`Stages::update`]'s `hold_levels`): the levels chosen
+//! at the start of the drag stay (choosing them is a loop over the instances), and on release
+//! they are chosen again for the final view. With [`LightLevels::SameAsView`] the light
+//! levels are the view levels, and a view-level change re-runs the light pass, as before.
+//!
+//! Compositing is the caller's ([`crate::compositor`] on the CPU, kasumi-gpu's renderers on a
+//! GPU): [`Stages::stream`] is what they draw. All scene-sized buffers (the two levelled copies
+//! of the instance list, the lit records, the splat stream) live here and keep their capacity
+//! from frame to frame: the levelled copies are rewritten in place (the mip chains are built
+//! once per scene), and the [`LitScene`] is rebuilt only when the number of lights or a light
+//! level changes.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use glam::Vec3;
+
+use crate::error::ModelError;
+use crate::light_pass::{self, LightPassSettings};
+use crate::lit::LitScene;
+use crate::lod::{LightLevels, Lod, LodSettings};
+use crate::merge::{MergeSettings, MergeStats, merge_instances};
+use crate::occlusion::OcclusionSettings;
+use crate::pipeline::{SplatSettings, StageTimes};
+use crate::scene::{AttenuationCurve, Camera, Light, Material, Scene, View};
+use crate::splat::{Compositing, SplatStream};
+use crate::view_pass::ViewPass;
+
+/// What the light pass reads besides the light levels.
+#[derive(Clone, Debug, PartialEq)]
+struct LightInputs {
+    /// Direction or position per light (their strengths are applied in the view pass).
+    geometry: Vec<(bool, Vec3)>,
+    /// `γ` and attenuation curve per material (`γ` also caps the levels through `τ`).
+    extinction: Vec<(f32, Option<AttenuationCurve>)>,
+    settings: LightPassSettings,
+}
+
+impl LightInputs {
+    fn of(scene: &Scene, settings: &SplatSettings) -> Self {
+        let geometry = scene
+            .lights
+            .iter()
+            .map(|l| match *l {
+                Light::Directional { direction, .. } => (true, direction),
+                Light::Point { position, .. } => (false, position),
+            })
+            .collect();
+        let extinction = scene.materials.iter().map(|m| (m.gamma, m.attenuation.clone())).collect();
+        Self { geometry, extinction, settings: settings.light }
+    }
+}
+
+/// The level-of-detail settings the light levels read: `bias` (the view's) is zeroed for
+/// [`LightLevels::Separate`], whose light levels do not depend on it.
+fn light_lod(settings: &SplatSettings) -> Option<LodSettings> {
+    settings.lod.map(|ls| match ls.light_levels {
+        LightLevels::Separate => LodSettings { bias: 0.0, ..ls },
+        LightLevels::SameAsView => ls,
+    })
+}
+
+/// What the view pass and compositor read besides the view levels and the light stage.
+#[derive(Clone, Debug, PartialEq)]
+struct ViewInputs {
+    camera: Camera,
+    size: [u32; 2],
+    lights: Vec<Light>,
+    materials: Vec<Material>,
+    ambient: Vec3,
+    compositing: Compositing,
+    occlusion: Option<OcclusionSettings>,
+}
+
+impl ViewInputs {
+    fn of(scene: &Scene, size: [u32; 2], settings: &SplatSettings) -> Self {
+        Self {
+            camera: scene.camera,
+            size,
+            lights: scene.lights.clone(),
+            materials: scene.materials.clone(),
+            ambient: scene.ambient,
+            compositing: settings.compositing,
+            occlusion: settings.occlusion,
+        }
+    }
+}
+
+/// Which stages one [`Stages::update`] ran.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StagesRun {
+    /// The light pass ran.
+    pub light_pass: bool,
+    /// The view pass ran (the stream changed).
+    pub view: bool,
+}
+
+/// Copies into `dst` (a levelled or merged copy of `src`) what the panels and the mouse edit;
+/// the volumes and grids stay.
+fn copy_edits(dst: &mut Scene, src: &Scene) {
+    dst.camera = src.camera;
+    dst.lights.clone_from(&src.lights);
+    dst.materials.clone_from(&src.materials);
+    dst.ambient = src.ambient;
+    dst.background = src.background;
+    dst.film = src.film;
+}
+
+/// A copy of the scene with every volume at a level of its mip chain, rewritten in place: the
+/// volumes are copied once (per scene), the grids are the used (template, level) pairs.
+#[derive(Debug)]
+struct Levelled {
+    scene: Scene,
+    /// The level of each volume (clamped to its chain).
+    levels: Vec<u32>,
+    /// The next levels, compared with `levels` before anything is rewritten.
+    next: Vec<u32>,
+    /// Instances per level.
+    per_level: Vec<usize>,
+}
+
+impl Levelled {
+    /// A copy of `scene`, with no levels chosen yet.
+    fn new(scene: &Scene) -> Self {
+        Self { scene: scene.clone(), levels: Vec::new(), next: Vec::new(), per_level: Vec::new() }
+    }
+
+    /// `slot` holding a copy of `scene`'s instances, made anew for another scene.
+    fn of<'a>(slot: &'a mut Option<Self>, scene: &Scene) -> &'a mut Self {
+        if slot.as_ref().is_some_and(|l| l.scene.volumes.len() != scene.volumes.len()) {
+            *slot = None;
+        }
+        let levelled = slot.get_or_insert_with(|| Self::new(scene));
+        copy_edits(&mut levelled.scene, scene);
+        levelled
+    }
+
+    /// Puts volume `i` at `level(i)` of the chain of its grid in `fine` (the scene the copy
+    /// was made of) with [`Lod::write_levels`]; nothing is rewritten when no level changed.
+    /// True when a level changed.
+    fn set_levels(&mut self, fine: &Scene, lod: &Lod, settings: &LodSettings, level: impl Fn(usize) -> u32) -> bool {
+        self.next.clear();
+        self.next.extend((0..fine.volumes.len()).map(|i| lod.clamp_level(fine, i, level(i))));
+        if self.next == self.levels {
+            return false;
+        }
+        std::mem::swap(&mut self.next, &mut self.levels);
+        self.per_level.resize(settings.max_level as usize + 1, 0);
+        lod.write_levels(fine, &mut self.scene, &self.levels, &mut self.per_level);
+        true
+    }
+}
+
+/// The light pass's output and what it was computed from.
+#[derive(Debug)]
+struct LightState {
+    inputs: LightInputs,
+    /// What the light levels were chosen with ([`light_lod`]).
+    lod: Option<LodSettings>,
+    lit: LitScene,
+}
+
+/// The splat pipeline's buffers and the inputs they were computed from.
+#[derive(Debug)]
+pub struct Stages {
+    /// Mip chains of the scene's grids, and the deepest level they hold.
+    lod: Option<(u32, Lod)>,
+    /// The scene at the view levels, and the settings and size they were chosen for.
+    view_scene: Option<Levelled>,
+    held: Option<(LodSettings, [u32; 2])>,
+    /// The scene at the light levels.
+    light_scene: Option<Levelled>,
+    light: Option<LightState>,
+    view_pass: ViewPass,
+    stream: SplatStream,
+    view: Option<View>,
+    view_inputs: Option<ViewInputs>,
+    times: StageTimes,
+    /// The merged scene the stages run on, and what it was merged from.
+    merged: Option<(MergeKey, Scene)>,
+    /// What the latest merge did (nothing merged without `settings.merge`).
+    merge_stats: MergeStats,
+    /// Voxels of the scene the latest view pass drew.
+    drawn_voxels: usize,
+}
+
+/// What a merged scene depends on: the instances (their count, placements and grids) and the
+/// merge settings.
+#[derive(Clone, Debug, PartialEq)]
+struct MergeKey {
+    settings: MergeSettings,
+    volumes: usize,
+    /// A fingerprint of the placements and grids: the sum of their coordinates and grid ids.
+    fingerprint: (f64, usize),
+}
+
+impl MergeKey {
+    fn of(scene: &Scene, settings: MergeSettings) -> Self {
+        let placements =
+            scene.volumes.iter().map(|v| f64::from(v.transform.translation.element_sum() + v.density_scale)).sum();
+        let grids = scene.grids.iter().map(|g| Arc::as_ptr(g) as usize).fold(0, usize::wrapping_add);
+        Self { settings, volumes: scene.volumes.len(), fingerprint: (placements, grids) }
+    }
+}
+
+impl Stages {
+    /// Empty stages; the first [`Self::update`] runs everything.
+    #[must_use]
+    pub fn new() -> Self {
+        Self {
+            lod: None,
+            view_scene: None,
+            held: None,
+            light_scene: None,
+            light: None,
+            view_pass: ViewPass::new(),
+            stream: SplatStream::default(),
+            view: None,
+            view_inputs: None,
+            times: StageTimes::default(),
+            merged: None,
+            merge_stats: MergeStats::default(),
+            drawn_voxels: 0,
+        }
+    }
+
+    /// Forgets everything (after opening another scene: the volumes and grids changed).
+    pub fn reset(&mut self) {
+        self.merged = None;
+        self.lod = None;
+        self.view_scene = None;
+        self.held = None;
+        self.light_scene = None;
+        self.light = None;
+        self.view_inputs = None;
+        self.view = None;
+    }
+
+    /// The mip chains for `settings` (built on first use), or `None` without level of detail.
+    fn chains<'a>(
+        slot: &'a mut Option<(u32, Lod)>,
+        scene: &Scene,
+        settings: Option<&LodSettings>,
+    ) -> Result<Option<&'a Lod>, ModelError> {
+        let Some(settings) = settings else { return Ok(None) };
+        if slot.as_ref().is_none_or(|(max, _)| *max != settings.max_level) {
+            *slot = Some((settings.max_level, Lod::new(scene, settings)?));
+        }
+        Ok(slot.as_ref().map(|(_, lod)| lod))
+    }
+
+    /// Brings the splat stream up to date with `scene` seen at `size`, running only the stages
+    /// whose inputs changed. With `hold_levels` the view levels last chosen for the same
+    /// settings and size are kept (while the user drags). The scene must be valid (the caller
+    /// validates edits). With `settings.merge` the stages run on the merged scene
+    /// ([`crate::merge`]), merged once and kept while the instances and the merge
+    /// settings stay; what the panels edit is copied into it every update.
+    pub fn update(
+        &mut self,
+        scene: &Scene,
+        size: [u32; 2],
+        settings: &SplatSettings,
+        hold_levels: bool,
+    ) -> Result<StagesRun, ModelError> {
+        let Some(m) = settings.merge else {
+            if self.merged.take().is_some() {
+                self.reset();
+            }
+            self.merge_stats = MergeStats::default();
+            return self.update_scene(scene, size, settings, hold_levels);
+        };
+        let key = MergeKey::of(scene, m);
+        let mut merged = match self.merged.take() {
+            Some(merged) if merged.0 == key => merged,
+            _ => {
+                // Other volumes: every buffer below was made for the old ones.
+                self.reset();
+                let (merged, stats) = merge_instances(scene, &m)?;
+                self.merge_stats = stats;
+                (key, merged)
+            }
+        };
+        copy_edits(&mut merged.1, scene);
+        let ran = self.update_scene(&merged.1, size, settings, hold_levels);
+        self.merged = Some(merged);
+        ran
+    }
+
+    fn update_scene(
+        &mut self,
+        scene: &Scene,
+        size: [u32; 2],
+        settings: &SplatSettings,
+        hold_levels: bool,
+    ) -> Result<StagesRun, ModelError> {
+        let mut ran = StagesRun::default();
+        let view = scene.camera.view(size[0], size[1]);
+        let lod = Self::chains(&mut self.lod, scene, settings.lod.as_ref())?;
+        let levels = lod.zip(settings.lod.as_ref());
+        if levels.is_none() {
+            self.view_scene = None;
+            self.light_scene = None;
+            self.held = None;
+        }
+
+        // View levels: from the camera, unless held.
+        let t = Instant::now();
+        let mut view_levels_changed = false;
+        if let Some((lod, ls)) = levels {
+            let levelled = Levelled::of(&mut self.view_scene, scene);
+            let held = hold_levels && !levelled.levels.is_empty() && self.held == Some((*ls, size));
+            if !held {
+                view_levels_changed = levelled.set_levels(scene, lod, ls, |i| lod.level(scene, &view, ls, i));
+                self.held = Some((*ls, size));
+            }
+        }
+        let view_levels_seconds = t.elapsed().as_secs_f64();
+
+        // Light levels and the light pass.
+        let t = Instant::now();
+        let inputs = LightInputs::of(scene, settings);
+        let light_lod = light_lod(settings);
+        let same_inputs = self.light.as_ref().is_some_and(|l| l.inputs == inputs);
+        let same_lod = self.light.as_ref().is_some_and(|l| l.lod == light_lod);
+        let mut light_levels_changed = false;
+        if let Some((lod, ls)) = levels {
+            let fresh = self.light_scene.is_none();
+            let light_scene = Levelled::of(&mut self.light_scene, scene);
+            match ls.light_levels {
+                LightLevels::Separate => {
+                    if !same_inputs || !same_lod || fresh {
+                        let texels = light_pass::texels_at_volumes(scene, &settings.light)?;
+                        light_levels_changed =
+                            light_scene.set_levels(scene, lod, ls, |i| lod.light_level(scene, ls, texels[i], i));
+                    }
+                }
+                LightLevels::SameAsView => {
+                    let view_levels = self.view_scene.as_ref().map_or(&[][..], |v| &v.levels);
+                    light_levels_changed = light_scene.set_levels(scene, lod, ls, |i| view_levels[i]);
+                }
+            }
+        }
+        // A change of the level-of-detail settings alone (entering or leaving a drag's
+        // interactive frames) re-runs the pass only if it changed a light level.
+        let lod_toggled = self.light.as_ref().is_some_and(|l| l.lod.is_some() != light_lod.is_some());
+        if !same_inputs || light_levels_changed || lod_toggled {
+            let light_scene = self.light_scene.as_ref().map_or(scene, |l| &l.scene);
+            let light_settings = match levels {
+                // As `pipeline::light_stage`: coarser light levels keep the buffer's texel.
+                Some((_, ls)) if ls.light_levels == LightLevels::Separate => {
+                    settings.light.for_coarser(scene, light_scene)
+                }
+                _ => settings.light,
+            };
+            // The records follow the light scene's grids and the number of lights.
+            let mut lit = match self.light.take() {
+                Some(l) if !light_levels_changed && !lod_toggled && l.lit.light_count() == scene.lights.len() => l.lit,
+                _ => LitScene::new(light_scene),
+            };
+            // On failure `lit` is dropped, so the next update starts from fresh records.
+            light_pass::run(light_scene, &light_settings, &mut lit)?;
+            self.light = Some(LightState { inputs, lod: light_lod, lit });
+            self.times.light_pass = t.elapsed().as_secs_f64();
+            ran.light_pass = true;
+        }
+        let Some(light) = self.light.as_mut() else { return Ok(ran) };
+        light.lod = light_lod;
+        let light = &*light;
+
+        // The view pass.
+        let view_inputs = ViewInputs::of(scene, size, settings);
+        if ran.light_pass || view_levels_changed || self.view_inputs.as_ref() != Some(&view_inputs) {
+            let t = Instant::now();
+            let view_scene = self.view_scene.as_ref().map_or(scene, |l| &l.scene);
+            let light_scene = self.light_scene.as_ref().map_or(scene, |l| &l.scene);
+            self.view_pass.set_occlusion(settings.occlusion);
+            self.view_pass.run_with_light(view_scene, light_scene, &light.lit, &view, &mut self.stream);
+            self.drawn_voxels = view_scene.voxel_count();
+            // Choosing the view levels counts as view-pass time.
+            self.times.view_pass = view_levels_seconds + t.elapsed().as_secs_f64();
+            self.view_inputs = Some(view_inputs);
+            self.view = Some(view);
+            ran.view = true;
+        }
+        Ok(ran)
+    }
+
+    /// The latest splat stream (back to front) and the view it was made for; `None` before the
+    /// first update.
+    #[must_use]
+    pub fn stream(&self) -> Option<(&View, &SplatStream)> {
+        self.view.as_ref().map(|v| (v, &self.stream))
+    }
+
+    /// Seconds each stage took the last time it ran (`composite`: what the caller recorded
+    /// with [`Self::set_composite_time`]).
+    #[must_use]
+    pub fn times(&self) -> StageTimes {
+        self.times
+    }
+
+    /// Records the time of the caller's compositing.
+    pub fn set_composite_time(&mut self, seconds: f64) {
+        self.times.composite = seconds;
+    }
+
+    /// The compositing of the latest stream (the settings' blending).
+    #[must_use]
+    pub fn compositing(&self) -> Compositing {
+        self.view_inputs.as_ref().map_or(Compositing::Physical, |v| v.compositing)
+    }
+
+    /// The latest view and stream, taken out of the stages (`None` before the first update).
+    #[must_use]
+    pub fn into_stream(self) -> Option<(View, SplatStream)> {
+        let stream = self.stream;
+        self.view.map(|v| (v, stream))
+    }
+
+    /// What the latest merge did (nothing without `settings.merge`).
+    #[must_use]
+    pub fn merge_stats(&self) -> MergeStats {
+        self.merge_stats
+    }
+
+    /// Voxels the latest view pass left out as occluded (0 with culling off).
+    #[must_use]
+    pub fn occluded(&self) -> usize {
+        self.view_pass.occluded()
+    }
+
+    /// Voxels of the scene the latest view pass drew: every instance at its view level (the
+    /// merged scene's, with merging).
+    #[must_use]
+    pub fn drawn_voxels(&self) -> usize {
+        self.drawn_voxels
+    }
+
+    /// Number of splats in the latest view.
+    #[must_use]
+    pub fn splat_count(&self) -> usize {
+        self.stream.splats.len()
+    }
+
+    /// Instances per level of detail in the latest view levels (empty without level of detail).
+    #[must_use]
+    pub fn instances_per_level(&self) -> &[usize] {
+        self.view_scene.as_ref().map_or(&[], |v| &v.per_level)
+    }
+
+    /// Instances per level of detail in the latest light levels (empty without level of detail).
+    #[must_use]
+    pub fn instances_per_light_level(&self) -> &[usize] {
+        self.light_scene.as_ref().map_or(&[], |v| &v.per_level)
+    }
+}
+
+impl Default for Stages {
+    fn default() -> Self {
+        Self::new()
+    }
+}
