@@ -57,13 +57,14 @@ impl Bar {
     }
 }
 
-/// `1h02m03s`, `4m05s` or `6s`.
+/// `3d04h05m`, `1h02m03s`, `4m05s` or `6s`.
 pub fn duration_text(seconds: f64) -> String {
     let s = seconds.max(0.0).round() as u64;
-    match (s / 3600, s / 60 % 60, s % 60) {
-        (0, 0, s) => format!("{s}s"),
-        (0, m, s) => format!("{m}m{s:02}s"),
-        (h, m, s) => format!("{h}h{m:02}m{s:02}s"),
+    match (s / 86_400, s / 3600 % 24, s / 60 % 60, s % 60) {
+        (0, 0, 0, s) => format!("{s}s"),
+        (0, 0, m, s) => format!("{m}m{s:02}s"),
+        (0, h, m, s) => format!("{h}h{m:02}m{s:02}s"),
+        (d, h, m, _) => format!("{d}d{h:02}h{m:02}m"),
     }
 }
 
@@ -105,5 +106,6 @@ mod tests {
         assert_eq!(duration_text(5.4), "5s");
         assert_eq!(duration_text(245.0), "4m05s");
         assert_eq!(duration_text(3723.0), "1h02m03s");
+        assert_eq!(duration_text(3.0 * 86_400.0 + 4.0 * 3600.0 + 300.0), "3d04h05m");
     }
 }

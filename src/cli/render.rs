@@ -21,6 +21,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
+use glam::{Vec2, Vec3};
 use kasumi_core::Scene;
 use kasumi_core::image::Image;
 use kasumi_core::io::image_io::{self, ImageFormat, ToneMap};
@@ -29,6 +30,7 @@ use kasumi_core::merge::MergeSettings;
 use kasumi_core::occlusion::OcclusionSettings;
 use kasumi_core::pipeline::{self, Quality, SplatSettings};
 use kasumi_core::reference::{self, ReferenceSettings};
+use kasumi_core::scene::View;
 use kasumi_gpu::CompositorKind;
 use kasumi_scenes::file::SceneFile;
 
@@ -281,52 +283,62 @@ pub const MAX_SECONDS: f64 = 86_400.0;
 /// Estimates above this many seconds are printed before the render starts.
 const SAY_ABOVE_SECONDS: f64 = 60.0;
 
-/// Reference: seconds per eye-ray sample and light on one thread, measured on the box and
-/// cloud scenes of the tests (docs/cli.md); a sample with no light costs as one with one.
-const REFERENCE_SECONDS_PER_SAMPLE: f64 = 60e-9;
+/// Reference: seconds per eye-ray sample and light on one thread: 100 ns measured on the
+/// box scene of the tests at 400×400 (docs/cli.md); a sample with no light costs as one with
+/// one.
+const REFERENCE_SECONDS_PER_SAMPLE: f64 = 100e-9;
 
 /// Splat: seconds per drawn voxel on one thread through the light pass, the view pass and the
 /// CPU compositor (docs/lod.md measures the passes; docs/cli.md).
 const SPLAT_SECONDS_PER_VOXEL: f64 = 400e-9;
 
-/// The estimated seconds of the render `args` ask for, and how the estimate was made.
+/// The estimated seconds of the render `args` ask for, and how the estimate was made;
+/// `voxels` is [`pipeline::drawn_voxel_estimate`] (splat only).
 ///
-/// Reference: pixels × spp² rays, each of at most `extent / (step × finest cell)` samples (the
-/// scene's diagonal over the eye step, the longest ray through the scene), times
-/// [`REFERENCE_SECONDS_PER_SAMPLE`] per light. Splat: the voxels level of detail draws
+/// Reference: spp² rays per pixel, each sampling every volume it crosses at the finest eye step
+/// (`step × finest cell`), summed over the volumes as their pixels on screen times their
+/// diagonal over that step, times [`REFERENCE_SECONDS_PER_SAMPLE`] per light. Splat: the voxels level of detail draws
 /// ([`pipeline::drawn_voxel_estimate`]) times [`SPLAT_SECONDS_PER_VOXEL`]. Both divided by the
 /// worker threads. Empty space, early ray termination and culling make renders faster, never
 /// slower: the estimate is an upper bound within the per-unit costs.
-pub fn work_estimate(scene: &Scene, args: &Args) -> (f64, String) {
+pub fn work_estimate(scene: &Scene, args: &Args, voxels: u64) -> (f64, String) {
     let threads = rayon::current_num_threads().max(1) as f64;
     let lights = scene.lights.len().max(1) as f64;
     match args.method {
         Method::Reference => {
             let settings = reference_settings(args);
-            let b = scene.bounds();
-            let diagonal = f64::from((b.max - b.min).length());
             let finest = scene
                 .volumes
                 .iter()
                 .map(|v| (v.transform.scale / scene.grid_of(v).dims().as_vec3()).min_element())
                 .fold(f32::INFINITY, f32::min);
-            let steps = (diagonal / (f64::from(settings.step) * f64::from(finest))).max(1.0);
-            let steps = if steps.is_finite() { steps } else { 1.0 };
-            let pixels = f64::from(scene.film.width) * f64::from(scene.film.height);
-            let rays = pixels * f64::from(settings.spp).powi(2);
-            let seconds = rays * steps * lights * REFERENCE_SECONDS_PER_SAMPLE / threads;
+            let step = f64::from(settings.step) * f64::from(finest);
+            // Every volume is sampled along every ray through it, at the finest step: its
+            // pixels on screen times its diagonal over the step (overlapping volumes add up).
+            let view = scene.view();
+            let film = f64::from(scene.film.width) * f64::from(scene.film.height);
+            let pixel_steps: f64 = (0..scene.volumes.len())
+                .map(|i| {
+                    let b = scene.volume_bounds(i);
+                    let steps = (f64::from((b.max - b.min).length()) / step).max(1.0);
+                    footprint_pixels(&view, b.corners()).min(film) * steps
+                })
+                .sum();
+            let pixel_steps = if pixel_steps.is_finite() { pixel_steps } else { f64::MAX };
+            let rays = f64::from(settings.spp).powi(2);
+            let seconds = rays * pixel_steps * lights * REFERENCE_SECONDS_PER_SAMPLE / threads;
             let how = format!(
-                "{}×{} pixels × {}² rays × up to {steps:.3e} steps (the scene's diagonal over the step of {} × the finest cell) × {lights} light(s) × {:.0} ns on {threads} threads",
+                "{}² rays per pixel × {pixel_steps:.3e} pixel-steps (each volume's pixels on the {}×{} film × its diagonal over the step of {} × the finest cell) × {lights} light(s) × {:.0} ns on {threads} threads",
+                settings.spp,
                 scene.film.width,
                 scene.film.height,
-                settings.spp,
                 settings.step,
                 REFERENCE_SECONDS_PER_SAMPLE * 1e9
             );
             (seconds, how)
         }
         Method::Splat => {
-            let voxels = pipeline::drawn_voxel_estimate(scene, &splat_settings(args)) as f64;
+            let voxels = voxels as f64;
             let seconds = voxels * SPLAT_SECONDS_PER_VOXEL / threads;
             let how =
                 format!("{voxels:.3e} voxels drawn × {:.0} ns on {threads} threads", SPLAT_SECONDS_PER_VOXEL * 1e9);
@@ -335,24 +347,37 @@ pub fn work_estimate(scene: &Scene, args: &Args) -> (f64, String) {
     }
 }
 
-/// Bytes of the render `args` ask for, estimated before anything is allocated.
+/// Pixels of the film that the box with `corners` covers (its projected bounding rectangle,
+/// clipped to the film; the whole film when a corner is behind a perspective camera).
+fn footprint_pixels(view: &View, corners: [Vec3; 8]) -> f64 {
+    let film = Vec2::new(view.width as f32, view.height as f32);
+    let mut lo = Vec2::splat(f32::INFINITY);
+    let mut hi = Vec2::splat(f32::NEG_INFINITY);
+    for c in corners {
+        let Some((p, _)) = view.project(c) else { return f64::from(film.x * film.y) };
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    let size = (hi.min(film) - lo.max(Vec2::ZERO)).max(Vec2::ZERO);
+    // A box smaller than a pixel still costs the pixel it falls in.
+    f64::from(size.x.max(1.0)) * f64::from(size.y.max(1.0))
+}
+
+/// Bytes of the render `args` ask for, estimated before anything is allocated; `voxels` is
+/// [`pipeline::drawn_voxel_estimate`] (splat only).
 ///
 /// Splat: [`pipeline::memory_estimate`], plus, when the GPU may composite, the stream's upload
-/// and the compositor's copies (96 B per voxel: docs/lod.md §4 measures 148–178 B per voxel
-/// for the whole process on lavapipe) and the target and its read-back (32 B per pixel).
-/// Reference: the grids (4 B per value), its acceleration structure
+/// (32 B per voxel; a CPU Vulkan driver such as lavapipe keeps more copies in host memory:
+/// docs/lod.md §4) and the target and its read-back (32 B per pixel). Reference: the grids
+/// (4 B per value), the per-volume data and its acceleration structure
 /// ([`reference::acceleration_memory_bytes`]) and the film (16 B per pixel).
-pub fn memory_needed(scene: &Scene, args: &Args) -> Result<u64> {
+pub fn memory_needed(scene: &Scene, args: &Args, voxels: u64) -> Result<u64> {
     let pixels = u64::from(scene.film.width) * u64::from(scene.film.height);
     Ok(match args.method {
         Method::Splat => {
             let settings = splat_settings(args);
             let core = pipeline::memory_estimate(scene, &settings);
-            if args.backend == Some(Backend::Cpu) {
-                core
-            } else {
-                core + 96 * pipeline::drawn_voxel_estimate(scene, &settings) + 32 * pixels
-            }
+            if args.backend == Some(Backend::Cpu) { core } else { core + 32 * voxels + 32 * pixels }
         }
         Method::Reference => {
             let grids: u64 = scene
@@ -366,10 +391,24 @@ pub fn memory_needed(scene: &Scene, args: &Args) -> Result<u64> {
                     g.len() as u64 * 4 * channels
                 })
                 .sum();
-            grids + reference::acceleration_memory_bytes(scene)? as u64 + 16 * pixels
+            // Measuring the hierarchy reads every instance's grid once (its largest density),
+            // which for many instances of a large grid takes longer than the answer is worth:
+            // there the bound of a binary tree (2n nodes of 32 B, a 4 B item and a 24 B box per
+            // volume) stands in.
+            let volumes = scene.volumes.len() as u64;
+            let acceleration = if scene.voxel_count() <= 1 << 28 {
+                reference::acceleration_memory_bytes(scene)? as u64
+            } else {
+                volumes * (2 * 32 + 4 + 24)
+            };
+            grids + acceleration + REFERENCE_BYTES_PER_VOLUME * volumes + 16 * pixels
         }
     })
 }
+
+/// Reference: bytes of the marcher's per-volume data besides the hierarchy (grid, material and
+/// transform, about 100 B).
+const REFERENCE_BYTES_PER_VOLUME: u64 = 128;
 
 /// The default `--memory-limit`: 80% of `MemTotal` in `/proc/meminfo`, which leaves room for
 /// the rest of the machine; `None` (no limit) where that file cannot be read.
@@ -418,7 +457,10 @@ pub fn parse_bytes(s: &str) -> Result<u64, String> {
 /// Refuses a render whose estimated memory is above the limit, or whose estimated time is
 /// above [`MAX_SECONDS`] without `--force`, and says the time when it is above a minute.
 fn check_cost(scene: &Scene, args: &Args) -> Result<()> {
-    let needed = memory_needed(scene, args)?;
+    // Read the grids' densities once: the estimates share it.
+    let voxels =
+        if args.method == Method::Splat { pipeline::drawn_voxel_estimate(scene, &splat_settings(args)) } else { 0 };
+    let needed = memory_needed(scene, args, voxels)?;
     let (limit, what) = match args.memory_limit {
         Some(l) => (Some(l), "--memory-limit".to_owned()),
         None => (default_memory_limit(), "the default limit, 80% of this machine's memory".to_owned()),
@@ -436,7 +478,7 @@ fn check_cost(scene: &Scene, args: &Args) -> Result<()> {
             needed.div_ceil(1 << 30)
         );
     }
-    let (seconds, how) = work_estimate(scene, args);
+    let (seconds, how) = work_estimate(scene, args, voxels);
     if seconds > MAX_SECONDS && !args.force {
         bail!(
             "{}: the {} render would take an estimated {} ({how}), above the limit of {}; lower --spp, raise --step or make --size smaller, or pass --force to render anyway",

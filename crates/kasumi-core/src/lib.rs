@@ -80,6 +80,7 @@ pub mod merge;
 pub mod metrics;
 pub mod occlusion;
 pub mod pipeline;
+pub mod predict;
 pub mod procedural;
 pub mod progress;
 pub mod reference;

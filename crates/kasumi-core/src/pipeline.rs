@@ -338,8 +338,8 @@ const BYTES_PER_TI: u64 = 2;
 /// - the grids (density and their channels, 4 B a value) and, with level of detail, their mip
 ///   chains (1/7 more) and occupancies (4 B a cell);
 /// - per instance, its voxels at the level that [`crate::lod`] would draw it (the screen
-///   footprint and the optical depth per cell, estimated from the grid's largest density)
-///   times [`BYTES_PER_DRAWN_VOXEL`] plus 2 B of `Ti` per light;
+///   footprint and the optical depth per cell, estimated from the grid's largest density;
+///   [`drawn_voxel_estimate`]) times [`BYTES_PER_DRAWN_VOXEL`] plus 2 B of `Ti` per light;
 /// - one shadow buffer per light (six faces for a point light) and its copy, 4 B a texel;
 /// - the film (16 B a pixel).
 ///
@@ -385,12 +385,22 @@ pub fn memory_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
 
 /// The voxels a splat render of `scene` draws, estimated as [`memory_estimate`] does: every
 /// instance at the level of detail its screen footprint and optical depth per cell allow
-/// (level 0 without level of detail), before culling and merging.
+/// (level 0 without level of detail), its non-empty cells at level 0 and every cell at coarser
+/// levels, before culling and merging.
 #[must_use]
 pub fn drawn_voxel_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
     let view = scene.view();
     let lod = settings.lod;
-    let max_density: Vec<f32> = scene.grids.iter().map(|g| g.max_density()).collect();
+    // Per grid, in one pass: the largest density (for the optical depth) and the share of
+    // non-empty cells (empty ones are never drawn).
+    let (max_density, filled): (Vec<f32>, Vec<f64>) = scene
+        .grids
+        .iter()
+        .map(|g| {
+            let (max, count) = g.density().iter().fold((0.0f32, 0u64), |(m, n), &d| (m.max(d), n + u64::from(d > 0.0)));
+            (max, count as f64 / g.len().max(1) as f64)
+        })
+        .unzip();
     (0..scene.volumes.len())
         .map(|i| {
             let v = &scene.volumes[i];
@@ -408,7 +418,10 @@ pub fn drawn_voxel_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
                 let by_tau = (0..ls.max_level).take_while(|&l| tau0 * (2u32 << l) as f32 <= ls.max_tau).count();
                 crate::lod::view_level(pixel, cell, ls.bias, ls.max_level).min(by_tau as u32)
             });
-            (dims.as_u64vec3() >> u64::from(level)).max(glam::U64Vec3::ONE).element_product()
+            let cells = (dims.as_u64vec3() >> u64::from(level)).max(glam::U64Vec3::ONE).element_product();
+            // Coarser levels fill in (a coarse cell is non-empty when any of its fine ones is):
+            // only level 0 is known to keep the grid's share of empty cells.
+            if level == 0 { (cells as f64 * filled[v.grid]).ceil() as u64 } else { cells }
         })
         .sum()
 }

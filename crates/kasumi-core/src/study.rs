@@ -22,7 +22,8 @@ pub struct StudyPoint {
     pub settings: String,
     /// The swept parameter's value, for stability sweeps; empty otherwise.
     pub param: Option<f64>,
-    /// Wall-clock seconds of the render (load and metrics excluded).
+    /// Wall-clock seconds of the render (load and metrics excluded); for a reference compared on
+    /// tiles, its time on the tiles scaled to the film as `kasumi table` does.
     pub wall_seconds: f64,
     /// CPU seconds of the render, all threads (`None` off Linux, or for Mitsuba's process).
     pub cpu_seconds: Option<f64>,

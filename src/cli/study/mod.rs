@@ -234,6 +234,10 @@ fn folder_name(label: &str) -> String {
 struct Region {
     /// `None`: the whole film.
     tiles: Option<Vec<[u32; 4]>>,
+    /// The film's pixels that see the scene (its bounds' projection) over the tiles' pixels:
+    /// the factor that turns the reference's time on the tiles into its time for the film, as
+    /// `kasumi table` scales it (pixels outside the bounds cost the reference almost nothing).
+    scale: f64,
 }
 
 impl Region {
@@ -242,20 +246,28 @@ impl Region {
         let n = match forced {
             Some(n) => n,
             None if work > TILED_ABOVE_WORK => 3,
-            None => return Self { tiles: None },
+            None => return Self { tiles: None, scale: 1.0 },
         };
         let film = [scene.film.width, scene.film.height];
         // `kasumi table`'s tile size: a converged reference of a large scene costs ~0.4 s a pixel.
         let size = 8.min(film[0]).min(film[1]);
-        let mut t = tiles(covered_rect(scene), n, size, film);
+        let rect = covered_rect(scene);
+        let mut t = tiles(rect, n, size, film);
         t.extend(emitter_tiles(scene, n, size, film));
-        Self { tiles: Some(t) }
+        let area = |r: &[u32; 4]| f64::from(r[2] - r[0]) * f64::from(r[3] - r[1]);
+        let scale = area(&rect) / t.iter().map(area).sum::<f64>().max(1.0);
+        Self { tiles: Some(t), scale }
     }
 
     fn describe(&self) -> String {
         match &self.tiles {
             None => "whole film".into(),
-            Some(t) => format!("{} tiles of {} px (as kasumi table)", t.len(), t[0][2] - t[0][0]),
+            Some(t) => format!(
+                "{} tiles of {} px (as kasumi table; reference times scaled to the film, ×{:.0})",
+                t.len(),
+                t[0][2] - t[0][0],
+                self.scale
+            ),
         }
     }
 
@@ -381,8 +393,10 @@ fn render(job: &Job, scene: &Scene, region: &Region, dir: &Path, compositor: &mu
         }
         Job::Mitsuba { spp } => (mitsuba(scene, *spp, dir)?, None, false),
     };
-    let wall = t.elapsed().as_secs_f64();
-    let cpu = if own_cpu { cpu.zip(cpu_seconds()).map(|(a, b)| b - a) } else { None };
+    // The reference rendered only the tiles: its time for the film is the tiles' scaled up.
+    let scale = if matches!(job, Job::Reference(_)) { region.scale } else { 1.0 };
+    let wall = scale * t.elapsed().as_secs_f64();
+    let cpu = if own_cpu { cpu.zip(cpu_seconds()).map(|(a, b)| scale * (b - a)) } else { None };
     let peak = if reset { super::stats::peak_memory_bytes() } else { None };
     Ok(Rendered { image, wall, cpu, peak, splats })
 }
@@ -624,7 +638,7 @@ pub(super) fn trade_off(
     eprintln!("kasumi study: {name}: converged reference on the {}", region.describe());
     let t = Instant::now();
     let reference = region.reference(scene, &ReferenceSettings::default(), "converged reference")?;
-    let reference_seconds = t.elapsed().as_secs_f64();
+    let reference_seconds = region.scale * t.elapsed().as_secs_f64();
     ensure!(
         reference.pixels().iter().any(|p| p.truncate().max_element() > 0.0),
         "{name}: the reference is black on the {}: nothing to compare (is the scene in view and lit?)",
@@ -709,6 +723,16 @@ fn trade_off_report(
         scene.film.height,
         scene.voxel_count(),
         region.describe()
+    );
+    let p = kasumi_core::predict::predict(scene);
+    let terms: Vec<String> =
+        p.terms.iter().map(|t| format!("{} {:.3} → {:.1}%", t.what, t.value, 100.0 * t.rel_l2)).collect();
+    let _ = writeln!(
+        s,
+        "Predicted from the scene alone (`kasumi_core::predict`, conservative): {:.1}% relL2 at the default \
+         settings ({}).\n",
+        100.0 * p.rel_l2,
+        if terms.is_empty() { "no failure regime".to_owned() } else { terms.join("; ") }
     );
     let _ = writeln!(s, "![error against time](chart.svg)\n");
     let _ = writeln!(s, "## The Pareto front\n");

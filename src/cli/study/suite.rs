@@ -61,11 +61,18 @@ const TRADE_OFFS: &[(&str, Option<[u32; 2]>)] = &[
     ("core:phong_sphere", None),
     ("core:thin_voxels", None),
     ("core:asymmetric_two_lights", None),
-    ("assets/small-cloud.ron", Some([320, 240])),
+    ("assets/small-cloud.ron", Some([320, 240])), // on 4 × 4 reference tiles: see `tiles_for`
     ("assets/cloud.ron", Some([500, 424])),
     ("assets/lightning.ron", Some([500, 424])),
     ("assets/explosion.ron", Some([500, 424])),
 ];
+
+/// Reference tiles per side for a trade-off study that compares on tiles though its scene is
+/// below the automatic threshold: the small cloud's whole-film converged reference takes a
+/// quarter of an hour, its 16 tiles seconds.
+fn tiles_for(name: &str) -> Option<u32> {
+    (name == "assets/small-cloud.ron").then_some(4)
+}
 
 /// One stability map per failure class: (class, scene, film override, sweep).
 const SWEEPS: &[SuiteSweep] = &[
@@ -103,6 +110,7 @@ pub fn run(args: &Args, compositor: &mut Compositor) -> Result<()> {
         }
         let (label, scene) = scene_at(name, size)?;
         let dir = args.out.join(folder_name(&label));
+        let opts = Options { reference_tiles: opts.reference_tiles.or(tiles_for(name)), ..opts };
         let points = trade_off(&label, &scene, &dir, &opts, compositor).with_context(|| format!("suite: {name}"))?;
         let front: Vec<String> = points
             .iter()

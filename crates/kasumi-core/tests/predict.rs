@@ -1,0 +1,53 @@
+//! The error predicted from the scene alone (`kasumi_core::predict`) against the error the
+//! splat method measures on every built-in scene: it may over-estimate (it is conservative by
+//! construction) but must never under-estimate by more than 1.5×.
+
+use kasumi_core::metrics::rel_l2;
+use kasumi_core::pipeline::{SplatSettings, render_splat};
+use kasumi_core::predict::predict;
+use kasumi_core::progress::NoProgress;
+use kasumi_core::reference::{self, ReferenceSettings};
+use kasumi_core::variation::Param;
+use kasumi_core::{Scene, test_scenes};
+
+fn measured(s: &Scene) -> f64 {
+    let r = reference::render(s, &ReferenceSettings::default(), &NoProgress).unwrap();
+    let (a, _) = render_splat(s, &SplatSettings::default()).unwrap();
+    rel_l2(&a, &r).unwrap()
+}
+
+#[test]
+fn the_prediction_never_under_estimates_by_more_than_one_and_a_half() {
+    let n = 64;
+    let scenes: Vec<(&str, Scene)> = vec![
+        ("homogeneous_cube", test_scenes::homogeneous_cube(n, n)),
+        ("hg_medium", test_scenes::hg_medium(n, n)),
+        ("overlapping_spheres", test_scenes::overlapping_spheres(n, n)),
+        ("emissive_in_scattering", test_scenes::emissive_in_scattering(n, n)),
+        ("point_light", test_scenes::point_light(n, n)),
+        ("phong_sphere", test_scenes::phong_sphere(n, n)),
+        ("thin_voxels", test_scenes::thin_voxels(n, n)),
+        ("asymmetric_two_lights", test_scenes::asymmetric_two_lights(n, n)),
+        ("gaussian_blob", test_scenes::gaussian_blob(n, n)),
+        ("dense hg_medium (τ 2)", Param::Tau.apply(&test_scenes::hg_medium(n, n), 2.0).unwrap()),
+        ("point light in the box", Param::PointLight.apply(&test_scenes::gaussian_blob(n, n), -2.0).unwrap()),
+        ("camera in the blob", Param::CameraDistance.apply(&test_scenes::gaussian_blob(n, n), 0.1).unwrap()),
+    ];
+    let mut worst: f64 = 0.0;
+    for (name, s) in &scenes {
+        let m = measured(s);
+        let p = predict(s);
+        let ratio = m / p.rel_l2;
+        worst = worst.max(ratio);
+        let why: Vec<String> =
+            p.terms.iter().map(|t| format!("{} {:.3} → {:.1}%", t.what, t.value, 100.0 * t.rel_l2)).collect();
+        println!("{name}: measured {:.2}%, predicted {:.2}% ({})", 100.0 * m, 100.0 * p.rel_l2, why.join("; "));
+        assert!(
+            ratio <= 1.5,
+            "{name}: measured {:.2}% is {ratio:.2}× the predicted {:.2}%",
+            100.0 * m,
+            100.0 * p.rel_l2
+        );
+    }
+    println!("largest measured / predicted: {worst:.2}");
+}
