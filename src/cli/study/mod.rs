@@ -86,8 +86,8 @@ pub struct Args {
     /// Folder to write into; each scene gets a subfolder.
     #[arg(long, default_value = "study")]
     pub out: PathBuf,
-    /// Stop starting new points after this many seconds per scene (the converged reference
-    /// always runs); the report lists what was skipped.
+    /// Stop starting new points after this many seconds per scene, counted after the converged
+    /// reference (which always runs); the report lists what was skipped.
     #[arg(long, value_name = "SECONDS")]
     pub budget: Option<f64>,
     /// Compare on N × N fixed reference tiles (as `kasumi table`) instead of the whole film.
@@ -263,7 +263,7 @@ impl Region {
         match &self.tiles {
             None => "whole film".into(),
             Some(t) => format!(
-                "{} tiles of {} px (as kasumi table; reference times scaled to the film, ×{:.0})",
+                "{} tiles of {} px (reference times ×{:.0} to the film)",
                 t.len(),
                 t[0][2] - t[0][0],
                 self.scale
@@ -539,6 +539,12 @@ fn error_image(a: &Image, r: &Image) -> Image {
     out
 }
 
+/// The compositor's adapter without its details (`llvmpipe`, `cpu`), for chart subtitles.
+fn short_adapter(compositor: &Compositor) -> String {
+    let name = compositor.adapter();
+    name.split(" (").next().unwrap_or(&name).to_owned()
+}
+
 /// A short description of the machine and its load for every report.
 fn machine_line() -> String {
     let load =
@@ -633,7 +639,6 @@ pub(super) fn trade_off(
     scene.validate().with_context(|| format!("{name}: the scene is not valid"))?;
     std::fs::create_dir_all(dir.join("points")).with_context(|| format!("cannot create {}", dir.display()))?;
     let machine = machine_line();
-    let started = Instant::now();
     let region = Region::for_scene(scene, opts.reference_tiles);
     eprintln!("kasumi study: {name}: converged reference on the {}", region.describe());
     let t = Instant::now();
@@ -644,6 +649,8 @@ pub(super) fn trade_off(
         "{name}: the reference is black on the {}: nothing to compare (is the scene in view and lit?)",
         region.describe()
     );
+    // The budget is for the points: the converged reference they are measured against always runs.
+    let started = Instant::now();
     let mut skipped = Vec::new();
     let jobs = trade_off_jobs(scene, opts.quick);
     let against = Against { scene, region: &region, reference: &reference, dir };
@@ -667,7 +674,7 @@ pub(super) fn trade_off(
             scene.film.height,
             region.describe(),
             reference_seconds,
-            compositor.adapter(),
+            short_adapter(compositor),
             machine,
             today()
         ),
@@ -877,7 +884,7 @@ pub(super) fn stability(
     };
     let chart = Chart {
         title: format!("{name}: error against {}", sweep.param),
-        subtitle: format!("{}, {}, {}", compositor.adapter(), machine, today()),
+        subtitle: format!("{}, {}, {}", short_adapter(compositor), machine, today()),
         x_label: sweep.param.axis_label().into(),
         y_label: "relL2 against the converged reference (%)".into(),
         x_log: log_x,
@@ -1039,7 +1046,7 @@ pub(super) fn orbit(
     std::fs::write(dir.join("orbit.csv"), csv)?;
     let chart = Chart {
         title: format!("{name}: popping over a {frames}-frame orbit"),
-        subtitle: format!("{}, {}, {}", compositor.adapter(), machine, today()),
+        subtitle: format!("{}, {}, {}", short_adapter(compositor), machine, today()),
         x_label: "frame".into(),
         y_label: "% of the reference's norm".into(),
         x_log: false,
