@@ -7,7 +7,7 @@
 //! | quantity | read from the scene | curve (measured 2026-12-16, `kasumi study --sweep`) |
 //! |---|---|---|
 //! | optical depth per cell | mass-weighted mean of `γ·ρ·cell` over absorbing cells | `core:hg_medium`, `tau=0.01..8` |
-//! | point light near the medium | each point light's distance outside the volumes' bounds, in finest cells | `core:gaussian_blob`, `point_light=-4..32` |
+//! | point light near the medium | the nearest point light's distance outside the volumes' bounds, in finest cells (the worst light counts once) | `core:gaussian_blob`, `point_light=-4..32` |
 //! | camera in the medium | the camera's distance to the bounds' centre over their half-diagonal | `core:gaussian_blob`, `camera_distance=1..0.05` |
 //! | sub-pixel cells | the finest cell's footprint in pixels, below 0.67 px | `core:thin_voxels`, `footprint=0.1..30` |
 //! | flat cells | the largest edge ratio of a cell (≥ 4: the plates of `core:thin_voxels`) | `core:thin_voxels` at its defaults |
@@ -143,6 +143,9 @@ pub fn predict(scene: &Scene) -> Prediction {
     let b = scene.bounds();
     let (centre, half) = (0.5 * (b.min + b.max), 0.5 * (b.max - b.min));
     let cell = f64::from(finest_cell(scene));
+    // Only the worst point light counts: the map measured one light, and many lights near a
+    // medium (a bolt's glow) are no worse than the nearest of them.
+    let mut worst_light: Option<Term> = None;
     for l in &scene.lights {
         if let Light::Point { position, .. } = *l {
             // Distance outside the box (negative: depth inside, to the nearest face).
@@ -150,9 +153,13 @@ pub fn predict(scene: &Scene) -> Prediction {
             let outside = d.max(Vec3::ZERO).length();
             let dist = if outside > 0.0 { f64::from(outside) } else { f64::from(d.max_element()) };
             let cells = dist / cell.max(f64::MIN_POSITIVE);
-            terms.push(Term { what: "point light near the medium", value: cells, rel_l2: lookup(POINT_LIGHT, cells) });
+            let term = Term { what: "point light near the medium", value: cells, rel_l2: lookup(POINT_LIGHT, cells) };
+            if worst_light.as_ref().is_none_or(|w| term.rel_l2 > w.rel_l2) {
+                worst_light = Some(term);
+            }
         }
     }
+    terms.extend(worst_light);
 
     let q = f64::from((scene.camera.position - centre).length() / half.length().max(f32::MIN_POSITIVE));
     terms.push(Term { what: "camera in the medium", value: q, rel_l2: lookup(CAMERA, q) });

@@ -298,3 +298,21 @@ fn the_phenomena_scene_files_load_with_the_papers_counts() {
         );
     }
 }
+
+/// The error predicted for the paper's scenes (`kasumi_core::predict`) is a relL2 below 1: the
+/// lightning's many point lights count once, as the one light the point-light map measured.
+#[test]
+fn predictions_of_the_paper_scenes_stay_below_one() {
+    for name in ["cloud", "lightning", "explosion"] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../assets/{name}.ron"));
+        let mut scene = kasumi_scenes::file::load(&path).unwrap();
+        (scene.film.width, scene.film.height) = (500, 424);
+        let p = kasumi_core::predict::predict(&scene);
+        let terms: Vec<String> =
+            p.terms.iter().map(|t| format!("{} {:.3} → {:.1}%", t.what, t.value, 100.0 * t.rel_l2)).collect();
+        println!("{name}: predicted {:.1}% ({})", 100.0 * p.rel_l2, terms.join("; "));
+        assert!(p.rel_l2 < 1.0, "{name}: {p:?}");
+        let lights = p.terms.iter().filter(|t| t.what == "point light near the medium").count();
+        assert!(lights <= 1, "{name}: {lights} point-light terms: {p:?}");
+    }
+}
