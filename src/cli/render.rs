@@ -380,17 +380,7 @@ pub fn memory_needed(scene: &Scene, args: &Args, voxels: u64) -> Result<u64> {
             if args.backend == Some(Backend::Cpu) { core } else { core + 32 * voxels + 32 * pixels }
         }
         Method::Reference => {
-            let grids: u64 = scene
-                .grids
-                .iter()
-                .map(|g| {
-                    let channels = 1
-                        + 3 * u64::from(g.normals().is_some())
-                        + u64::from(g.temperature().is_some())
-                        + 3 * u64::from(g.emission().is_some());
-                    g.len() as u64 * 4 * channels
-                })
-                .sum();
+            let grids: u64 = scene.grids.iter().map(|g| g.channel_bytes()).sum();
             // Measuring the hierarchy reads every instance's grid once (its largest density),
             // which for many instances of a large grid takes longer than the answer is worth:
             // there the bound of a binary tree (2n nodes of 32 B, a 4 B item and a 24 B box per

@@ -351,13 +351,8 @@ pub fn memory_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
     let grids: u64 = scene
         .grids
         .iter()
-        .map(|g| {
-            let channels = 1
-                + 3 * u64::from(g.normals().is_some())
-                + u64::from(g.temperature().is_some())
-                + 3 * u64::from(g.emission().is_some());
-            mip(g.len() as u64 * (4 * channels + 4))
-        })
+        // The channels and a 4-byte occupancy per cell.
+        .map(|g| mip(g.channel_bytes() + 4 * g.len() as u64))
         .sum();
     let voxels = drawn_voxel_estimate(scene, settings);
     let extent = {

@@ -28,6 +28,22 @@ use crate::scene::{
     AttenuationCurve, Camera, Film, Grid, Light, Material, MaterialKind, Phase, Projection, Scene, Transform, Volume,
 };
 
+/// The eight validation scenes of the module table, by name, at `width × height`: the set the
+/// splat-against-reference table and the error prediction are measured on.
+#[must_use]
+pub fn core(width: u32, height: u32) -> Vec<(&'static str, Scene)> {
+    vec![
+        ("homogeneous_cube", homogeneous_cube(width, height)),
+        ("hg_medium", hg_medium(width, height)),
+        ("overlapping_spheres", overlapping_spheres(width, height)),
+        ("emissive_in_scattering", emissive_in_scattering(width, height)),
+        ("point_light", point_light(width, height)),
+        ("phong_sphere", phong_sphere(width, height)),
+        ("thin_voxels", thin_voxels(width, height)),
+        ("asymmetric_two_lights", asymmetric_two_lights(width, height)),
+    ]
+}
+
 /// The homogeneous-cube family of the closed-form tests: a unit cube of constant density 1
 /// centred at the origin, one directional light, and an orthographic camera on +z looking
 /// along −z whose image spans 1.25 world units vertically.

@@ -19,20 +19,13 @@ fn measured(s: &Scene) -> f64 {
 #[test]
 fn the_prediction_never_under_estimates_by_more_than_one_and_a_half() {
     let n = 64;
-    let scenes: Vec<(&str, Scene)> = vec![
-        ("homogeneous_cube", test_scenes::homogeneous_cube(n, n)),
-        ("hg_medium", test_scenes::hg_medium(n, n)),
-        ("overlapping_spheres", test_scenes::overlapping_spheres(n, n)),
-        ("emissive_in_scattering", test_scenes::emissive_in_scattering(n, n)),
-        ("point_light", test_scenes::point_light(n, n)),
-        ("phong_sphere", test_scenes::phong_sphere(n, n)),
-        ("thin_voxels", test_scenes::thin_voxels(n, n)),
-        ("asymmetric_two_lights", test_scenes::asymmetric_two_lights(n, n)),
+    let mut scenes: Vec<(&str, Scene)> = test_scenes::core(n, n);
+    scenes.extend([
         ("gaussian_blob", test_scenes::gaussian_blob(n, n)),
         ("dense hg_medium (τ 2)", Param::Tau.apply(&test_scenes::hg_medium(n, n), 2.0).unwrap()),
         ("point light in the box", Param::PointLight.apply(&test_scenes::gaussian_blob(n, n), -2.0).unwrap()),
         ("camera in the blob", Param::CameraDistance.apply(&test_scenes::gaussian_blob(n, n), 0.1).unwrap()),
-    ];
+    ]);
     let mut worst: f64 = 0.0;
     for (name, s) in &scenes {
         let m = measured(s);

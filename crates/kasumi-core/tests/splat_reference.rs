@@ -114,16 +114,7 @@ fn table() {
         "| scene | relL2 | relL2 4×4 | paper light pass | paper look | splat s (light/view/composite) | reference s |"
     );
     println!("|---|---|---|---|---|---|---|");
-    for (name, s) in [
-        ("homogeneous_cube", test_scenes::homogeneous_cube(n, n)),
-        ("hg_medium", test_scenes::hg_medium(n, n)),
-        ("overlapping_spheres", test_scenes::overlapping_spheres(n, n)),
-        ("emissive_in_scattering", test_scenes::emissive_in_scattering(n, n)),
-        ("point_light", test_scenes::point_light(n, n)),
-        ("phong_sphere", test_scenes::phong_sphere(n, n)),
-        ("thin_voxels", test_scenes::thin_voxels(n, n)),
-        ("asymmetric_two_lights", test_scenes::asymmetric_two_lights(n, n)),
-    ] {
+    for (name, s) in test_scenes::core(n, n) {
         let (r, rt) = reference_spp(&s, 4);
         let (img, t) = render_splat(&s, &SplatSettings::default()).unwrap();
         let paper_light = SplatSettings { light: SplatSettings::paper().light, ..SplatSettings::default() };

@@ -100,6 +100,17 @@ impl Grid {
         self.dims
     }
 
+    /// Bytes of the grid's channels: density, and normals, temperature and emission where
+    /// present (4 bytes a value); the one measure of a grid's size for memory estimates.
+    #[must_use]
+    pub fn channel_bytes(&self) -> u64 {
+        let values = 1
+            + 3 * u64::from(self.normals().is_some())
+            + u64::from(self.temperature().is_some())
+            + 3 * u64::from(self.emission().is_some());
+        self.len() as u64 * 4 * values
+    }
+
     /// Number of cells.
     #[must_use]
     pub fn len(&self) -> usize {
