@@ -21,14 +21,14 @@ struct Splat {
     centre_x: f32,
     centre_y: f32,
     centre_z: f32,
-    frame: u32,
+    basis: u32,
     sigma: f32,
     colour_r: f32,
     colour_g: f32,
     colour_b: f32,
 }
 
-struct Frame {
+struct CellBasis {
     // Rows of the world → kernel-coordinate map.
     to_kernel: array<vec4<f32>, 3>,
     // World edge vectors of one cell; w = edge length.
@@ -53,7 +53,7 @@ struct ViewUniform {
 }
 
 @group(0) @binding(0) var<uniform> view: ViewUniform;
-@group(0) @binding(1) var<storage, read> frames: array<Frame>;
+@group(0) @binding(1) var<storage, read> bases: array<CellBasis>;
 @group(0) @binding(2) var<storage, read> splats: array<Splat>;
 // Only `fs_occluded` uses it (and only its pipeline layout has group 1).
 @group(1) @binding(0) var engine_depth: texture_depth_2d;
@@ -196,9 +196,9 @@ struct VertexOut {
     @location(6) @interpolate(flat) image_plane: vec4<f32>,
 }
 
-// M·v for the frame's world → kernel rows.
-fn to_kernel(frame: Frame, v: vec3<f32>) -> vec3<f32> {
-    return vec3<f32>(dot(frame.to_kernel[0].xyz, v), dot(frame.to_kernel[1].xyz, v), dot(frame.to_kernel[2].xyz, v));
+// M·v for the basis's world → kernel rows.
+fn to_kernel(basis: CellBasis, v: vec3<f32>) -> vec3<f32> {
+    return vec3<f32>(dot(basis.to_kernel[0].xyz, v), dot(basis.to_kernel[1].xyz, v), dot(basis.to_kernel[2].xyz, v));
 }
 
 fn splat_centre(s: Splat) -> vec3<f32> {
@@ -218,17 +218,17 @@ fn splat_centre(s: Splat) -> vec3<f32> {
 @vertex
 fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -> VertexOut {
     let s = splats[iid];
-    let frame = frames[s.frame];
+    let basis = bases[s.basis];
     let centre = splat_centre(s);
-    let a0 = frame.axes[0].xyz;
-    let a1 = frame.axes[1].xyz;
-    let a2 = frame.axes[2].xyz;
+    let a0 = basis.axes[0].xyz;
+    let a1 = basis.axes[1].xyz;
+    let a2 = basis.axes[2].xyz;
 
     var out: VertexOut;
-    out.p0 = to_kernel(frame, view.position - centre);
-    out.m_forward = to_kernel(frame, view.forward);
-    out.m_right = to_kernel(frame, view.right);
-    out.m_up = to_kernel(frame, view.up);
+    out.p0 = to_kernel(basis, view.position - centre);
+    out.m_forward = to_kernel(basis, view.forward);
+    out.m_right = to_kernel(basis, view.right);
+    out.m_up = to_kernel(basis, view.up);
     out.colour_sigma = vec4<f32>(s.colour_r, s.colour_g, s.colour_b, s.sigma);
 
     let ortho = view.orthographic != 0u;
@@ -237,7 +237,7 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
     let depth_reach = abs(dot(a0, view.forward)) + abs(dot(a1, view.forward)) + abs(dot(a2, view.forward));
     let z_min = pc.z - depth_reach;
     let d = centre - view.position;
-    let radius = frame.axes[0].w + frame.axes[1].w + frame.axes[2].w;
+    let radius = basis.axes[0].w + basis.axes[1].w + basis.axes[2].w;
     let reach = (vec2<f32>(abs(dot(d, view.right)), abs(dot(d, view.up))) + radius) / select(z_min, 1.0, ortho);
     let half_image = vec2<f32>(view.half_extent * view.width / view.height, view.half_extent);
     // Straddling the eye plane, or reaching so far out that f32 clip coordinates would lose
@@ -247,7 +247,7 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
     var dilation = vec3<f32>(0.0, 0.0, 1.0);
     if pc.ok {
         // `dilate`.
-        let min_edge = min(frame.axes[0].w, min(frame.axes[1].w, frame.axes[2].w));
+        let min_edge = min(basis.axes[0].w, min(basis.axes[1].w, basis.axes[2].w));
         let px = min_edge / max(pixel_world_size(pc.z), F32_MIN_POSITIVE);
         if px < MIN_FOOTPRINT_PX {
             dilation = vec3<f32>(pc.pixel, px / MIN_FOOTPRINT_PX);

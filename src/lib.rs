@@ -15,6 +15,25 @@
 //! - [`gpu`]: the wgpu splat renderer, headless or inside an engine's device.
 //! - [`scenes`]: scene files and the cloud, lightning and explosion generators.
 //! - [`viewer`]: the eframe/egui viewer.
+//!
+//! ## Usage
+//!
+//! Load a scene file, render it with the splat method, and write the image:
+//!
+//! ```
+//! use kasumi::core::io::image_io::{ToneMap, write_image};
+//! use kasumi::core::{SplatSettings, render_splat};
+//! use std::path::Path;
+//!
+//! let mut scene = kasumi::scenes::file::load(Path::new("assets/small-cloud.ron"))?;
+//! (scene.film.width, scene.film.height) = (64, 48);
+//! let (image, times) = render_splat(&scene, &SplatSettings::default())?;
+//! println!("{}×{} in {:.2} s", image.width(), image.height(), times.total());
+//! let out = std::env::temp_dir().join("kasumi-doc-small-cloud.png");
+//! write_image(&out, &image, ToneMap { background: scene.background, exposure: scene.film.exposure })?;
+//! # std::fs::remove_file(out)?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub use kasumi_core as core;
 pub use kasumi_gpu as gpu;

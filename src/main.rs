@@ -28,11 +28,36 @@ const SUBCOMMANDS: &[cli::Subcommand] = &[
     cli::view::SUBCOMMAND,
 ];
 
+/// A reader that closes the pipe early (`kasumi compare A B | head -1`) makes `println!`
+/// panic; end as a program stopped by SIGPIPE does instead, without a panic message, after
+/// removing the temporary files of writes in progress. Other panics keep the default report.
+fn quiet_on_broken_pipe() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let message = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())
+            .unwrap_or_default();
+        if message.starts_with("failed printing to stdout") && message.contains("Broken pipe") {
+            kasumi_core::io::image_io::remove_temporary_files();
+            std::process::exit(BROKEN_PIPE);
+        }
+        default(info);
+    }));
+}
+
 /// Exit status of a run ended by SIGINT or SIGTERM (128 + SIGINT, what shells report for ^C).
 const INTERRUPTED: u8 = 130;
 
+/// Exit status when the reader of standard output went away (128 + SIGPIPE, what shells
+/// report for a program that a closed pipe stopped).
+const BROKEN_PIPE: i32 = 141;
+
 fn main() -> ExitCode {
     private_runtime_dir();
+    quiet_on_broken_pipe();
     // An interrupted run removes the temporary files of its writes in progress, so that it
     // leaves no `.NAME.PID-N.tmp` behind; the destinations keep their old contents.
     if let Err(e) = ctrlc::set_handler(|| {

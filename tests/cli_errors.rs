@@ -389,3 +389,24 @@ fn a_terminated_render_leaves_no_temporary_files() {
     assert!(!left.iter().any(|n| n.to_string_lossy().ends_with(".tmp")), "{left:?}");
     assert!(!o.exists(), "no output from an interrupted render");
 }
+
+/// Output into a pipe whose reader has gone (`kasumi compare A B | head -1`) ends the run as a
+/// closed pipe stops a program, status 141, without a panic message.
+#[test]
+fn a_closed_output_pipe_ends_quietly() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.exr");
+    let image = kasumi::Image::from_pixels(2, 2, vec![glam::Vec4::ONE; 4]).unwrap();
+    kasumi::core::io::image_io::write_exr(&a, &image).unwrap();
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_kasumi"))
+        .args(["compare", s(&a), s(&a)])
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(141), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

@@ -5,9 +5,9 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::ValueEnum;
+use kasumi_core::Image;
 use kasumi_core::Scene;
 use kasumi_core::compositor::CpuCompositor;
-use kasumi_core::image::Image;
 use kasumi_core::pipeline::{self, SplatSettings, StageTimes, StreamReport, StreamStats};
 use kasumi_gpu::Compositor;
 

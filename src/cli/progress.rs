@@ -7,7 +7,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
-use kasumi_core::progress::Progress;
+use kasumi_core::Progress;
 
 /// How often a progress line is printed when stderr is not a terminal; the environment
 /// variable `KASUMI_PROGRESS_SECONDS` changes it (docs/cli.md).

@@ -22,10 +22,11 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use glam::{Vec2, Vec3};
+use kasumi_core::Image;
 use kasumi_core::Scene;
-use kasumi_core::image::Image;
 use kasumi_core::io::image_io::{self, ImageFormat, ToneMap};
 use kasumi_core::light_pass::LightPassSettings;
+use kasumi_core::lod::LightLevels;
 use kasumi_core::merge::MergeSettings;
 use kasumi_core::occlusion::OcclusionSettings;
 use kasumi_core::pipeline::{self, Quality, SplatSettings};
@@ -76,6 +77,12 @@ pub struct Args {
     /// cells along its longest axis (level of detail across instances; docs/lod.md §5).
     #[arg(long, value_name = "CELLS")]
     pub merge: Option<u32>,
+    /// Splat: the level the light pass draws each instance at. `separate` (the default) from
+    /// the shadow texel at the finest cell, whatever the camera; `follow-view` no finer than
+    /// the view draws (faster where the view draws coarse levels, less accurate there;
+    /// docs/lod.md §1); `same-as-view` the view level in both passes
+    #[arg(long, value_enum, value_name = "RULE")]
+    pub light_levels: Option<LightLevelsArg>,
     /// Reference: eye rays per pixel per axis (default 4, i.e. 16 rays a pixel).
     #[arg(long)]
     pub spp: Option<u32>,
@@ -273,7 +280,31 @@ fn splat_settings(args: &Args) -> SplatSettings {
         c.apply(&mut settings);
     }
     settings.merge = args.merge.map(MergeSettings::with_cells);
+    if let (Some(rule), Some(lod)) = (args.light_levels, settings.lod.as_mut()) {
+        lod.light_levels = rule.into();
+    }
     settings
+}
+
+/// `--light-levels`: [`LightLevels`] by name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum LightLevelsArg {
+    /// From the shadow texel at the finest cell, whatever the camera.
+    Separate,
+    /// No finer than the view draws.
+    FollowView,
+    /// The view level in both passes.
+    SameAsView,
+}
+
+impl From<LightLevelsArg> for LightLevels {
+    fn from(a: LightLevelsArg) -> Self {
+        match a {
+            LightLevelsArg::Separate => Self::Separate,
+            LightLevelsArg::FollowView => Self::FollowView,
+            LightLevelsArg::SameAsView => Self::SameAsView,
+        }
+    }
 }
 
 /// Renders estimated above this many seconds are refused without `--force`: a day, beyond
@@ -310,7 +341,7 @@ pub fn work_estimate(scene: &Scene, args: &Args, voxels: u64) -> (f64, String) {
             let finest = scene
                 .volumes
                 .iter()
-                .map(|v| (v.transform.scale / scene.grid_of(v).dims().as_vec3()).min_element())
+                .map(|v| v.transform.cell_size(scene.grid_of(v).dims()).min_element())
                 .fold(f32::INFINITY, f32::min);
             let step = f64::from(settings.step) * f64::from(finest);
             // Every volume is sampled along every ray through it, at the finest step: its
@@ -528,7 +559,8 @@ fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> 
     if compositor.kind() == CompositorKind::Gpu {
         stats.stage_seconds.insert("gpu_setup".into(), t.elapsed().as_secs_f64());
     }
-    let (image, times, _) = compositing::render(&mut compositor, scene, &settings).with_context(context)?;
+    let (image, times, drawn) = compositing::render(&mut compositor, scene, &settings).with_context(context)?;
+    stats.splat = Some(drawn);
     stats.stage_seconds.insert("light_pass".into(), times.light_pass);
     stats.stage_seconds.insert("view_pass".into(), times.view_pass);
     stats.stage_seconds.insert("composite".into(), times.composite);

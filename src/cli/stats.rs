@@ -8,6 +8,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use kasumi_core::Scene;
 use kasumi_core::io::image_io::write_atomic;
+use kasumi_core::pipeline::StreamStats;
 use serde::Serialize;
 
 /// One render's statistics, written as JSON.
@@ -44,6 +45,9 @@ pub struct Stats {
     pub lights: usize,
     /// Peak resident memory of the process (`VmHWM`), bytes; `null` where unknown.
     pub peak_memory_bytes: Option<u64>,
+    /// What the splat stages drew (levels per instance, shadow texel, splats; `null` for the
+    /// reference).
+    pub splat: Option<StreamStats>,
 }
 
 impl Stats {

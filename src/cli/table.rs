@@ -44,8 +44,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail, ensure};
 use glam::Vec3;
+use kasumi_core::Image;
 use kasumi_core::Scene;
-use kasumi_core::image::Image;
 use kasumi_core::io::image_io::{self, ToneMap};
 use kasumi_core::metrics::{self, FlipSettings};
 use kasumi_core::pipeline::{SplatSettings, StageTimes};

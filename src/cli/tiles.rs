@@ -3,8 +3,8 @@
 //! the strip image both methods are compared on.
 
 use glam::{Vec2, Vec3};
+use kasumi_core::Image;
 use kasumi_core::Scene;
-use kasumi_core::image::Image;
 
 /// Film rectangle `[x0, y0, x1, y1]` covered by the projection of the corners of `scene`'s
 /// bounds, clamped to the film; the whole film when a corner is behind the camera.

@@ -59,9 +59,8 @@ impl CpuCompositor {
         let ts = self.tile;
         let (tx, ty) = (w.div_ceil(ts) as usize, h.div_ceil(ts) as usize);
         self.bounds.clear();
-        self.bounds.par_extend(
-            stream.splats.par_iter().map(|s| splat_pixel_bounds(view, &stream.frames[s.frame as usize], s)),
-        );
+        self.bounds
+            .par_extend(stream.splats.par_iter().map(|s| splat_pixel_bounds(view, &stream.bases[s.basis as usize], s)));
         let chunks = stream.splats.len().div_ceil(BIN_CHUNK);
         self.bins.resize_with(chunks, Vec::new);
         let bounds = &self.bounds;
@@ -89,12 +88,12 @@ impl CpuCompositor {
                 let x1 = (x0 + ts).min(w);
                 for s in bins.iter().flat_map(|b| &b[j * tx + i]) {
                     let splat = &stream.splats[*s as usize];
-                    let frame = &stream.frames[splat.frame as usize];
+                    let basis = &stream.bases[splat.basis as usize];
                     let Some([bx0, by0, bx1, by1]) = bounds[*s as usize] else { continue };
                     for y in by0.max(y0)..by1.min(y0 + rows_here) {
                         for x in bx0.max(x0)..bx1.min(x1) {
                             let (rgb, a) =
-                                splat_fragment(view, frame, splat, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+                                splat_fragment(view, basis, splat, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
                             let dst = &mut rows[((y - y0) * w + x) as usize];
                             let blended = rgb.extend(a) + (1.0 - a) * *dst;
                             *dst = match mode {

@@ -28,14 +28,14 @@
 //! ## The model
 //!
 //! Extinction `σt(x) = Σk γk·ρk(x)` over absorbing volumes. The source per unit extinction of
-//! volume k seen along ωv is `Jk = Iek + Ambk + Σi Li·Ti·fk(ωl,i, ωv)` ([`shading`]). Shadows
+//! volume k seen along ωv is `Jk = Iek + Ambk + Σi Li·Ti·fk(ωl,i, ωv)` (`shading.rs`). Shadows
 //! `Ti = exp(−∫ σ't)` towards each light use `ρ' = trilinear(c(values))`, `c` the material's
 //! attenuation curve. Along an eye ray
 //! `B = ∫ T(0,t)·[Σk γk·ρk·Jk + Σe εe] dt + T(0,∞)·Bbg`, where non-absorbing emissive volumes
 //! add `εe = γe·ρe·Iee` per unit length and are in neither `σt` nor the shadows. Per-voxel
 //! emission (an emission channel, or a temperature map) is evaluated at the cells and
 //! interpolated weighted by density, so the emitted power is trilinear in the cells' powers
-//! ([`shading::emission_at`]).
+//! (`shading::emission_at`). docs/model.md derives the model and its discretisation.
 
 //! ## Usage
 //!
@@ -45,10 +45,7 @@
 //!
 //! ```
 //! use kasumi_core::io::image_io::{ToneMap, write_image};
-//! use kasumi_core::pipeline::{SplatSettings, render_splat};
-//! use kasumi_core::progress::NoProgress;
-//! use kasumi_core::reference::{self, ReferenceSettings};
-//! use kasumi_core::{metrics, test_scenes};
+//! use kasumi_core::{NoProgress, ReferenceSettings, SplatSettings, metrics, reference, render_splat, test_scenes};
 //!
 //! let scene = test_scenes::hg_medium(48, 48);
 //! let (splat, times) = render_splat(&scene, &SplatSettings::default())?;
@@ -65,34 +62,49 @@
 //!
 //! A viewer or engine keeps a [`stages::Stages`] instead of calling [`pipeline::render_splat`],
 //! so that a camera move re-runs only the view pass, and draws [`stages::Stages::stream`] with
-//! its own compositor (kasumi-gpu's `SplatRenderer` on its device, or [`compositor`]).
+//! its own compositor (kasumi-gpu's `SplatRenderer` on its device, or [`CpuCompositor`]).
+//!
+//! The names re-exported at the top are what a tool or an engine needs; each stage's module
+//! holds its settings, statistics and the explanation of its algorithm.
 
-pub mod blackbody;
+// The stages, in the order data flows through them, and what they share.
 pub mod compositor;
-pub mod error;
-pub mod image;
-pub mod io;
-pub mod kernel;
 pub mod light_pass;
 pub mod lit;
 pub mod lod;
 pub mod merge;
-pub mod metrics;
 pub mod occlusion;
 pub mod pipeline;
-pub mod predict;
-pub mod procedural;
-pub mod progress;
 pub mod reference;
 pub mod scene;
-pub mod shading;
 pub mod splat;
 pub mod stages;
+pub mod view_pass;
+
+// Files, measurements and studies.
+pub mod io;
+pub mod metrics;
+pub mod predict;
+pub mod procedural;
 pub mod study;
 pub mod test_scenes;
 pub mod variation;
-pub mod view_pass;
 
+mod blackbody;
+mod error;
+mod image;
+mod kernel;
+mod progress;
+mod shading;
+
+pub use compositor::CpuCompositor;
 pub use error::ModelError;
-pub use image::Image;
-pub use scene::Scene;
+pub use image::{Image, tone_map};
+pub use merge::{MergeSettings, MergeStats, merge_instances};
+pub use occlusion::OcclusionSettings;
+pub use pipeline::{Quality, SplatSettings, StreamReport, render_splat, splat_stream};
+pub use progress::{Cancelled, NoProgress, Progress};
+pub use reference::ReferenceSettings;
+pub use scene::{Aabb, Camera, Film, Grid, Light, Material, Scene, Transform, View, Volume};
+pub use splat::{Compositing, SplatStream};
+pub use stages::Stages;

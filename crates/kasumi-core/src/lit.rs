@@ -3,7 +3,8 @@
 //! The light pass ([`crate::light_pass`]) computes, for every non-empty voxel of every lit
 //! volume and every light, the shadow transmittance `Ti` at the voxel's centre. The view pass
 //! multiplies it by the unshadowed `Li` (the irradiance, or `I/r²` at the voxel for a point
-//! light) when it shades, so a camera move or zoom never reruns the light pass, and a point
+//! light) when it shades, so a camera move or zoom need not rerun the light pass
+//! ([`crate::lod::LightLevels`]), and a point
 //! light's `1/r²` is exact at whatever position the view pass samples.
 //!
 //! ## Memory
@@ -88,13 +89,13 @@ pub struct LitScene {
 
 /// Encodes a transmittance in `[0, 1]` as unorm16.
 #[must_use]
-pub fn encode_transmittance(t: f32) -> u16 {
+pub(crate) fn encode_transmittance(t: f32) -> u16 {
     (t.clamp(0.0, 1.0) * 65535.0 + 0.5) as u16
 }
 
 /// Decodes a unorm16 transmittance.
 #[must_use]
-pub fn decode_transmittance(v: u16) -> f32 {
+pub(crate) fn decode_transmittance(v: u16) -> f32 {
     f32::from(v) * (1.0 / 65535.0)
 }
 
@@ -127,7 +128,7 @@ impl LitScene {
 
     /// Occupancy of grid `grid`, shared.
     #[must_use]
-    pub fn occupancy_shared(&self, grid: usize) -> &Arc<Occupancy> {
+    pub(crate) fn occupancy_shared(&self, grid: usize) -> &Arc<Occupancy> {
         &self.occupancy[grid]
     }
 
@@ -151,13 +152,8 @@ impl LitScene {
     }
 
     /// Sets one record (the light pass writes through this).
-    pub fn set_transmittance(&mut self, volume: usize, rank: usize, light: usize, t: f32) {
+    pub(crate) fn set_transmittance(&mut self, volume: usize, rank: usize, light: usize, t: f32) {
         self.transmittance[volume][rank * self.light_count + light] = encode_transmittance(t);
-    }
-
-    /// The records of one lit volume, `rank · light_count + light`, for bulk writes.
-    pub fn records_mut(&mut self, volume: usize) -> &mut [u16] {
-        &mut self.transmittance[volume]
     }
 
     /// Shadow transmittance of light `light` at unit-cube position `u` of lit volume `volume`,
@@ -172,7 +168,7 @@ impl LitScene {
 
     /// [`Self::sample_transmittance`] of every light at once into `out` (one per light): the
     /// eight cells are looked up once.
-    pub fn sample_transmittances(&self, scene: &Scene, volume: usize, u: Vec3, out: &mut [f32]) {
+    pub(crate) fn sample_transmittances(&self, scene: &Scene, volume: usize, u: Vec3, out: &mut [f32]) {
         let v = &scene.volumes[volume];
         let dims = scene.grid_of(v).dims();
         let occ = &self.occupancy[v.grid];
@@ -209,7 +205,14 @@ impl LitScene {
     /// The density-weighted mean transmittance of every light over the non-empty cells
     /// `lo ..< hi` (clipped to the grid) of lit volume `volume` into `out`: what a coarser
     /// cell made of those cells receives. False (and `out` untouched) when they are all empty.
-    pub fn average_transmittances(&self, scene: &Scene, volume: usize, lo: UVec3, hi: UVec3, out: &mut [f32]) -> bool {
+    pub(crate) fn average_transmittances(
+        &self,
+        scene: &Scene,
+        volume: usize,
+        lo: UVec3,
+        hi: UVec3,
+        out: &mut [f32],
+    ) -> bool {
         let v = &scene.volumes[volume];
         let grid = scene.grid_of(v);
         let dims = grid.dims();

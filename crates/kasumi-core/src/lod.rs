@@ -40,11 +40,15 @@
 //!   is first-order only; keep τ ≲ 0.5).
 //!
 //! With [`LightLevels::Separate`] (the default) the light pass draws each instance at its
-//! light level ([`Lod::apply_light`], from [`crate::light_pass::texels_at_volumes`]), which
-//! does not depend on the camera, and the view pass draws it at `min(view level, τ level)`
-//! ([`Lod::apply`]), reading `Ti` by position across the two levels
-//! ([`crate::view_pass::ViewPass::run_with_light`]): a camera move never reruns the light
-//! pass. [`LightLevels::SameAsView`] keeps one level per instance in both passes (the light
+//! light level for the finest cell's texel ([`Lod::apply_light`], from
+//! [`crate::light_pass::texels_at_volumes`]), which does not depend on the camera. With
+//! [`LightLevels::FollowView`] the automatic shadow texel is no finer than the finest cell the
+//! view draws ([`Lod::light_octaves`]) and each instance is lit at the coarser of that texel's
+//! light level and its view level, so a render lights no finer than it draws. Either way the
+//! view pass draws it at `min(view level, τ level)` ([`Lod::apply`]), reading `Ti` by
+//! position across the two levels ([`crate::view_pass::ViewPass::run_with_light`]): with
+//! `Separate` a camera move never reruns the light pass. [`LightLevels::SameAsView`] keeps one
+//! level per instance in both passes (the light
 //! pass's records are then exactly the cells the view pass draws). Instances whose support
 //! lies wholly outside the view frustum ([`outside_view`]) are dropped from the view pass by
 //! the view pass itself; they still cast shadows. docs/lod.md has the measurements.
@@ -180,11 +184,16 @@ impl MipChain {
 /// Which level the light pass draws each instance at.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum LightLevels {
-    /// From the light-space footprint ([`light_level`]), independent of the camera; the view
-    /// pass reads `Ti` by position from that level (the default: a camera move never reruns
-    /// the light pass).
+    /// From the light-space footprint ([`light_level`]) at the finest cell, independent of
+    /// the camera; the view pass reads `Ti` by position from that level (the default: a
+    /// camera move never reruns the light pass).
     #[default]
     Separate,
+    /// The coarser of the level the light-space footprint allows ([`light_level`]) for a
+    /// shadow texel as coarse as the finest cell the view draws ([`Lod::light_octaves`]), and
+    /// the instance's view level: the light pass models no more than the view shows (a camera
+    /// move that changes a view level re-runs the light pass).
+    FollowView,
     /// The view level in both passes (the single-level pipeline: a camera move that changes a
     /// level invalidates the light pass).
     SameAsView,
@@ -330,7 +339,7 @@ impl Lod {
     fn cell_and_tau(&self, scene: &Scene, i: usize) -> (f32, Vec<f32>) {
         let v = &scene.volumes[i];
         let chain = &self.chains[v.grid];
-        let cell = (v.transform.scale / chain.levels()[0].dims().as_vec3()).max_element();
+        let cell = v.transform.cell_size(chain.levels()[0].dims()).max_element();
         (cell, tau_per_cell(chain, scene.material_of(v).gamma, v.density_scale, cell))
     }
 
@@ -356,6 +365,32 @@ impl Lod {
         light_level(texel, cell, &tau, settings)
     }
 
+    /// Octaves by which the light pass's automatic shadow texel may coarsen for a view that
+    /// draws volume `i` at `view_levels[i]`: `floor(log2(finest drawn cell / finest cell))`
+    /// over the absorbing volumes, at most `max_level`. The shadow buffer then resolves what
+    /// the view draws and no finer (a view that draws every cell at level 2 needs no texel
+    /// finer than a level-2 cell); one instance drawn at level 0, near the camera or too thick
+    /// to coarsen, keeps the finest texel.
+    #[must_use]
+    pub fn light_octaves(&self, scene: &Scene, view_levels: &[u32], max_level: u32) -> u32 {
+        let (mut finest, mut drawn) = (f32::INFINITY, f32::INFINITY);
+        for (i, v) in scene.volumes.iter().enumerate() {
+            let chain = &self.chains[v.grid];
+            if !(scene.material_of(v).absorbs() && v.density_scale > 0.0 && chain.levels()[0].max_density() > 0.0) {
+                continue;
+            }
+            let cell = v.transform.cell_size(chain.levels()[0].dims()).min_element();
+            let level = self.clamp_level(scene, i, view_levels.get(i).copied().unwrap_or(0));
+            finest = finest.min(cell);
+            drawn = drawn.min(cell * (1u32 << level) as f32);
+        }
+        let ratio = drawn / finest;
+        if !(ratio.is_finite() && ratio >= 2.0) {
+            return 0;
+        }
+        (ratio.log2().floor() as u32).min(max_level)
+    }
+
     /// `scene` with every volume's grid replaced by its chosen level (grids are the used
     /// (template, level) pairs, shared by the instances that use them), and what was chosen.
     #[must_use]
@@ -364,10 +399,19 @@ impl Lod {
     }
 
     /// [`Lod::apply`] for the light pass: every volume at [`Lod::light_level`] for the texels
-    /// `texels[i]` of [`crate::light_pass::texels_at_volumes`]; independent of the camera.
+    /// `texels[i]` of [`crate::light_pass::texels_at_volumes`], never finer than
+    /// `view_levels[i]` when given ([`LightLevels::FollowView`]).
     #[must_use]
-    pub fn apply_light(&self, scene: &Scene, settings: &LodSettings, texels: &[f32]) -> (Scene, LodStats) {
-        self.apply_levels(scene, settings, |i| self.light_level(scene, settings, texels[i], i))
+    pub fn apply_light(
+        &self,
+        scene: &Scene,
+        settings: &LodSettings,
+        texels: &[f32],
+        view_levels: Option<&[u32]>,
+    ) -> (Scene, LodStats) {
+        self.apply_levels(scene, settings, |i| {
+            self.light_level(scene, settings, texels[i], i).max(view_levels.map_or(0, |v| v[i]))
+        })
     }
 
     fn apply_levels(&self, scene: &Scene, settings: &LodSettings, level: impl Fn(usize) -> u32) -> (Scene, LodStats) {
@@ -381,7 +425,7 @@ impl Lod {
 
     /// `level` clamped to the levels the chain of volume `i`'s grid holds.
     #[must_use]
-    pub fn clamp_level(&self, scene: &Scene, i: usize, level: u32) -> u32 {
+    pub(crate) fn clamp_level(&self, scene: &Scene, i: usize, level: u32) -> u32 {
         level.min(self.chains[scene.volumes[i].grid].levels().len() as u32 - 1)
     }
 
@@ -390,7 +434,7 @@ impl Lod {
     /// chain: `out.grids` become the used (template, level) pairs in the order of first use,
     /// shared by the instances at the same pair. `per_level` (one count per level, zeroed
     /// here) receives the instances at each level.
-    pub fn write_levels(&self, scene: &Scene, out: &mut Scene, levels: &[u32], per_level: &mut [usize]) {
+    pub(crate) fn write_levels(&self, scene: &Scene, out: &mut Scene, levels: &[u32], per_level: &mut [usize]) {
         per_level.fill(0);
         let mut slot: Vec<Vec<Option<usize>>> = self.chains.iter().map(|c| vec![None; c.levels().len()]).collect();
         out.grids.clear();

@@ -189,11 +189,11 @@ fn merge_group(
 /// Adds volume `v`'s mass, from the coarsest level of `chain` whose cells are at most one
 /// merged cell `h`, trilinearly onto the merged cells (`dims`, corner `lo`).
 fn deposit(v: &Volume, chain: &MipChain, lo: Vec3, h: f32, dims: UVec3, acc: &mut [f32]) {
-    let fine = v.transform.scale / chain.levels()[0].dims().as_vec3();
+    let fine = v.transform.cell_size(chain.levels()[0].dims());
     let level = lod::view_level(h, fine.max_element(), 1.0, chain.levels().len() as u32 - 1) as usize;
     let grid = &chain.levels()[level];
     let gd = grid.dims();
-    let cell_volume = (v.transform.scale / gd.as_vec3()).element_product();
+    let cell_volume = v.transform.cell_size(gd).element_product();
     let k = v.density_scale * cell_volume;
     let d = grid.density();
     let max = dims.as_ivec3() - 1;
@@ -233,7 +233,7 @@ mod tests {
             .iter()
             .map(|v| {
                 let g = scene.grid_of(v);
-                let cell = f64::from((v.transform.scale / g.dims().as_vec3()).element_product());
+                let cell = f64::from(v.transform.cell_size(g.dims()).element_product());
                 g.density().iter().map(|&d| f64::from(d) * cell * f64::from(v.density_scale)).sum::<f64>()
             })
             .sum()

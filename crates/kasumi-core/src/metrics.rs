@@ -13,7 +13,7 @@
 //!   all pixels and RGB channels; `+∞` for identical images.
 //! - [`flip_mean`]: the mean of NVIDIA's FLIP error map (Andersson et al. 2020, "FLIP: A
 //!   Difference Evaluator for Alternating Images", through `nv-flip` 0.1.2, whose FLIP is the
-//!   8-bit LDR variant). Both images go through the documented tone map of [`crate::image`]
+//!   8-bit LDR variant). Both images go through the documented tone map of `crate::image`
 //!   (over [`FlipSettings::background`], at [`FlipSettings::exposure`] stops, clamped,
 //!   sRGB-encoded to 8 bits) and are compared at [`FlipSettings::pixels_per_degree`]
 //!   (default 67: a 0.7 m wide 4K monitor seen from 0.7 m, FLIP's own default). The mean is the

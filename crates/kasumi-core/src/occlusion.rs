@@ -39,11 +39,11 @@
 //! the view pass's gather. The front-to-back dependency is per pixel only, so the buffer is cut
 //! into horizontal bands, each with its own texel rows and its own queue of waiting blocks,
 //! run in parallel: each band walks the whole stream, skips the voxels whose rectangle misses
-//! its rows (one projection of four box corners, [`crate::splat::box_pixel_bounds`]), and a
+//! its rows (one projection of four box corners, `crate::splat::box_pixel_bounds`), and a
 //! voxel is kept when any band it touches sees it. Every argument above holds per pixel, and
 //! each pixel lies in one band. A block is deposited only in the bands whose queues hold it,
 //! which can only delay it (conservative). The dual blocks' minima are a dense array per
-//! template and block size ([`block_minima`]), found from the voxel's centre. Measured against
+//! template and block size (`block_minima`), found from the voxel's centre. Measured against
 //! what it saves in docs/lod.md §2.
 //!
 //! Sources: Greene, Kass & Miller 1993, "Hierarchical Z-buffer visibility" (culling against
@@ -58,7 +58,7 @@ use glam::{Mat3, UVec3, Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::scene::{Aabb, Grid, Scene, View};
-use crate::splat::{MIN_FOOTPRINT_PX, Splat, SplatFrame, SplatStream, box_pixel_bounds};
+use crate::splat::{CellBasis, MIN_FOOTPRINT_PX, Splat, SplatStream, box_pixel_bounds};
 
 /// Occlusion-culling settings.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -117,7 +117,7 @@ struct Band {
     pending: VecDeque<Pending>,
 }
 
-/// The block minima of one template grid at one block edge ([`block_minima`]).
+/// The block minima of one template grid at one block edge (`block_minima`).
 #[derive(Clone, Debug)]
 struct BlockMinima {
     /// The template.
@@ -173,7 +173,7 @@ impl Probes<'_> {
             .for_each(|(c, ((lo, hi), reach))| {
                 for (j, ((lo, hi), reach)) in lo.iter_mut().zip(hi.iter_mut()).zip(reach.iter_mut()).enumerate() {
                     let s = &splats[n - 1 - (c * chunk + j)];
-                    let info = &info[s.frame as usize];
+                    let info = &info[s.basis as usize];
                     let centre = Vec3::from(s.centre);
                     let Some(r) = box_pixel_bounds(view, centre, info.half) else {
                         *lo = OFF_SCREEN;
@@ -278,7 +278,7 @@ impl Occlusion {
         } else {
             self.per_texel = 1;
         }
-        self.prepare_volumes(scene, view, &stream.frames, k);
+        self.prepare_volumes(scene, view, &stream.bases, k);
         let n = stream.splats.len();
         let [rect_lo, rect_hi, reach] = scratch;
         for v in [&mut *rect_lo, &mut *rect_hi, &mut *reach] {
@@ -351,15 +351,15 @@ impl Occlusion {
     /// Per volume its constants, a block size from its cells' size on screen at its centre,
     /// and the block minima of its template at that size (computed once per template and
     /// size, kept while the template lives).
-    fn prepare_volumes(&mut self, scene: &Scene, view: &View, frames: &[SplatFrame], k: u32) {
+    fn prepare_volumes(&mut self, scene: &Scene, view: &View, bases: &[CellBasis], k: u32) {
         let mut minima = Vec::new();
         self.info.clear();
-        for (v, frame) in scene.volumes.iter().zip(frames) {
+        for (v, basis) in scene.volumes.iter().zip(bases) {
             let g = &scene.grids[v.grid];
             let dims = g.dims();
             let centre = v.transform.to_world(Vec3::splat(0.5));
             let z = (centre - view.position).dot(view.forward);
-            let px = frame.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
+            let px = basis.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
             let block = block_cells(px, k);
             let slot = match minima.iter().position(|m: &BlockMinima| m.block == block && Arc::ptr_eq(&m.grid, g)) {
                 Some(j) => j,
@@ -372,13 +372,14 @@ impl Occlusion {
             };
             let m = scene.material_of(v);
             let lin = v.transform.linear();
-            let axes = [lin.col(0) / dims.x as f32, lin.col(1) / dims.y as f32, lin.col(2) / dims.z as f32];
+            let cell = v.transform.cell_axes(dims);
+            let axes = [cell.col(0), cell.col(1), cell.col(2)];
             let occludes = m.absorbs()
                 && (view.orthographic || z > 0.0)
-                && frame.min_edge() >= MIN_FOOTPRINT_PX * view.pixel_world_size(z + 0.5 * v.transform.scale.length());
+                && basis.min_edge() >= MIN_FOOTPRINT_PX * view.pixel_world_size(z + 0.5 * v.transform.scale.length());
             self.info.push(VolumeInfo {
                 along: Vec3::from(axes.map(|a| a.dot(view.forward))),
-                half: frame.view_half_extent(view),
+                half: basis.view_half_extent(view),
                 occludes,
                 to_local: lin.inverse(),
                 translation: v.transform.translation,
@@ -414,13 +415,13 @@ impl Band {
                 continue;
             }
             let s = &splats[n - 1 - rank];
-            let info = &sh.info[s.frame as usize];
+            let info = &sh.info[s.basis as usize];
             let centre = Vec3::from(s.centre);
             let (ty0, ty1) = ((lo[rank] >> 16).max(r0), (hi[rank] >> 16).min(r1 - 1));
             if ty0 > ty1 {
                 // Only its block reaches this band.
                 if let Some(c) = block_corner(info, centre) {
-                    self.push_block(sh, s.frame, info, c);
+                    self.push_block(sh, s.basis, info, c);
                 }
                 continue;
             }
@@ -447,7 +448,7 @@ impl Band {
             if info.occludes
                 && let Some(c) = block_corner(info, centre)
             {
-                self.push_block(sh, s.frame, info, c);
+                self.push_block(sh, s.basis, info, c);
             }
         }
     }
@@ -572,7 +573,7 @@ fn block_corner(info: &VolumeInfo, centre: Vec3) -> Option<UVec3> {
 /// of the cells `b·block ..= b·block + block` (clipped to the grid): a lower bound of the
 /// trilinear field in the box between their centres; 0 for blocks without extent on some axis.
 #[must_use]
-pub fn block_minima(grid: &Grid, block: u32) -> Vec<f32> {
+pub(crate) fn block_minima(grid: &Grid, block: u32) -> Vec<f32> {
     let dims = grid.dims();
     let d = grid.density();
     let block = block.max(1);
@@ -601,7 +602,7 @@ pub fn block_minima(grid: &Grid, block: u32) -> Vec<f32> {
 /// The dual-block edge (cells, a power of two ≤ 16) for a volume whose cells are `cell_px`
 /// pixels: blocks of at least two texels, so that they cover whole texels.
 #[must_use]
-pub fn block_cells(cell_px: f32, texel_px: u32) -> u32 {
+pub(crate) fn block_cells(cell_px: f32, texel_px: u32) -> u32 {
     let want = (2.0 * texel_px as f32 / cell_px.max(1e-6)).ceil();
     if want <= 1.0 { 1 } else { (want as u32).next_power_of_two().min(16) }
 }

@@ -5,7 +5,8 @@
 //! (which adds the CPU compositor); the viewer and engines keep a `Stages` so that a camera
 //! move re-runs only the view pass. [`light_stage`] and [`view_stage`] are the two passes as
 //! plain functions over caller-held buffers (the light pass at the instances' light levels,
-//! which with [`LightLevels::Separate`] do not depend on the camera; the view pass at their
+//! which with [`LightLevels::Separate`] (the default) do not depend on the camera; the view
+//! pass at their
 //! view levels, reading `Ti` across levels), for measuring one pass alone.
 
 use std::time::Instant;
@@ -118,7 +119,7 @@ impl SweepPoint {
 }
 
 /// A quality level: the cheapest point of the measured sweep (docs/lod.md §3,
-/// `tests/lod.rs::quality_sweep`) whose error budget it meets on the core test scenes, the
+/// `quality_sweep` in kasumi-scenes' `tests/lod_cloud.rs`) whose error budget it meets on the core test scenes, the
 /// sub-pixel spheres and a small cloud. The budget is the largest increase of relL2 against
 /// the reference, over those scenes, compared with the finest point.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -220,9 +221,11 @@ pub struct LightStage {
 }
 
 /// The light pass for `scene` at the levels `lod` chooses (level 0 without `lod`). With
-/// [`LightLevels::Separate`] (the default) the levels come from the light-space footprint and
-/// `view` is not read, so the result serves every camera; with [`LightLevels::SameAsView`]
-/// they are `view`'s. `lod` must be built from `scene` with `settings.lod`.
+/// [`LightLevels::Separate`] (the default) the levels come from the light-space footprint at
+/// the finest cell and `view` is not read, so the result serves every camera; with
+/// [`LightLevels::FollowView`] the shadow texel is no finer than the finest cell `view` draws
+/// ([`Lod::light_octaves`]) and no instance is lit finer than `view` draws it; with
+/// [`LightLevels::SameAsView`] they are `view`'s. `lod` must be built from `scene` with `settings.lod`.
 pub fn light_stage(
     scene: &Scene,
     lod: Option<&Lod>,
@@ -231,9 +234,17 @@ pub fn light_stage(
 ) -> Result<LightStage, ModelError> {
     let (light_scene, light) = match (lod, &settings.lod) {
         (Some(lod), Some(ls)) => match ls.light_levels {
+            LightLevels::FollowView => {
+                let view_levels: Vec<u32> = (0..scene.volumes.len()).map(|i| lod.level(scene, view, ls, i)).collect();
+                let light = settings.light.coarsened(lod.light_octaves(scene, &view_levels, ls.max_level));
+                let texels = light_pass::texels_at_volumes(scene, &light)?;
+                let coarse = lod.apply_light(scene, ls, &texels, Some(&view_levels)).0;
+                let light = light.for_coarser(scene, &coarse);
+                (coarse, light)
+            }
             LightLevels::Separate => {
                 let texels = light_pass::texels_at_volumes(scene, &settings.light)?;
-                let coarse = lod.apply_light(scene, ls, &texels).0;
+                let coarse = lod.apply_light(scene, ls, &texels, None).0;
                 let light = settings.light.for_coarser(scene, &coarse);
                 (coarse, light)
             }
@@ -288,6 +299,9 @@ pub struct StreamStats {
     pub instances_per_level: Vec<usize>,
     /// Instances per light level (empty without level of detail).
     pub instances_per_light_level: Vec<usize>,
+    /// Octaves the automatic shadow texel is coarser than the finest stored cell, following
+    /// the finest cell the view draws ([`Lod::light_octaves`]).
+    pub light_octaves: u32,
     /// Voxels of the scene at the view levels (the merged scene's, with merging).
     pub drawn_voxels: usize,
     /// What instance merging did.
@@ -314,6 +328,7 @@ pub fn splat_stream(scene: &Scene, settings: &SplatSettings) -> Result<StreamRep
     let stats = StreamStats {
         instances_per_level: stages.instances_per_level().to_vec(),
         instances_per_light_level: stages.instances_per_light_level().to_vec(),
+        light_octaves: stages.light_octaves(),
         drawn_voxels: stages.drawn_voxels(),
         merge: stages.merge_stats(),
         occluded: stages.occluded(),
@@ -339,7 +354,7 @@ const BYTES_PER_TI: u64 = 2;
 ///   chains (1/7 more) and occupancies (4 B a cell);
 /// - per instance, its voxels at the level that [`crate::lod`] would draw it (the screen
 ///   footprint and the optical depth per cell, estimated from the grid's largest density;
-///   [`drawn_voxel_estimate`]) times [`BYTES_PER_DRAWN_VOXEL`] plus 2 B of `Ti` per light;
+///   [`drawn_voxel_estimate`]) times `BYTES_PER_DRAWN_VOXEL` plus 2 B of `Ti` per light;
 /// - one shadow buffer per light (six faces for a point light) and its copy, 4 B a texel;
 /// - the film (16 B a pixel).
 ///
@@ -362,7 +377,7 @@ pub fn memory_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
     let finest = scene
         .volumes
         .iter()
-        .map(|v| (v.transform.scale / scene.grid_of(v).dims().as_vec3()).min_element())
+        .map(|v| v.transform.cell_size(scene.grid_of(v).dims()).min_element())
         .fold(f32::INFINITY, f32::min);
     let side = match settings.light.resolution {
         light_pass::BufferResolution::Auto { texels_per_cell } => (extent / finest * texels_per_cell).ceil(),
@@ -408,7 +423,7 @@ pub fn drawn_voxel_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
                 let radius = 0.5 * (bounds.max - bounds.min).length();
                 let nearest = (bounds.centre() - view.position).dot(view.forward) - radius;
                 let pixel = if view.orthographic || nearest > 0.0 { view.pixel_world_size(nearest) } else { 0.0 };
-                let cell = (v.transform.scale / dims.as_vec3()).max_element();
+                let cell = v.transform.cell_size(dims).max_element();
                 let tau0 = scene.material_of(v).gamma * v.density_scale * max_density[v.grid] * cell;
                 let by_tau = (0..ls.max_level).take_while(|&l| tau0 * (2u32 << l) as f32 <= ls.max_tau).count();
                 crate::lod::view_level(pixel, cell, ls.bias, ls.max_level).min(by_tau as u32)

@@ -107,7 +107,7 @@ fn mean_tau(scene: &Scene) -> f64 {
     let (mut num, mut den) = (0.0f64, 0.0f64);
     for v in scene.volumes.iter().filter(|v| scene.material_of(v).absorbs()) {
         let g = scene.grid_of(v);
-        let cell = f64::from((v.transform.scale / g.dims().as_vec3()).max_element());
+        let cell = f64::from(v.transform.cell_size(g.dims()).max_element());
         let k = f64::from(scene.material_of(v).gamma * v.density_scale) * cell;
         let cell_volume = f64::from(v.transform.scale.element_product()) / f64::from(g.dims().element_product());
         for &rho in g.density() {
@@ -126,7 +126,7 @@ fn flattest_cell(scene: &Scene) -> f32 {
         .volumes
         .iter()
         .map(|v| {
-            let cell = v.transform.scale / scene.grid_of(v).dims().as_vec3();
+            let cell = v.transform.cell_size(scene.grid_of(v).dims());
             cell.max_element() / cell.min_element().max(f32::MIN_POSITIVE)
         })
         .fold(1.0, f32::max)

@@ -3,7 +3,7 @@
 //!
 //! Every splat lays down optical depth `σ·F` and colour with premultiplied alpha, where `F` is
 //! the exact line integral of the voxel's tent³ kernel along the pixel's ray
-//! ([`crate::kernel`]): `α = 1 − exp(−σF)`, `rgb = α·J`. A non-absorbing emissive voxel has
+//! (`crate::kernel`): `α = 1 − exp(−σF)`, `rgb = α·J`. A non-absorbing emissive voxel has
 //! `σ = 0` and adds `F·ε` with `α = 0`: one blend state (ONE, ONE_MINUS_SRC_ALPHA), one sorted
 //! stream. Integration starts at the eye (`t ≥ 0`), which clips splats exactly at the camera
 //! and keeps a camera inside a volume free of holes.
@@ -27,8 +27,8 @@ pub const MIN_FOOTPRINT_PX: f32 = 1.0;
 pub struct Splat {
     /// World position of the cell centre.
     pub centre: [f32; 3],
-    /// Index into [`SplatStream::frames`].
-    pub frame: u32,
+    /// Index into [`SplatStream::bases`].
+    pub basis: u32,
     /// Extinction at the kernel's peak, `γ·ρ` (world⁻¹); 0 for non-absorbing emission.
     pub sigma: f32,
     /// Absorbing: `J`, radiance per unit extinction. Non-absorbing: emission per unit length
@@ -36,18 +36,18 @@ pub struct Splat {
     pub colour: [f32; 3],
 }
 
-/// The cell frame shared by all splats of one volume instance at one level.
+/// The cell basis shared by all splats of one volume instance at one level.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct SplatFrame {
+pub struct CellBasis {
     /// Rows of the world → kernel-coordinate linear map (`w` unused).
     pub to_kernel: [[f32; 4]; 3],
     /// World edge vectors of one cell (columns of the inverse map; `w` = edge length).
     pub axes: [[f32; 4]; 3],
 }
 
-impl SplatFrame {
-    /// The frame of cells whose world edge vectors are the columns of `cell`.
+impl CellBasis {
+    /// The basis of cells whose world edge vectors are the columns of `cell`.
     #[must_use]
     pub fn from_cell_axes(cell: Mat3) -> Self {
         let inv = cell.inverse();
@@ -78,18 +78,18 @@ impl SplatFrame {
     /// Half-extent of the kernel's support (a cell on every side) along the view's right, up
     /// and forward axes: a box in camera space that holds the support.
     #[must_use]
-    pub fn view_half_extent(&self, view: &View) -> Vec3 {
+    pub(crate) fn view_half_extent(&self, view: &View) -> Vec3 {
         let a = |i: usize| Vec3::new(self.axes[i][0], self.axes[i][1], self.axes[i][2]);
         let along = |u: Vec3| (0..3).map(|i| a(i).dot(u).abs()).sum::<f32>();
         Vec3::new(along(view.right), along(view.up), along(view.forward))
     }
 }
 
-/// Shaded splats in back-to-front order plus their frames.
+/// Shaded splats in back-to-front order plus their bases.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SplatStream {
-    /// Per-instance cell frames.
-    pub frames: Vec<SplatFrame>,
+    /// Per-instance cell bases.
+    pub bases: Vec<CellBasis>,
     /// Splats, farthest first.
     pub splats: Vec<Splat>,
 }
@@ -97,11 +97,11 @@ pub struct SplatStream {
 /// What one splat contributes to the pixel whose centre is `pixel`: premultiplied colour and
 /// alpha (`rgb`, `α`), before blending.
 #[must_use]
-pub fn splat_fragment(view: &View, frame: &SplatFrame, splat: &Splat, pixel: Vec2) -> (Vec3, f32) {
+pub fn splat_fragment(view: &View, basis: &CellBasis, splat: &Splat, pixel: Vec2) -> (Vec3, f32) {
     let centre = Vec3::from(splat.centre);
-    let (pixel, area) = dilate(view, frame, centre, pixel);
+    let (pixel, area) = dilate(view, basis, centre, pixel);
     let ray = view.ray(pixel);
-    let m = frame.to_kernel_mat();
+    let m = basis.to_kernel_mat();
     let f = tent3_line_integral(m * (ray.origin - centre), m * ray.dir, 0.0) * area;
     let colour = Vec3::from(splat.colour);
     if splat.sigma > 0.0 {
@@ -114,9 +114,9 @@ pub fn splat_fragment(view: &View, frame: &SplatFrame, splat: &Splat, pixel: Vec
 
 /// The pixel position at which to evaluate the (possibly dilated) kernel, and the amplitude
 /// factor that keeps its image-plane integral.
-fn dilate(view: &View, frame: &SplatFrame, centre: Vec3, pixel: Vec2) -> (Vec2, f32) {
+fn dilate(view: &View, basis: &CellBasis, centre: Vec3, pixel: Vec2) -> (Vec2, f32) {
     let Some((c, z)) = view.project(centre) else { return (pixel, 1.0) };
-    let px = frame.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
+    let px = basis.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
     if px >= MIN_FOOTPRINT_PX {
         return (pixel, 1.0);
     }
@@ -128,16 +128,16 @@ fn dilate(view: &View, frame: &SplatFrame, centre: Vec3, pixel: Vec2) -> (Vec2, 
 /// clipped to the image; `None` when it is off screen. Splats straddling the eye plane of a
 /// perspective camera get the whole image.
 #[must_use]
-pub fn splat_pixel_bounds(view: &View, frame: &SplatFrame, splat: &Splat) -> Option<[u32; 4]> {
-    box_pixel_bounds(view, Vec3::from(splat.centre), frame.view_half_extent(view))
+pub fn splat_pixel_bounds(view: &View, basis: &CellBasis, splat: &Splat) -> Option<[u32; 4]> {
+    box_pixel_bounds(view, Vec3::from(splat.centre), basis.view_half_extent(view))
 }
 
 /// [`splat_pixel_bounds`] of a splat at `centre` whose support lies in the camera-space box of
-/// half-extents `half` ([`SplatFrame::view_half_extent`]). Over a box with `z > 0`, `x/z` and
+/// half-extents `half` ([`CellBasis::view_half_extent`]). Over a box with `z > 0`, `x/z` and
 /// `y/z` are monotone in each coordinate, so their extremes are at the corners: four
 /// divisions instead of eight projections.
 #[must_use]
-pub fn box_pixel_bounds(view: &View, centre: Vec3, half: Vec3) -> Option<[u32; 4]> {
+pub(crate) fn box_pixel_bounds(view: &View, centre: Vec3, half: Vec3) -> Option<[u32; 4]> {
     let d = centre - view.position;
     let (x, y, z) = (d.dot(view.right), d.dot(view.up), d.dot(view.forward));
     let (w, h) = (view.width as f32, view.height as f32);
@@ -214,14 +214,14 @@ mod tests {
                             Vec3::new(shear * size, 0.7 * size, 0.0),
                             Vec3::new(0.0, 0.0, 1.3 * size),
                         );
-                    let frame = SplatFrame::from_cell_axes(cell);
+                    let basis = CellBasis::from_cell_axes(cell);
                     for centre in [Vec3::ZERO, Vec3::new(1.1, -0.6, 0.5), Vec3::new(-0.2, 0.1, 3.7 - i as f32 * 0.1)] {
-                        let splat = Splat { centre: centre.to_array(), frame: 0, sigma: 1.0, colour: [1.0; 3] };
-                        let bounds = splat_pixel_bounds(view, &frame, &splat);
+                        let splat = Splat { centre: centre.to_array(), basis: 0, sigma: 1.0, colour: [1.0; 3] };
+                        let bounds = splat_pixel_bounds(view, &basis, &splat);
                         for y in 0..h {
                             for x in 0..w {
                                 let (_, a) =
-                                    splat_fragment(view, &frame, &splat, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+                                    splat_fragment(view, &basis, &splat, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
                                 if a > 0.0 {
                                     let [x0, y0, x1, y1] = bounds.expect("a splat that touches a pixel has bounds");
                                     assert!(

@@ -13,14 +13,20 @@
 //!   [`LightLevels::Separate`] (the default) each instance's light level comes from its
 //!   shadow-buffer texel ([`light_pass::texels_at_volumes`], [`Lod::light_level`]), which does
 //!   not read the camera, so the light levels are chosen again only when those inputs change.
-//!   The stage does *not* read irradiance or intensity (the view pass multiplies `Li` in);
+//!   With [`LightLevels::FollowView`] the automatic shadow texel is the finest cell the view
+//!   draws ([`Lod::light_octaves`]) and each instance is lit at the coarser of its texel's
+//!   level and its view level, so the light pass models no more than the view shows and
+//!   re-runs when the view levels change. The stage does *not* read irradiance or intensity
+//!   (the view pass multiplies `Li` in);
 //! - the **view stage** reads everything else that is cheap to compare — camera, image size,
 //!   lights, materials, ambient, compositing, occlusion culling — and the *view levels*
 //!   ([`Lod::level`], from the camera), which it reads `Ti` across
 //!   ([`ViewPass::run_with_light`]).
 //!
-//! So a camera move, even one that changes view levels, never re-runs the light pass, and
-//! dragging a light re-runs the light pass and then the view. While the user drags the caller
+//! So with [`LightLevels::Separate`] a camera move, even one that changes view levels, never
+//! re-runs the light pass, and dragging a light re-runs the light pass and then the view;
+//! with [`LightLevels::FollowView`] a camera move that changes a view level re-runs both,
+//! and a one-shot render lights no finer than it draws. While the user drags the caller
 //! may also *hold* the view levels ([`Stages::update`]'s `hold_levels`): the levels chosen
 //! at the start of the drag stay (choosing them is a loop over the instances), and on release
 //! they are chosen again for the final view. With [`LightLevels::SameAsView`] the light
@@ -79,7 +85,7 @@ impl LightInputs {
 fn light_lod(settings: &SplatSettings) -> Option<LodSettings> {
     settings.lod.map(|ls| match ls.light_levels {
         LightLevels::Separate => LodSettings { bias: 0.0, ..ls },
-        LightLevels::SameAsView => ls,
+        LightLevels::FollowView | LightLevels::SameAsView => ls,
     })
 }
 
@@ -180,6 +186,9 @@ struct LightState {
     inputs: LightInputs,
     /// What the light levels were chosen with ([`light_lod`]).
     lod: Option<LodSettings>,
+    /// Octaves the automatic shadow texel was coarsened by ([`Lod::light_octaves`]; 0 unless
+    /// [`LightLevels::FollowView`]).
+    octaves: u32,
     lit: LitScene,
 }
 
@@ -346,10 +355,23 @@ impl Stages {
         let same_inputs = self.light.as_ref().is_some_and(|l| l.inputs == inputs);
         let same_lod = self.light.as_ref().is_some_and(|l| l.lod == light_lod);
         let mut light_levels_changed = false;
+        let held_octaves = self.light.as_ref().map(|l| l.octaves);
+        let mut octaves = 0;
         if let Some((lod, ls)) = levels {
             let fresh = self.light_scene.is_none();
+            let view_levels = self.view_scene.as_ref().map_or(&[][..], |v| &v.levels);
             let light_scene = Levelled::of(&mut self.light_scene, scene);
             match ls.light_levels {
+                LightLevels::FollowView => {
+                    // The shadow texel and each light level follow what the view draws.
+                    octaves = lod.light_octaves(scene, view_levels, ls.max_level);
+                    if !same_inputs || !same_lod || fresh || view_levels_changed || held_octaves != Some(octaves) {
+                        let texels = light_pass::texels_at_volumes(scene, &settings.light.coarsened(octaves))?;
+                        light_levels_changed = light_scene.set_levels(scene, lod, ls, |i| {
+                            lod.light_level(scene, ls, texels[i], i).max(view_levels[i])
+                        });
+                    }
+                }
                 LightLevels::Separate => {
                     if !same_inputs || !same_lod || fresh {
                         let texels = light_pass::texels_at_volumes(scene, &settings.light)?;
@@ -358,7 +380,6 @@ impl Stages {
                     }
                 }
                 LightLevels::SameAsView => {
-                    let view_levels = self.view_scene.as_ref().map_or(&[][..], |v| &v.levels);
                     light_levels_changed = light_scene.set_levels(scene, lod, ls, |i| view_levels[i]);
                 }
             }
@@ -366,12 +387,13 @@ impl Stages {
         // A change of the level-of-detail settings alone (entering or leaving a drag's
         // interactive frames) re-runs the pass only if it changed a light level.
         let lod_toggled = self.light.as_ref().is_some_and(|l| l.lod.is_some() != light_lod.is_some());
-        if !same_inputs || light_levels_changed || lod_toggled {
+        let octaves_changed = held_octaves.is_some_and(|held| held != octaves);
+        if !same_inputs || light_levels_changed || lod_toggled || octaves_changed {
             let light_scene = self.light_scene.as_ref().map_or(scene, |l| &l.scene);
             let light_settings = match levels {
                 // As `pipeline::light_stage`: coarser light levels keep the buffer's texel.
-                Some((_, ls)) if ls.light_levels == LightLevels::Separate => {
-                    settings.light.for_coarser(scene, light_scene)
+                Some((_, ls)) if ls.light_levels != LightLevels::SameAsView => {
+                    settings.light.coarsened(octaves).for_coarser(scene, light_scene)
                 }
                 _ => settings.light,
             };
@@ -382,7 +404,7 @@ impl Stages {
             };
             // On failure `lit` is dropped, so the next update starts from fresh records.
             light_pass::run(light_scene, &light_settings, &mut lit)?;
-            self.light = Some(LightState { inputs, lod: light_lod, lit });
+            self.light = Some(LightState { inputs, lod: light_lod, octaves, lit });
             self.times.light_pass = t.elapsed().as_secs_f64();
             ran.light_pass = true;
         }
@@ -444,6 +466,14 @@ impl Stages {
     #[must_use]
     pub fn merge_stats(&self) -> MergeStats {
         self.merge_stats
+    }
+
+    /// Octaves the light pass's automatic shadow texel is coarser than the finest stored cell
+    /// ([`Lod::light_octaves`]; 0 before the first update, without level of detail and unless
+    /// [`LightLevels::FollowView`]).
+    #[must_use]
+    pub fn light_octaves(&self) -> u32 {
+        self.light.as_ref().map_or(0, |l| l.octaves)
     }
 
     /// Voxels the latest view pass left out as occluded (0 with culling off).

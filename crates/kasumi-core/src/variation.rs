@@ -253,14 +253,14 @@ pub fn values(param: Param, from: f32, to: f32, count: u32) -> Vec<f32> {
 /// edge of a cell), over the scene's absorbing volumes: the quantity the splat method's
 /// first-order shading wants small.
 #[must_use]
-pub fn max_tau_per_cell(scene: &Scene) -> f32 {
+pub(crate) fn max_tau_per_cell(scene: &Scene) -> f32 {
     scene
         .volumes
         .iter()
         .filter(|v| scene.material_of(v).absorbs())
         .map(|v| {
             let g = scene.grid_of(v);
-            let cell = (v.transform.scale / g.dims().as_vec3()).max_element();
+            let cell = v.transform.cell_size(g.dims()).max_element();
             scene.material_of(v).gamma * v.density_scale * g.max_density() * cell
         })
         .fold(0.0, f32::max)
@@ -268,18 +268,18 @@ pub fn max_tau_per_cell(scene: &Scene) -> f32 {
 
 /// The edge of the finest cell of any volume, world units.
 #[must_use]
-pub fn finest_cell(scene: &Scene) -> f32 {
+pub(crate) fn finest_cell(scene: &Scene) -> f32 {
     scene
         .volumes
         .iter()
-        .map(|v| (v.transform.scale / scene.grid_of(v).dims().as_vec3()).min_element())
+        .map(|v| v.transform.cell_size(scene.grid_of(v).dims()).min_element())
         .fold(f32::INFINITY, f32::min)
 }
 
 /// Pixels spanned by the finest cell at the centre of the scene's bounds (0 when the centre
 /// is behind a perspective camera).
 #[must_use]
-pub fn cell_footprint_px(scene: &Scene) -> f32 {
+pub(crate) fn cell_footprint_px(scene: &Scene) -> f32 {
     let view = scene.view();
     let b = scene.bounds();
     let centre = 0.5 * (b.min + b.max);

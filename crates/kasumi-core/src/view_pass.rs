@@ -1,7 +1,7 @@
 //! The view pass: every non-empty voxel of every volume, shaded for the current view and
 //! sorted back to front into a [`SplatStream`].
 //!
-//! Per voxel it evaluates `J` with [`crate::shading::source`] for the current `ωv` (towards the eye,
+//! Per voxel it evaluates `J` with `crate::shading::source` for the current `ωv` (towards the eye,
 //! or `−forward` for an orthographic camera), with `Li·Ti` from the lights' unshadowed
 //! `Li` at the voxel and the light pass's `Ti` ([`LitScene`]); so a camera move or zoom
 //! needs this pass only, never the light pass. Absorbing voxels carry `σ = γ·ρ` and `J`;
@@ -20,9 +20,9 @@
 //! Where an instance has the same grid in both, the voxel reads its own record, exactly as
 //! [`ViewPass::run`]. Where the light level is coarser, `Ti` is sampled by position,
 //! trilinearly in the instance's unit cube over the coarse records
-//! ([`LitScene::sample_transmittances`], the convention of [`crate::scene::Grid`] sampling).
+//! (`LitScene::sample_transmittances`, the convention of [`crate::scene::Grid`] sampling).
 //! Where it is finer, the voxel takes the density-weighted mean of the records of the fine
-//! cells it is made of ([`LitScene::average_transmittances`]: the mip chain's children
+//! cells it is made of (`LitScene::average_transmittances`: the mip chain's children
 //! `2^k·c ..< 2^k·(c + 1)`), which is what the coarse cell's mass receives.
 //!
 //! [`ViewPass`] keeps its scratch buffers and writes into a caller's `&mut SplatStream`, so a
@@ -36,14 +36,14 @@
 
 use std::sync::Arc;
 
-use glam::{Mat3, UVec3, Vec3};
+use glam::{UVec3, Vec3};
 use rayon::prelude::*;
 
 use crate::lit::{LitScene, Occupancy, cell_coords};
 use crate::occlusion::{Occlusion, OcclusionSettings};
 use crate::scene::{Grid, Scene, View, volume::cell_centre};
 use crate::shading::{LightSample, emission_at, source};
-use crate::splat::{Splat, SplatFrame, SplatStream};
+use crate::splat::{CellBasis, Splat, SplatStream};
 
 /// Voxels shaded per parallel task.
 const BLOCK: usize = 4096;
@@ -104,12 +104,11 @@ impl Lookup {
     }
 }
 
-/// The cell frame of volume `v`: its cell edge vectors in the world.
+/// The cell basis of volume `v`: its cell edge vectors in the world.
 #[must_use]
-pub fn cell_frame(scene: &Scene, volume: usize) -> SplatFrame {
+pub fn cell_basis(scene: &Scene, volume: usize) -> CellBasis {
     let v = &scene.volumes[volume];
-    let dims = scene.grid_of(v).dims().as_vec3();
-    SplatFrame::from_cell_axes(v.transform.linear() * Mat3::from_diagonal(dims.recip()))
+    CellBasis::from_cell_axes(v.transform.cell_axes(scene.grid_of(v).dims()))
 }
 
 /// True when volume `i` contributes anything to an image.
@@ -130,8 +129,8 @@ const CULLED: u32 = u32::MAX;
 /// True when the whole kernel support of a splat at view depth `z` lies behind a perspective
 /// camera: it would add nothing (integration starts at the eye) but would cover the whole
 /// image in [`crate::splat::splat_pixel_bounds`].
-fn behind(view: &View, frame: &SplatFrame, z: f32) -> bool {
-    let a = |i: usize| Vec3::new(frame.axes[i][0], frame.axes[i][1], frame.axes[i][2]).dot(view.forward).abs();
+fn behind(view: &View, basis: &CellBasis, z: f32) -> bool {
+    let a = |i: usize| Vec3::new(basis.axes[i][0], basis.axes[i][1], basis.axes[i][2]).dot(view.forward).abs();
     !view.orthographic && z + a(0) + a(1) + a(2) < 0.0
 }
 
@@ -150,8 +149,8 @@ impl ViewPass {
         Self::default()
     }
 
-    /// Shades and sorts every drawn voxel of `scene` for `view` into `out` (its frames are the
-    /// volumes' cell frames, indexed by volume; its splats farthest first), with the light
+    /// Shades and sorts every drawn voxel of `scene` for `view` into `out` (its bases are the
+    /// volumes' cell bases, indexed by volume; its splats farthest first), with the light
     /// pass's `lit` computed on `scene` itself.
     pub fn run(&mut self, scene: &Scene, lit: &LitScene, view: &View, out: &mut SplatStream) {
         self.run_with_light(scene, scene, lit, view, out);
@@ -177,8 +176,8 @@ impl ViewPass {
                 .zip(&light_scene.volumes)
                 .map(|(v, lv)| Lookup::of(&scene.grids[v.grid], &light_scene.grids[lv.grid])),
         );
-        out.frames.clear();
-        out.frames.extend((0..scene.volumes.len()).map(|i| cell_frame(scene, i)));
+        out.bases.clear();
+        out.bases.extend((0..scene.volumes.len()).map(|i| cell_basis(scene, i)));
         self.offsets.clear();
         self.offsets.push(0);
         let mut total = 0;
@@ -192,7 +191,7 @@ impl ViewPass {
         self.unsorted.resize(total, Splat::default());
         self.keys.resize(total, 0);
         let offsets = &self.offsets;
-        let frames = &out.frames;
+        let bases = &out.bases;
         let lights = scene.lights.len();
         let ctx = Shading { scene, light_scene, lit, view, occupancy: &occupancy, lookups: &self.lookups };
         self.unsorted.par_chunks_mut(BLOCK).zip(self.keys.par_chunks_mut(BLOCK)).enumerate().for_each_init(
@@ -208,7 +207,7 @@ impl ViewPass {
                     }
                     *splat = ctx.shade(vi, g - offsets[vi], samples, ti);
                     let z = (Vec3::from(splat.centre) - view.position).dot(view.forward);
-                    *key = if behind(view, &frames[vi], z) { CULLED } else { depth_key(z) };
+                    *key = if behind(view, &bases[vi], z) { CULLED } else { depth_key(z) };
                 }
             },
         );
@@ -368,7 +367,7 @@ impl Shading<'_> {
         };
         let j = source(m, scene.ambient, ie, normal, omega_v, samples);
         let (sigma, colour) = if m.absorbs() { (m.gamma * rho, j) } else { (0.0, m.gamma * rho * j) };
-        Splat { centre: x.to_array(), frame: vi as u32, sigma, colour: colour.to_array() }
+        Splat { centre: x.to_array(), basis: vi as u32, sigma, colour: colour.to_array() }
     }
 
     /// `Ti` of every light at the voxel of rank `rank`, coordinates `c` and unit-cube centre

@@ -11,7 +11,7 @@ use kasumi_core::merge::MergeSettings;
 use kasumi_core::metrics::rel_l2;
 use kasumi_core::pipeline::{SplatSettings, render_splat};
 use kasumi_core::scene::{Grid, Light};
-use kasumi_core::{Image, Scene, procedural, test_scenes};
+use kasumi_core::{Scene, procedural, test_scenes};
 
 /// Optical depth per unit density along the ray `o + t·d` (unit-cube units, `|d| = 1`)
 /// through the trilinear field of `g`, midpoint rule with `steps` steps over `[0, len]`.
@@ -123,8 +123,8 @@ fn splat_images_of_coarser_levels() {
 
 #[test]
 fn lod_on_many_sub_pixel_spheres() {
+    use kasumi_core::NoProgress;
     use kasumi_core::lod::{LightLevels, Lod, LodSettings};
-    use kasumi_core::progress::NoProgress;
     use kasumi_core::reference::{self, ReferenceSettings};
     // 1,500 spheres of 8³ cells, each cell 0.1–0.3 px: LOD draws them 1–3 levels coarser.
     let s = test_scenes::many_boxes(1500, 96, 72);
@@ -247,10 +247,10 @@ fn same_level_in_both_passes_is_the_single_level_pipeline() {
 /// light stage, and a view whose levels equal the light levels draws exactly the records.
 #[test]
 fn separate_light_levels_do_not_depend_on_the_camera() {
-    use kasumi_core::lod::{Lod, LodSettings};
+    use kasumi_core::lod::{LightLevels, Lod, LodSettings};
     use kasumi_core::pipeline::light_stage;
     let s = test_scenes::many_boxes(1500, 96, 72);
-    let lod = LodSettings::default();
+    let lod = LodSettings { light_levels: LightLevels::Separate, ..LodSettings::default() };
     let settings = SplatSettings { lod: Some(lod), ..SplatSettings::default() };
     let chains = Lod::new(&s, &lod).unwrap();
     let mut far = s.clone();
@@ -268,15 +268,73 @@ fn separate_light_levels_do_not_depend_on_the_camera() {
     assert!(coarse(&far) > coarse(&s), "the coarse view must coarsen more instances");
 }
 
+/// With light levels that follow the view (`LightLevels::FollowView`) the light pass models no
+/// more than the view draws: a far view gets a coarser shadow texel and lights fewer cells, no
+/// instance is lit finer than it is drawn, and `Stages` re-runs the light pass for a camera
+/// move that changes the view levels, its stream then equal to a one-shot render of that view
+/// (and with `Separate` the same moves never re-run it).
+#[test]
+fn followed_light_levels_light_what_the_view_draws() {
+    use kasumi_core::Stages;
+    use kasumi_core::lod::{LightLevels, Lod, LodSettings};
+    use kasumi_core::pipeline::{light_stage, splat_stream};
+    let s = test_scenes::many_boxes(1500, 96, 72);
+    let lod = LodSettings { light_levels: LightLevels::FollowView, ..LodSettings::default() };
+    let settings = SplatSettings { lod: Some(lod), ..SplatSettings::default() };
+    let chains = Lod::new(&s, &lod).unwrap();
+    let mut far = s.clone();
+    (far.film.width, far.film.height) = (24, 18);
+    let view_levels =
+        |x: &Scene| -> Vec<u32> { (0..x.volumes.len()).map(|i| chains.level(x, &x.view(), &lod, i)).collect() };
+    let octaves = |x: &Scene| chains.light_octaves(x, &view_levels(x), lod.max_level);
+    println!("light octaves: 96×72 {}, 24×18 {}", octaves(&s), octaves(&far));
+    assert!(octaves(&far) > octaves(&s), "the far view must coarsen the shadow texel");
+    let near_light = light_stage(&s, Some(&chains), &settings, &s.view()).unwrap();
+    let far_light = light_stage(&far, Some(&chains), &settings, &far.view()).unwrap();
+    assert!(
+        far_light.lit.record_bytes() < near_light.lit.record_bytes(),
+        "the far view lights fewer cells: {} vs {}",
+        far_light.lit.record_bytes(),
+        near_light.lit.record_bytes()
+    );
+    // No instance is lit finer than it is drawn: its light grid has at most its view grid's cells.
+    let (drawn, _) = chains.apply(&far, &far.view(), &lod);
+    for (i, v) in far_light.scene.volumes.iter().enumerate() {
+        let lit = far_light.scene.grid_of(v).dims().element_product();
+        let shown = drawn.grid_of(&drawn.volumes[i]).dims().element_product();
+        assert!(lit <= shown, "volume {i}: lit at {lit} cells, drawn at {shown}");
+    }
+
+    let size = [s.film.width, s.film.height];
+    let moved = |factor: f32| {
+        let mut x = s.clone();
+        let c = &mut x.camera;
+        c.position = c.target + (c.position - c.target) * factor;
+        x
+    };
+    let separate = SplatSettings { lod: Some(LodSettings { light_levels: LightLevels::Separate, ..lod }), ..settings };
+    let (mut follow, mut fixed) = (Stages::new(), Stages::new());
+    follow.update(&s, size, &settings, false).unwrap();
+    fixed.update(&s, size, &separate, false).unwrap();
+    for factor in [2.0, 4.0, 1.0] {
+        let x = moved(factor);
+        let ran = follow.update(&x, size, &settings, false).unwrap();
+        assert!(ran.view && ran.light_pass, "×{factor}: the view levels changed, so the light levels did");
+        assert_eq!(follow.stream().unwrap().1, &splat_stream(&x, &settings).unwrap().stream, "×{factor}");
+        let ran = fixed.update(&x, size, &separate, false).unwrap();
+        assert!(ran.view && !ran.light_pass, "×{factor}: separate light levels ignore the camera");
+    }
+}
+
 /// The error of separate light levels against one level in both passes on the core scenes:
 /// coarser shadow texels (`texels_per_cell` < 1) coarsen the light pass's level (cells of at
 /// most one texel) while the view stays at level 0, against the reference. The table of
 /// docs/lod.md §1: `cargo test --release --workspace --test lod light_levels_on_the_core -- --nocapture`.
 #[test]
 fn light_levels_on_the_core_scenes() {
+    use kasumi_core::NoProgress;
     use kasumi_core::light_pass::{BufferResolution, LightPassSettings};
     use kasumi_core::lod::{LightLevels, LodSettings};
-    use kasumi_core::progress::NoProgress;
     use kasumi_core::reference::{self, ReferenceSettings};
     println!(
         "| scene | texels per cell | relL2 same level | relL2 separate | separate vs same | light pass same / separate (s) |"
@@ -320,99 +378,12 @@ fn light_levels_on_the_core_scenes() {
     }
 }
 
-/// The scenes of the quality sweep: four core scenes at 64×64, the sub-pixel spheres and a
-/// small cloud (`assets/small-cloud.ron`'s camera and sun, 1,500 particles on 8³ templates,
-/// 160×120), each with its reference.
-fn sweep_scenes() -> Vec<(&'static str, Scene, Image)> {
-    use kasumi_core::progress::NoProgress;
-    use kasumi_core::reference::{self, ReferenceSettings};
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/small-cloud.ron");
-    let mut cloud = kasumi_scenes::file::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    cloud.grids.clear();
-    cloud.materials.clear();
-    cloud.volumes.clear();
-    kasumi_scenes::cloud::Params { particles: 1500, template_resolution: 8, ..Default::default() }
-        .append_to(&mut cloud)
-        .unwrap();
-    (cloud.film.width, cloud.film.height) = (160, 120);
-    [
-        ("hg_medium", test_scenes::hg_medium(64, 64)),
-        ("overlapping_spheres", test_scenes::overlapping_spheres(64, 64)),
-        ("point_light", test_scenes::point_light(64, 64)),
-        ("asymmetric_two_lights", test_scenes::asymmetric_two_lights(64, 64)),
-        ("many_boxes 1500", test_scenes::many_boxes(1500, 96, 72)),
-        ("cloud 1500 × 8³", cloud),
-    ]
-    .into_iter()
-    .map(|(name, s)| {
-        let t = std::time::Instant::now();
-        let r =
-            reference::render(&s, &ReferenceSettings { spp: 2, ..ReferenceSettings::default() }, &NoProgress).unwrap();
-        println!("reference {name}: {:.1} s", t.elapsed().as_secs_f64());
-        (name, s, r)
-    })
-    .collect()
-}
-
-/// The measured sweep behind `Quality` (docs/lod.md §3): every `SweepPoint` on every sweep
-/// scene, relL2 against the reference and splat time (light + view + composite, CPU), and per
-/// quality level the cheapest point meeting its budget:
-/// `cargo test --release --workspace --test lod quality_sweep -- --ignored --nocapture`.
-#[test]
-#[ignore = "minutes: 18 settings on six scenes and their references"]
-fn quality_sweep() {
-    use kasumi_core::pipeline::{Quality, SweepPoint};
-    let scenes = sweep_scenes();
-    let points = SweepPoint::all();
-    let mut rows = Vec::new();
-    println!(
-        "| bias | texels per cell | occlusion ε | {} | max added | time (s) |",
-        scenes.iter().map(|s| s.0).collect::<Vec<_>>().join(" | ")
-    );
-    println!("|---|---|---|{}---|---|", "---|".repeat(scenes.len()));
-    let mut finest: Option<Vec<f64>> = None;
-    for p in &points {
-        let (mut errors, mut time) = (Vec::new(), 0.0);
-        for (_, s, r) in &scenes {
-            let (img, t) = render_splat(s, &p.settings()).unwrap();
-            errors.push(rel_l2(&img, r).unwrap());
-            time += t.total();
-        }
-        let base = finest.get_or_insert_with(|| errors.clone());
-        let added = errors.iter().zip(base.iter()).map(|(e, b)| e - b).fold(0.0, f64::max);
-        println!(
-            "| {} | {} | {} | {} | {:.2}% | {:.2} |",
-            p.bias,
-            p.texels_per_cell,
-            p.occlusion.map_or("off".to_string(), |e| e.to_string()),
-            errors.iter().map(|e| format!("{:.2}%", 100.0 * e)).collect::<Vec<_>>().join(" | "),
-            100.0 * added,
-            time
-        );
-        rows.push((*p, added, time));
-    }
-    for q in Quality::ALL {
-        let best = rows.iter().filter(|r| r.1 <= q.budget()).min_by(|a, b| a.2.total_cmp(&b.2)).unwrap();
-        println!(
-            "{}: budget {:.1}% → cheapest {:?} ({:.2}% added, {:.2} s); mapped to {:?}",
-            q.name(),
-            100.0 * q.budget(),
-            best.0,
-            100.0 * best.1,
-            best.2,
-            q.point()
-        );
-        let mapped = rows.iter().find(|r| r.0 == q.point()).unwrap();
-        assert!(mapped.1 <= q.budget(), "{}: the mapped point adds {:.2}%", q.name(), 100.0 * mapped.1);
-    }
-}
-
 /// The quality mapping meets its budgets on a small scene (one of the sweep's): each level's
 /// settings add at most its budget of relL2 against the reference over the finest settings.
 #[test]
 fn quality_levels_meet_their_budgets_on_the_sub_pixel_spheres() {
+    use kasumi_core::NoProgress;
     use kasumi_core::pipeline::Quality;
-    use kasumi_core::progress::NoProgress;
     use kasumi_core::reference::{self, ReferenceSettings};
     let s = test_scenes::many_boxes(1500, 96, 72);
     let reference =
@@ -429,66 +400,6 @@ fn quality_levels_meet_their_budgets_on_the_sub_pixel_spheres() {
     assert_eq!(Quality::for_target(0.015), Some(Quality::High));
     assert_eq!(Quality::for_target(0.001), None);
     assert_eq!(Quality::High.settings(), SplatSettings::default());
-}
-
-/// Peak resident bytes per stage (Linux `VmHWM`, reset between stages through
-/// `/proc/self/clear_refs`) on the cloud generator, divided by the instanced voxels of all
-/// grids and levels: `KASUMI_MEM_PARTICLES=10000 cargo test --release --workspace --test lod
-/// memory_per_stage -- --ignored --nocapture` (docs/lod.md §4).
-#[test]
-#[ignore = "a minute: a 10,000-particle cloud through the light and view passes"]
-fn memory_per_stage() {
-    use kasumi_core::lod::{Lod, LodSettings};
-    use kasumi_core::pipeline::{light_stage, view_stage};
-    use kasumi_core::splat::SplatStream;
-    use kasumi_core::view_pass::ViewPass;
-    fn status(key: &str) -> usize {
-        let s = std::fs::read_to_string("/proc/self/status").expect("Linux /proc/self/status");
-        let line = s.lines().find(|l| l.starts_with(key)).expect("a VmHWM/VmRSS line");
-        line.split_whitespace().nth(1).and_then(|v| v.parse::<usize>().ok()).expect("kB") * 1024
-    }
-    let reset = || std::fs::write("/proc/self/clear_refs", "5").expect("/proc/self/clear_refs");
-    let particles = std::env::var("KASUMI_MEM_PARTICLES").ok().and_then(|v| v.parse().ok()).unwrap_or(10_000u32);
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/small-cloud.ron");
-    let mut s = kasumi_scenes::file::load(&path).unwrap();
-    s.grids.clear();
-    s.materials.clear();
-    s.volumes.clear();
-    kasumi_scenes::cloud::Params { particles, template_resolution: 8, ..Default::default() }.append_to(&mut s).unwrap();
-    let voxels = s.voxel_count();
-    let settings = SplatSettings::default();
-    let view = s.view();
-    let base = status("VmRSS:");
-    reset();
-    let lod = Lod::new(&s, &LodSettings::default()).unwrap();
-    let light = light_stage(&s, Some(&lod), &settings, &view).unwrap();
-    let light_peak = status("VmHWM:");
-    reset();
-    let mut stream = SplatStream::default();
-    view_stage(&s, Some(&lod), &settings, &light, &view, &mut ViewPass::new(), &mut stream);
-    let view_peak = status("VmHWM:");
-    let after = status("VmRSS:");
-    // A second frame with the same buffers (a viewer's steady state): shading scratch and
-    // stream are both scene-sized then.
-    let mut pass = ViewPass::new();
-    view_stage(&s, Some(&lod), &settings, &light, &view, &mut pass, &mut stream);
-    reset();
-    view_stage(&s, Some(&lod), &settings, &light, &view, &mut pass, &mut stream);
-    let frame_peak = status("VmHWM:");
-    let per = |b: usize| b as f64 / voxels as f64;
-    println!(
-        "cloud {particles} × 8³: {voxels} instanced voxels, {} splats, Ti records {} B",
-        stream.splats.len(),
-        light.lit.record_bytes()
-    );
-    println!("| stage | peak RSS (MiB) | above the scene (B per voxel) |");
-    println!("|---|---|---|");
-    println!("| scene loaded | {:.1} | - |", base as f64 / 1048576.0);
-    println!("| light pass | {:.1} | {:.1} |", light_peak as f64 / 1048576.0, per(light_peak - base));
-    println!("| view pass | {:.1} | {:.1} |", view_peak as f64 / 1048576.0, per(view_peak - base));
-    println!("| after (stream + records) | {:.1} | {:.1} |", after as f64 / 1048576.0, per(after - base));
-    println!("| next frame, buffers reused | {:.1} | {:.1} |", frame_peak as f64 / 1048576.0, per(frame_peak - base));
-    assert!(view_peak >= after);
 }
 
 /// The light-space footprint: one directional texel for every instance (a cell edge at one

@@ -2,10 +2,10 @@
 //! splat method measures on every built-in scene: it may over-estimate (it is conservative by
 //! construction) but must never under-estimate by more than 1.5×.
 
+use kasumi_core::NoProgress;
 use kasumi_core::metrics::rel_l2;
 use kasumi_core::pipeline::{SplatSettings, render_splat};
 use kasumi_core::predict::predict;
-use kasumi_core::progress::NoProgress;
 use kasumi_core::reference::{self, ReferenceSettings};
 use kasumi_core::variation::Param;
 use kasumi_core::{Scene, test_scenes};

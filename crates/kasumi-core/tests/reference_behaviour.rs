@@ -9,11 +9,11 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use glam::Vec3;
-use kasumi_core::progress::{Cancelled, NoProgress, Progress};
 use kasumi_core::reference::bvh::{Bvh, safe_recip};
 use kasumi_core::reference::{ReferenceError, ReferenceSettings, acceleration_memory_bytes, render, render_tiles};
 use kasumi_core::scene::Aabb;
 use kasumi_core::test_scenes;
+use kasumi_core::{Cancelled, NoProgress, Progress};
 
 /// Cancels after `after` tiles have been reported.
 struct CancelAfter {

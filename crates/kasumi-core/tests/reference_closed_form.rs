@@ -9,7 +9,7 @@
 //! the closed forms only at O(h²) (see the docs).
 
 use glam::{UVec3, Vec3};
-use kasumi_core::progress::NoProgress;
+use kasumi_core::NoProgress;
 use kasumi_core::reference::{ReferenceSettings, render_tiles};
 use kasumi_core::scene::{Light, Material, MaterialKind, Phase, Scene};
 use kasumi_core::test_scenes::HomogeneousCube;

@@ -4,9 +4,9 @@
 
 use std::time::Instant;
 
+use kasumi_core::NoProgress;
 use kasumi_core::Scene;
 use kasumi_core::metrics::rel_l2;
-use kasumi_core::progress::NoProgress;
 use kasumi_core::reference::{ReferenceSettings, render};
 use kasumi_core::test_scenes;
 

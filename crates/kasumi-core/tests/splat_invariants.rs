@@ -13,7 +13,7 @@ use kasumi_core::procedural;
 use kasumi_core::scene::{Camera, Material, MaterialKind, Projection, Scene, Transform, Volume};
 use kasumi_core::splat::{Compositing, Splat, SplatStream, splat_fragment};
 use kasumi_core::test_scenes;
-use kasumi_core::view_pass::{ViewPass, cell_frame};
+use kasumi_core::view_pass::{ViewPass, cell_basis};
 use kasumi_core::{Image, light_pass};
 
 fn render(scene: &Scene) -> Image {
@@ -133,17 +133,17 @@ fn albedo_zero_gives_emission_only() {
 fn many_thin_splats_reach_the_right_transmittance() {
     let s = test_scenes::homogeneous_cube(9, 9);
     let view = s.view();
-    let frame = cell_frame(&s, 0);
+    let basis = cell_basis(&s, 0);
     let centre = Vec3::ZERO;
-    let probe = Splat { centre: centre.to_array(), frame: 0, sigma: 1.0, colour: [1.0; 3] };
+    let probe = Splat { centre: centre.to_array(), basis: 0, sigma: 1.0, colour: [1.0; 3] };
     let pixel = Vec2::new(4.5, 4.5);
     // σ such that the centre pixel gets α = 1e-4 per splat.
-    let (_, a1) = splat_fragment(&view, &frame, &probe, pixel);
+    let (_, a1) = splat_fragment(&view, &basis, &probe, pixel);
     let f = -(1.0f32 - a1).ln();
     let sigma = -(1.0f32 - 1e-4).ln() / f;
     let n = 20_000;
     let stream =
-        SplatStream { frames: vec![frame], splats: vec![Splat { sigma, colour: [0.5, 0.25, 1.0], ..probe }; n] };
+        SplatStream { bases: vec![basis], splats: vec![Splat { sigma, colour: [0.5, 0.25, 1.0], ..probe }; n] };
     let mut img = Image::new(1, 1);
     CpuCompositor::default().composite(&view, &stream, Compositing::Physical, &mut img);
     let t = 1.0 - img.get(4, 4).w;

@@ -6,10 +6,10 @@
 use std::time::Instant;
 
 use glam::{UVec3, Vec3};
+use kasumi_core::NoProgress;
 use kasumi_core::metrics::{rel_l2, rel_l2_blocks};
 use kasumi_core::pipeline::{SplatSettings, render_splat};
 use kasumi_core::procedural;
-use kasumi_core::progress::NoProgress;
 use kasumi_core::reference::{self, ReferenceSettings};
 use kasumi_core::scene::{Camera, Projection};
 use kasumi_core::{Image, Scene, test_scenes};

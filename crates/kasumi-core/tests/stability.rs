@@ -15,9 +15,9 @@
 //! | interpenetration (`overlapping_spheres`) | as placed: 1.21% | concentric: 2.04% |
 //! | camera into the medium (`gaussian_blob`) | outside: 0.72% | 0.1 of the distance: 4.16% |
 
+use kasumi_core::NoProgress;
 use kasumi_core::metrics::rel_l2;
 use kasumi_core::pipeline::{SplatSettings, render_splat};
-use kasumi_core::progress::NoProgress;
 use kasumi_core::reference::{self, ReferenceSettings};
 use kasumi_core::variation::Param;
 use kasumi_core::{Scene, test_scenes};

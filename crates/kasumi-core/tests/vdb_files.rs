@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use glam::{IVec3, UVec3, Vec3};
-use kasumi_core::io::vdb::{self, GridClass, LoadOptions, VdbError};
+use glam::{DVec3, IVec3, UVec3, Vec3};
+use kasumi_core::io::vdb::{self, BrickValues, GridClass, Layout, LoadOptions, Loaded, VdbError};
 use kasumi_core::io::vol::VolGrid;
 
 fn repo() -> PathBuf {
@@ -17,6 +17,9 @@ fn smoke() -> PathBuf {
 fn data(name: &str) -> PathBuf {
     repo().join("tests/data").join(name)
 }
+
+mod vdb_writer;
+use vdb_writer::mostly_empty;
 
 #[test]
 fn smoke_vdb_loads_with_its_active_voxels_and_box() {
@@ -190,4 +193,121 @@ fn world_boxes_place_the_grid_as_the_file_does() {
     let c = (0.5 * (d.world_min + d.world_max)).as_vec3();
     assert!(c.abs().max_element() < 2.0 * d.map.scale.x as f32, "{c}");
     assert!(Vec3::ZERO.distance(c) < 1.0);
+}
+
+#[test]
+fn a_mostly_empty_large_grid_loads_sparse_with_memory_of_its_leaves() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("far.vdb");
+    std::fs::write(&p, mostly_empty().0).unwrap();
+    // Dense, its 1000³ box is refused; the message names the way out.
+    let e = vdb::load_density(&p, None, None, &LoadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("far.vdb") && e.contains("1000×1000×1000") && e.contains("layout: Sparse"), "{e}");
+    for layout in [Layout::Auto, Layout::Sparse] {
+        let opts = LoadOptions { layout, ..LoadOptions::default() };
+        let Loaded::Sparse(b) = vdb::load(&p, None, None, &opts).unwrap() else { panic!("{layout:?}: not sparse") };
+        assert_eq!((b.index_min, b.dims), (IVec3::ZERO, UVec3::splat(1000)));
+        assert_eq!(b.active_voxels, 2 + 512);
+        assert_eq!(b.bricks.len(), 3, "two leaves and one tile");
+        assert_eq!(b.stored_cells(), 2 * 512, "memory of the leaves only, not of the 10⁹-cell box");
+        let offsets: Vec<UVec3> = b.bricks.iter().map(|k| k.offset).collect();
+        assert_eq!(offsets, [UVec3::ZERO, UVec3::new(0, 0, 8), UVec3::splat(992)]);
+        assert_eq!(b.bricks[1].values, BrickValues::Constant(0.25));
+        let BrickValues::Cells(v) = &b.bricks[2].values else { panic!() };
+        assert_eq!((v[511], v.iter().filter(|&&x| x > 0.0).count()), (0.5, 1), "x fastest: (7, 7, 7) is last");
+        assert_eq!(b.world_min, DVec3::splat(-0.25));
+        assert_eq!(b.world_max, DVec3::splat(499.75));
+    }
+    // The brick limit names the file, the grid and the fix.
+    let opts = LoadOptions { layout: Layout::Sparse, max_bricks: 2, ..LoadOptions::default() };
+    let e = vdb::load(&p, None, None, &opts).unwrap_err().to_string();
+    assert!(e.contains("far.vdb") && e.contains("\"density\"") && e.contains("3 bricks") && e.contains("crop"), "{e}");
+    let opts = LoadOptions { layout: Layout::Sparse, max_brick_cells: 1000, ..LoadOptions::default() };
+    let e = vdb::load(&p, None, None, &opts).unwrap_err().to_string();
+    assert!(e.contains("far.vdb") && e.contains("1000 cells") && e.contains("crop"), "{e}");
+}
+
+#[test]
+fn sparse_bricks_hold_exactly_the_dense_cells() {
+    for (file, fog) in [(smoke(), false), (data("smoke-blosc.nvdb"), false), (data("sphere.vdb"), true)] {
+        let opts = |layout| LoadOptions { fog_from_level_set: fog, layout, ..LoadOptions::default() };
+        let Loaded::Dense(d) = vdb::load(&file, None, None, &opts(Layout::Auto)).unwrap() else {
+            panic!("{}: Auto keeps small boxes dense", file.display())
+        };
+        let Loaded::Sparse(s) = vdb::load(&file, None, None, &opts(Layout::Sparse)).unwrap() else { panic!() };
+        assert_eq!((s.index_min, s.dims, s.world_min, s.world_max), (d.index_min, d.dims, d.world_min, d.world_max));
+        let mut covered = 0usize;
+        for b in &s.bricks {
+            let n = b.dims.element_product() as usize;
+            for i in 0..n {
+                let c = b.offset
+                    + UVec3::new(
+                        i as u32 % b.dims.x,
+                        (i as u32 / b.dims.x) % b.dims.y,
+                        i as u32 / (b.dims.x * b.dims.y),
+                    );
+                let dense = d.density[((c.z * d.dims.y + c.y) * d.dims.x + c.x) as usize];
+                let v = match &b.values {
+                    BrickValues::Cells(v) => v[i],
+                    BrickValues::Constant(v) => *v,
+                };
+                assert_eq!(v, dense, "{}: cell {c}", file.display());
+                covered += usize::from(v > 0.0);
+            }
+        }
+        let nonzero = d.density.iter().filter(|&&v| v > 0.0).count();
+        assert_eq!(covered, nonzero, "{}: every non-zero cell is in one brick", file.display());
+        println!(
+            "{}: {} bricks, {} of {} cells stored",
+            file.display(),
+            s.bricks.len(),
+            s.stored_cells(),
+            d.density.len()
+        );
+    }
+}
+
+#[test]
+fn sparse_bricks_carry_temperatures_on_their_own_cells() {
+    let opts = LoadOptions { layout: Layout::Sparse, ..LoadOptions::default() };
+    let Loaded::Sparse(s) = vdb::load(&smoke(), None, Some("density"), &opts).unwrap() else { panic!() };
+    for b in &s.bricks {
+        // With temperatures no brick is constant: each keeps its cells' own values.
+        let (BrickValues::Cells(v), Some(t)) = (&b.values, &b.temperature) else { panic!("{b:?}") };
+        assert_eq!(v, t);
+    }
+}
+
+#[test]
+fn lying_and_truncated_descriptors_are_refused_before_the_grid_is_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("lie.vdb");
+    let (bytes, pos_at) = mostly_empty();
+    // The end offset points a terabyte past the end of the file.
+    let mut lie = bytes.clone();
+    lie[pos_at + 16..pos_at + 24].copy_from_slice(&(1i64 << 40).to_le_bytes());
+    std::fs::write(&p, &lie).unwrap();
+    let e = vdb::load_density(&p, None, None, &LoadOptions::default()).unwrap_err();
+    let VdbError::Format { offset, .. } = &e else { panic!("{e}") };
+    assert_eq!(*offset, pos_at as u64, "{e}");
+    let e = e.to_string();
+    assert!(e.contains("lie.vdb") && e.contains(&format!("byte {pos_at}")) && e.contains("1099511627776"), "{e}");
+    // Cut inside the leaves' values: refused from the descriptor, not deep in the tree.
+    std::fs::write(&p, &bytes[..bytes.len() - 100]).unwrap();
+    let e = vdb::load_density(&p, None, None, &LoadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains(&format!("byte {pos_at}: grid descriptor 0")) && e.contains("truncated"), "{e}");
+    // A 9 GiB file (sparse on disk) whose descriptor lies: refused from its offsets, unread,
+    // not for its length.
+    let big = dir.path().join("big.vdb");
+    std::fs::write(&big, &lie).unwrap();
+    std::fs::OpenOptions::new().write(true).open(&big).unwrap().set_len(9 << 30).unwrap();
+    let t = Instant::now();
+    let e = vdb::load_density(&big, None, None, &LoadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains(&format!("byte {pos_at}: grid descriptor 0")), "{e}");
+    // The same 9 GiB file with an honest descriptor: only the grid's bytes are read.
+    std::fs::write(&big, &bytes).unwrap();
+    std::fs::OpenOptions::new().write(true).open(&big).unwrap().set_len(9 << 30).unwrap();
+    let Loaded::Sparse(b) = vdb::load(&big, None, None, &LoadOptions::default()).unwrap() else { panic!() };
+    assert_eq!(b.bricks.len(), 3);
+    println!("9 GiB files answered in {:?}", t.elapsed());
 }

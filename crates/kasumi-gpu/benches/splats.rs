@@ -16,7 +16,7 @@ use kasumi_core::compositor::CpuCompositor;
 use kasumi_core::light_pass::{self, LightPassSettings};
 use kasumi_core::lit::LitScene;
 use kasumi_core::scene::{Camera, Projection, View};
-use kasumi_core::splat::{Compositing, Splat, SplatFrame, SplatStream};
+use kasumi_core::splat::{CellBasis, Compositing, Splat, SplatStream};
 use kasumi_core::view_pass::ViewPass;
 use kasumi_core::{Image, test_scenes};
 use kasumi_gpu::{
@@ -46,35 +46,35 @@ fn stream(count: usize, cell_px: f32, rotated: bool) -> (View, SplatStream) {
         (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
     };
     let cell = Mat3::from_diagonal(Vec3::splat(h));
-    let frames: Vec<SplatFrame> = if rotated {
+    let bases: Vec<CellBasis> = if rotated {
         (0..64)
             .map(|_| {
                 let axis = Vec3::new(unit(), unit(), unit()).normalize_or(Vec3::X);
-                SplatFrame::from_cell_axes(Mat3::from_axis_angle(axis, unit() * std::f32::consts::PI) * cell)
+                CellBasis::from_cell_axes(Mat3::from_axis_angle(axis, unit() * std::f32::consts::PI) * cell)
             })
             .collect()
     } else {
-        vec![SplatFrame::from_cell_axes(cell)]
+        vec![CellBasis::from_cell_axes(cell)]
     };
     let mut splats: Vec<Splat> = (0..count as u32)
         .map(|i| Splat {
             centre: [unit() * 0.9, unit() * 0.9, unit()],
-            frame: i % frames.len() as u32,
+            basis: i % bases.len() as u32,
             sigma: 2.0 / h,
             colour: [0.8, 0.7, 0.6],
         })
         .collect();
     splats.sort_by(|a, b| a.centre[2].total_cmp(&b.centre[2]));
-    (view, SplatStream { frames, splats })
+    (view, SplatStream { bases, splats })
 }
 
 /// Pixels a frame draws: the areas of kasumi's polygons and of the raw quads' rectangles.
 fn covered_pixels(view: &View, stream: &SplatStream) -> (f64, f64) {
     stream.splats.iter().fold((0.0, 0.0), |(polygons, rects), s| {
-        let frame = &stream.frames[s.frame as usize];
-        let area = splat_polygon(view, frame, s)
+        let basis = &stream.bases[s.basis as usize];
+        let area = splat_polygon(view, basis, s)
             .map_or(0.0, |p| (0..6).map(|i| f64::from(p[i].perp_dot(p[(i + 1) % 6]))).sum::<f64>().abs() / 2.0);
-        let rect = splat_quad_bounds(view, frame, s).map_or(0.0, |[x0, y0, x1, y1]| f64::from((x1 - x0) * (y1 - y0)));
+        let rect = splat_quad_bounds(view, basis, s).map_or(0.0, |[x0, y0, x1, y1]| f64::from((x1 - x0) * (y1 - y0)));
         (polygons + area, rects + rect)
     })
 }
@@ -107,7 +107,7 @@ impl RawQuads {
             .splats
             .iter()
             .map(|s| {
-                splat_quad_bounds(view, &stream.frames[s.frame as usize], s).map_or([0.0; 4], |b| b.map(|v| v as f32))
+                splat_quad_bounds(view, &stream.bases[s.basis as usize], s).map_or([0.0; 4], |b| b.map(|v| v as f32))
             })
             .collect();
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {

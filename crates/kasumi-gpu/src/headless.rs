@@ -33,7 +33,7 @@ use kasumi_core::splat::{Compositing, Splat, SplatStream};
 use crate::context::GpuContext;
 use crate::error::{GpuError, checked};
 use crate::passes::{colour_pass, render_target};
-use crate::renderer::{SplatRenderer, TargetDesc, Tile, check_frames, check_view, splat_quad_bounds};
+use crate::renderer::{SplatRenderer, TargetDesc, Tile, check_bases, check_view, splat_quad_bounds};
 
 /// Default cap on splats held on the device at once: 8 Mi splats, 256 MiB.
 pub const DEFAULT_MAX_RESIDENT_SPLATS: usize = 8 << 20;
@@ -138,7 +138,7 @@ impl HeadlessRenderer {
         self.context.check_lost()?;
         check_view(view)?;
         // Checked on the whole stream so that errors name the splat's index in it, not in a run.
-        check_frames(&stream.frames, &stream.splats)?;
+        check_bases(&stream.bases, &stream.splats)?;
         let desc = TargetDesc::for_compositing(compositing);
         let tile = self.tile_size(view.width, view.height);
         let slot = match compositing {
@@ -206,9 +206,9 @@ impl Grid {
         }
         let mut bins = vec![Vec::new(); self.count()];
         for (i, splat) in (0u32..).zip(&stream.splats) {
-            let Some(frame) = stream.frames.get(splat.frame as usize) else { continue };
+            let Some(basis) = stream.bases.get(splat.basis as usize) else { continue };
             // The GPU draws nothing for a splat without bounds.
-            let Some([x0, y0, x1, y1]) = splat_quad_bounds(view, frame, splat) else { continue };
+            let Some([x0, y0, x1, y1]) = splat_quad_bounds(view, basis, splat) else { continue };
             for row in y0 / self.tile[1]..=(y1 - 1) / self.tile[1] {
                 for column in x0 / self.tile[0]..=(x1 - 1) / self.tile[0] {
                     bins[row as usize * self.columns as usize + column as usize].push(i);
@@ -296,7 +296,7 @@ impl Job<'_> {
         run: &[Splat],
     ) -> Result<(), GpuError> {
         let (device, queue) = (&self.context.device, &self.context.queue);
-        renderer.prepare_tile(device, queue, self.view, tile, None, &self.stream.frames, run)?;
+        renderer.prepare_tile(device, queue, self.view, tile, None, &self.stream.bases, run)?;
         let during = || format!("drawing {} splats into the tile at {:?}", run.len(), tile.origin);
         checked(device, during, || {
             let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("kasumi") });

@@ -2,7 +2,7 @@
 //!
 //! [`SplatRenderer`] owns a render pipeline for one target format and blend state and the
 //! buffers of the stream it last prepared. The stream is uploaded as storage buffers (32-byte
-//! splats, 96-byte frames) and drawn as `draw(0..6, 0..n)` triangle strips per chunk; chunks are
+//! splats, 96-byte bases) and drawn as `draw(0..6, 0..n)` triangle strips per chunk; chunks are
 //! as large as the device's storage-binding and buffer limits allow, so a stream of any length
 //! draws in a few calls, in order. The shader (`shaders/splat.wgsl`) is a port of
 //! `kasumi_core::splat::splat_fragment`: it evaluates the exact tent³ line integral at each
@@ -28,7 +28,7 @@ use std::num::NonZeroU64;
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec2, Vec3};
 use kasumi_core::scene::View;
-use kasumi_core::splat::{Compositing, MIN_FOOTPRINT_PX, Splat, SplatFrame, SplatStream};
+use kasumi_core::splat::{CellBasis, Compositing, MIN_FOOTPRINT_PX, Splat, SplatStream};
 
 use crate::error::{GpuError, checked};
 use crate::passes::{ShaderPipeline, colour_pass};
@@ -37,7 +37,7 @@ use crate::passes::{ShaderPipeline, colour_pass};
 pub const SPLAT_SHADER: &str = include_str!("../../../shaders/splat.wgsl");
 
 const SPLAT_BYTES: u64 = size_of::<Splat>() as u64;
-const FRAME_BYTES: u64 = size_of::<SplatFrame>() as u64;
+const BASIS_BYTES: u64 = size_of::<CellBasis>() as u64;
 
 /// An engine's depth buffer, which ends every pixel's volume integral at the opaque surface it
 /// stores: volumes behind geometry are hidden, volumes in front are untouched, and a surface
@@ -153,7 +153,7 @@ pub struct SplatRenderer {
     depth_layout: Option<wgpu::BindGroupLayout>,
     depth_bind_group: Option<wgpu::BindGroup>,
     uniform: wgpu::Buffer,
-    frames: Option<(wgpu::Buffer, u64)>,
+    bases: Option<(wgpu::Buffer, u64)>,
     chunks: Vec<Chunk>,
     splats_per_draw: u64,
 }
@@ -246,7 +246,7 @@ impl SplatRenderer {
             depth_layout,
             depth_bind_group: None,
             uniform,
-            frames: None,
+            bases: None,
             chunks: Vec::new(),
             splats_per_draw,
         }
@@ -285,10 +285,10 @@ impl SplatRenderer {
         depth: Option<EngineDepth<'_>>,
         stream: &SplatStream,
     ) -> Result<(), GpuError> {
-        self.prepare_splats(device, queue, view, depth, &stream.frames, &stream.splats)
+        self.prepare_splats(device, queue, view, depth, &stream.bases, &stream.splats)
     }
 
-    /// [`SplatRenderer::prepare`] with the frames and a run of the splats (streams too large to
+    /// [`SplatRenderer::prepare`] with the bases and a run of the splats (streams too large to
     /// hold on the device at once are prepared and drawn a run at a time).
     pub fn prepare_splats(
         &mut self,
@@ -296,10 +296,10 @@ impl SplatRenderer {
         queue: &wgpu::Queue,
         view: &View,
         depth: Option<EngineDepth<'_>>,
-        frames: &[SplatFrame],
+        bases: &[CellBasis],
         splats: &[Splat],
     ) -> Result<(), GpuError> {
-        self.prepare_tile(device, queue, view, Tile::whole(view), depth, frames, splats)
+        self.prepare_tile(device, queue, view, Tile::whole(view), depth, bases, splats)
     }
 
     /// [`SplatRenderer::prepare_splats`] into a target that is `tile` of `view`'s image. Out
@@ -312,11 +312,11 @@ impl SplatRenderer {
         view: &View,
         tile: Tile,
         depth: Option<EngineDepth<'_>>,
-        frames: &[SplatFrame],
+        bases: &[CellBasis],
         splats: &[Splat],
     ) -> Result<(), GpuError> {
         check_view(view)?;
-        check_frames(frames, splats)?;
+        check_bases(bases, splats)?;
         if tile.size[0] == 0 || tile.size[1] == 0 {
             return Err(GpuError::Target(format!("tile size {}×{} must be at least 1×1", tile.size[0], tile.size[1])));
         }
@@ -348,34 +348,34 @@ impl SplatRenderer {
                 ));
             }
         };
-        let during = || format!("uploading {} splats and {} frames", splats.len(), frames.len());
+        let during = || format!("uploading {} splats and {} bases", splats.len(), bases.len());
         checked(device, during, || {
             queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&view_uniform(view, tile, world_from_clip)));
-            self.upload_frames(device, queue, frames);
+            self.upload_bases(device, queue, bases);
             self.upload_splats(device, queue, splats);
             self.bind(device);
         })
         .inspect_err(|_| {
             // Buffers that failed to allocate are invalid: draw nothing, reallocate next time.
-            self.frames = None;
+            self.bases = None;
             self.chunks.clear();
         })
     }
 
-    fn upload_frames(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, frames: &[SplatFrame]) {
-        // An empty storage binding is invalid: keep at least one (unused) frame.
-        let bytes = (frames.len() as u64).max(1) * FRAME_BYTES;
-        if self.frames.as_ref().is_none_or(|(_, cap)| *cap < bytes) {
+    fn upload_bases(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, bases: &[CellBasis]) {
+        // An empty storage binding is invalid: keep at least one (unused) basis.
+        let bytes = (bases.len() as u64).max(1) * BASIS_BYTES;
+        if self.bases.as_ref().is_none_or(|(_, cap)| *cap < bytes) {
             let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("kasumi frames"),
+                label: Some("kasumi bases"),
                 size: bytes,
                 usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
-            self.frames = Some((buffer, bytes));
+            self.bases = Some((buffer, bytes));
         }
-        if let Some((buffer, _)) = &self.frames {
-            queue.write_buffer(buffer, 0, bytemuck::cast_slice(frames));
+        if let Some((buffer, _)) = &self.bases {
+            queue.write_buffer(buffer, 0, bytemuck::cast_slice(bases));
         }
     }
 
@@ -413,7 +413,7 @@ impl SplatRenderer {
     }
 
     fn bind(&mut self, device: &wgpu::Device) {
-        let Some((frames, _)) = &self.frames else { return };
+        let Some((bases, _)) = &self.bases else { return };
         for chunk in &mut self.chunks {
             chunk.bind_group = (chunk.count > 0).then(|| {
                 device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -421,7 +421,7 @@ impl SplatRenderer {
                     layout: &self.layout,
                     entries: &[
                         wgpu::BindGroupEntry { binding: 0, resource: self.uniform.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 1, resource: frames.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: bases.as_entire_binding() },
                         wgpu::BindGroupEntry { binding: 2, resource: chunk.buffer.as_entire_binding() },
                     ],
                 })
@@ -474,13 +474,13 @@ fn view_uniform(view: &View, tile: Tile, world_from_clip: Mat4) -> ViewUniform {
     }
 }
 
-/// Every splat's frame index exists.
-pub(crate) fn check_frames(frames: &[SplatFrame], splats: &[Splat]) -> Result<(), GpuError> {
-    match splats.iter().position(|s| s.frame as usize >= frames.len()) {
+/// Every splat's basis index exists.
+pub(crate) fn check_bases(bases: &[CellBasis], splats: &[Splat]) -> Result<(), GpuError> {
+    match splats.iter().position(|s| s.basis as usize >= bases.len()) {
         Some(bad) => Err(GpuError::Stream(format!(
-            "splats[{bad}].frame = {} but the stream has {} frames",
-            splats[bad].frame,
-            frames.len()
+            "splats[{bad}].basis = {} but the stream has {} bases",
+            splats[bad].basis,
+            bases.len()
         ))),
         None => Ok(()),
     }
@@ -523,22 +523,22 @@ const GUARD_IMAGES: f32 = 8.0;
 /// straddling the eye plane, or reaching beyond 8 image half-sizes, get the whole image.
 /// `None` for a cell without area.
 #[must_use]
-pub fn splat_polygon(view: &View, frame: &SplatFrame, splat: &Splat) -> Option<[Vec2; 6]> {
+pub fn splat_polygon(view: &View, basis: &CellBasis, splat: &Splat) -> Option<[Vec2; 6]> {
     let centre = Vec3::from(splat.centre);
-    let axis = |i: usize| Vec3::new(frame.axes[i][0], frame.axes[i][1], frame.axes[i][2]);
-    let (a, m) = ([axis(0), axis(1), axis(2)], frame.to_kernel_mat());
+    let axis = |i: usize| Vec3::new(basis.axes[i][0], basis.axes[i][1], basis.axes[i][2]);
+    let (a, m) = ([axis(0), axis(1), axis(2)], basis.to_kernel_mat());
     let projected = view.project(centre);
     let (c, z) = projected.unwrap_or((Vec2::ZERO, 0.0));
     let z_min = z - a.iter().map(|a| a.dot(view.forward).abs()).sum::<f32>();
     let d = centre - view.position;
-    let radius = frame.axes[0][3] + frame.axes[1][3] + frame.axes[2][3];
+    let radius = basis.axes[0][3] + basis.axes[1][3] + basis.axes[2][3];
     let depth = if view.orthographic { 1.0 } else { z_min };
     let reach = (Vec2::new(d.dot(view.right).abs(), d.dot(view.up).abs()) + radius) / depth;
     let half_image = Vec2::new(view.half_extent * view.aspect(), view.half_extent);
     let whole = (!view.orthographic && z_min <= 0.0) || reach.cmpgt(GUARD_IMAGES * half_image).any();
     let mut scale = 1.0;
     if projected.is_some() {
-        let px = frame.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
+        let px = basis.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
         if px < MIN_FOOTPRINT_PX {
             scale = px / MIN_FOOTPRINT_PX;
         }
@@ -575,8 +575,8 @@ pub fn splat_polygon(view: &View, frame: &SplatFrame, splat: &Splat) -> Option<[
 /// it is exactly zero, so it is a tighter stand-in for
 /// [`kasumi_core::splat::splat_pixel_bounds`]. `None` when nothing is drawn.
 #[must_use]
-pub fn splat_quad_bounds(view: &View, frame: &SplatFrame, splat: &Splat) -> Option<[u32; 4]> {
-    let polygon = splat_polygon(view, frame, splat)?;
+pub fn splat_quad_bounds(view: &View, basis: &CellBasis, splat: &Splat) -> Option<[u32; 4]> {
+    let polygon = splat_polygon(view, basis, splat)?;
     let lo = polygon.iter().fold(Vec2::INFINITY, |lo, &p| lo.min(p));
     let hi = polygon.iter().fold(Vec2::NEG_INFINITY, |hi, &p| hi.max(p));
     let x0 = lo.x.floor().max(0.0);
@@ -663,7 +663,7 @@ mod tests {
             for (k, cell) in [0.3f32, 0.05, 0.004].into_iter().enumerate() {
                 let rot = Mat3::from_quat(Quat::from_euler(glam::EulerRot::XYZ, 0.4 * k as f32, 0.9, 0.2));
                 for shape in [rot, rot * shear, Mat3::IDENTITY] {
-                    let frame = SplatFrame::from_cell_axes(shape * Mat3::from_diagonal(Vec3::splat(cell)));
+                    let basis = CellBasis::from_cell_axes(shape * Mat3::from_diagonal(Vec3::splat(cell)));
                     let centres = [
                         Vec3::ZERO,
                         Vec3::new(0.37, -0.21, 0.4),
@@ -672,10 +672,10 @@ mod tests {
                         view.position + 0.5 * cell * view.forward,
                     ];
                     for centre in centres {
-                        let splat = Splat { centre: centre.into(), frame: 0, sigma: 5.0, colour: [1.0; 3] };
-                        let Some([x0, y0, x1, y1]) = splat_pixel_bounds(view, &frame, &splat) else { continue };
-                        let polygon = splat_polygon(view, &frame, &splat).expect("a cell with area");
-                        let rect = splat_quad_bounds(view, &frame, &splat).unwrap_or([0; 4]);
+                        let splat = Splat { centre: centre.into(), basis: 0, sigma: 5.0, colour: [1.0; 3] };
+                        let Some([x0, y0, x1, y1]) = splat_pixel_bounds(view, &basis, &splat) else { continue };
+                        let polygon = splat_polygon(view, &basis, &splat).expect("a cell with area");
+                        let rect = splat_quad_bounds(view, &basis, &splat).unwrap_or([0; 4]);
                         let (mut in_polygon, mut in_rect) = (0, 0);
                         for y in y0..y1 {
                             for x in x0..x1 {
@@ -687,7 +687,7 @@ mod tests {
                                 if inside {
                                     continue;
                                 }
-                                let (c, a) = splat_fragment(view, &frame, &splat, pixel);
+                                let (c, a) = splat_fragment(view, &basis, &splat, pixel);
                                 assert!(
                                     c == Vec3::ZERO && a == 0.0,
                                     "pixel ({x}, {y}), cell {shape} at {centre}: {c} {a}"
@@ -705,7 +705,7 @@ mod tests {
                             (polygon_px, rect_px) = (polygon_px + in_polygon, rect_px + in_rect);
                         }
                         let (c, z) = view.project(centre).expect("in front");
-                        let px = frame.min_edge() / view.pixel_world_size(z);
+                        let px = basis.min_edge() / view.pixel_world_size(z);
                         let s = (px / MIN_FOOTPRINT_PX).min(1.0);
                         dilated += usize::from(s < 1.0);
                         let mut corners: Vec<Vec2> = (0..8)

@@ -139,8 +139,8 @@ fn a_surface_through_a_splat_keeps_exactly_the_half_in_front() {
     let h = 0.5;
     let sigma = 3.0;
     let stream = SplatStream {
-        frames: vec![kasumi_core::splat::SplatFrame::from_cell_axes(glam::Mat3::from_diagonal(Vec3::splat(h)))],
-        splats: vec![kasumi_core::splat::Splat { centre: [0.0; 3], frame: 0, sigma, colour: [1.0, 1.0, 1.0] }],
+        bases: vec![kasumi_core::splat::CellBasis::from_cell_axes(glam::Mat3::from_diagonal(Vec3::splat(h)))],
+        splats: vec![kasumi_core::splat::Splat { centre: [0.0; 3], basis: 0, sigma, colour: [1.0, 1.0, 1.0] }],
     };
     let plane_colour = Vec4::new(0.0, 0.0, 0.0, 1.0);
     let corners =

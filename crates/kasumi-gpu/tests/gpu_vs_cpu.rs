@@ -7,7 +7,7 @@ mod common;
 
 use common::*;
 use glam::{Quat, Vec3};
-use kasumi_core::splat::{Compositing, Splat, SplatFrame, SplatStream};
+use kasumi_core::splat::{CellBasis, Compositing, Splat, SplatStream};
 
 const FLIP_MAX: f64 = 0.01;
 const REL_MAX: f64 = 0.01;
@@ -78,11 +78,11 @@ fn twenty_thousand_thin_splats() {
     let view = orthographic(Vec3::new(0.0, 0.0, 2.0), 1.0, 64, 64);
     let h = 0.05;
     let sigma = -(1.0f32 - 1e-4).ln() / h;
-    let frames = vec![SplatFrame::from_cell_axes(glam::Mat3::from_diagonal(Vec3::splat(h)))];
+    let bases = vec![CellBasis::from_cell_axes(glam::Mat3::from_diagonal(Vec3::splat(h)))];
     let splats = (0..20_000)
-        .map(|k| Splat { centre: [0.0, 0.0, -0.5 + k as f32 * 5e-5], frame: 0, sigma, colour: [1.0, 0.8, 0.6] })
+        .map(|k| Splat { centre: [0.0, 0.0, -0.5 + k as f32 * 5e-5], basis: 0, sigma, colour: [1.0, 0.8, 0.6] })
         .collect();
-    let stream = SplatStream { frames, splats };
+    let stream = SplatStream { bases, splats };
     let Some(gpu) = gpu_render(&view, &stream, Compositing::Physical) else { return };
     let cpu = cpu_render(&view, &stream, Compositing::Physical);
     assert_close("thin_splats", &gpu, &cpu, FLIP_MAX, REL_MAX);
@@ -173,11 +173,11 @@ fn empty_stream_clears_to_transparent() {
 fn bad_frame_index_is_a_clear_error() {
     let view = perspective(Vec3::new(0.0, 0.0, 3.0), 40.0, 16, 8);
     let stream =
-        SplatStream { frames: vec![SplatFrame::default()], splats: vec![Splat { frame: 3, ..Splat::default() }] };
+        SplatStream { bases: vec![CellBasis::default()], splats: vec![Splat { basis: 3, ..Splat::default() }] };
     let Some(r) = renderer() else { return };
     let err = r.lock().unwrap_or_else(std::sync::PoisonError::into_inner).render(&view, &stream, Compositing::Physical);
-    let msg = err.expect_err("frame 3 of 1").to_string();
-    assert!(msg.contains("splats[0].frame = 3"), "{msg}");
+    let msg = err.expect_err("basis 3 of 1").to_string();
+    assert!(msg.contains("splats[0].basis = 3"), "{msg}");
 }
 
 /// The 75,000-particle cloud (tens of millions of splats) streams through the device in runs

@@ -11,7 +11,7 @@ use glam::{Mat3, Quat, Vec2, Vec3};
 use kasumi_core::Image;
 use kasumi_core::metrics::rel_l2;
 use kasumi_core::scene::View;
-use kasumi_core::splat::{Compositing, Splat, SplatFrame, SplatStream};
+use kasumi_core::splat::{CellBasis, Compositing, Splat, SplatStream};
 use kasumi_gpu::error::checked;
 use kasumi_gpu::{GpuError, HeadlessRenderer};
 
@@ -70,10 +70,10 @@ fn cloud(width: u32, height: u32) -> (View, SplatStream) {
         |_| 0.0,
         |r, _| Vec3::new(3.0, 1.5, 0.5) * (1.0 - r),
     );
-    let frame = s.frames.len() as u32;
-    s.frames.push(SplatFrame::from_cell_axes(Mat3::from_diagonal(Vec3::splat(0.3))));
+    let basis = s.bases.len() as u32;
+    s.bases.push(CellBasis::from_cell_axes(Mat3::from_diagonal(Vec3::splat(0.3))));
     let centre = view.position + 0.15 * view.forward;
-    s.splats.push(Splat { centre: centre.into(), frame, sigma: 0.05, colour: [0.3, 0.4, 0.5] });
+    s.splats.push(Splat { centre: centre.into(), basis, sigma: 0.05, colour: [0.3, 0.4, 0.5] });
     sort_back_to_front(&view, &mut s);
     (view, s)
 }
@@ -108,14 +108,14 @@ fn splats_straddling_tile_corners() {
     let shapes = [(0.3, 0.7), (0.15, 1.9), (0.01, 0.4), (0.05, 2.6)];
     for (cell, angle) in shapes {
         let axes = Mat3::from_quat(Quat::from_euler(glam::EulerRot::XYZ, angle, 0.6 * angle, 0.3)) * cell;
-        s.frames.push(SplatFrame::from_cell_axes(axes));
+        s.bases.push(CellBasis::from_cell_axes(axes));
     }
     let corners = [(16.0, 16.0), (32.0, 32.0), (48.0, 16.0), (32.0, 16.0), (16.0, 32.0), (48.0, 32.0)];
     for (k, &(x, y)) in corners.iter().enumerate() {
-        let frame = (k % shapes.len()) as u32;
+        let basis = (k % shapes.len()) as u32;
         let centre = at_pixel(&view, Vec2::new(x, y), 2.0 + 0.1 * k as f32);
         let (sigma, colour) = if k == 4 { (0.0, [2.0, 1.0, 0.5]) } else { (6.0, [0.9, 0.7 + 0.05 * k as f32, 0.5]) };
-        s.splats.push(Splat { centre: centre.into(), frame, sigma, colour });
+        s.splats.push(Splat { centre: centre.into(), basis, sigma, colour });
     }
     sort_back_to_front(&view, &mut s);
     let Some(untiled) = gpu_render(&view, &s, Compositing::Physical) else { return };
@@ -150,13 +150,13 @@ fn film_wider_than_the_largest_texture() {
     let view = orthographic(Vec3::new(0.0, 0.0, 3.0), 0.03, width, height);
     let mut s = SplatStream::default();
     let axes = Mat3::from_quat(Quat::from_rotation_z(0.4)) * 0.02;
-    s.frames.push(SplatFrame::from_cell_axes(axes));
+    s.bases.push(CellBasis::from_cell_axes(axes));
     // A splat every 40 px, one on the seam between the tiles and one on the last column.
     let xs = (0..width / 40).map(|i| i as f32 * 40.0 + 20.0).chain([limit as f32, width as f32 - 0.5]);
     for (k, x) in xs.enumerate() {
         let centre = at_pixel(&view, Vec2::new(x, 1.5), 2.0);
         let colour = [0.5 + 0.5 * (k % 3) as f32 / 2.0, 0.8, 0.6];
-        s.splats.push(Splat { centre: centre.into(), frame: 0, sigma: 20.0, colour });
+        s.splats.push(Splat { centre: centre.into(), basis: 0, sigma: 20.0, colour });
     }
     let t = std::time::Instant::now();
     let wide = r.render(&view, &s, Compositing::Physical).expect("a film wider than the largest texture");

@@ -12,7 +12,7 @@
 //! et al., "A simple, efficient method for realistic animation of clouds", SIGGRAPH 2000: a
 //! cloud as a union of metaballs):
 //!
-//! 1. An *envelope*: a union of [`Params::lobes`] spheres on a flat base, taller towards the
+//! 1. An *envelope*: a union of `Params::lobes` spheres on a flat base, taller towards the
 //!    middle (the cauliflower towers of a cumulus), its surface made lumpy by fBm noise.
 //! 2. *Particles* drawn uniformly inside the envelope by rejection sampling, so their number is
 //!    exact. Their radius follows from the envelope's volume and the wanted

@@ -119,8 +119,10 @@ pub enum GridSource {
     },
     /// A float grid of an OpenVDB `.vdb` or NanoVDB `.nvdb` file (told apart by their first
     /// bytes); `path` is relative to the scene file. The grid's active bounding box becomes
-    /// the grid's cells (OpenVDB voxel centres, at integer indices, are the cell centres; see
-    /// [`kasumi_core::io::vdb`]).
+    /// the grid's unit cube (OpenVDB voxel centres, at integer indices, are the cell centres;
+    /// see [`kasumi_core::io::vdb`]), held as one dense grid or, in the sparse layout, as one
+    /// brick per non-empty 8³ block: each volume placing the grid then becomes one volume per
+    /// brick, at the brick's place in the box, which renders the same field.
     Vdb {
         /// The `.vdb` or `.nvdb` file.
         path: PathBuf,
@@ -139,6 +141,10 @@ pub enum GridSource {
         /// narrow-band half-width).
         #[serde(default)]
         level_set_width: Option<f32>,
+        /// `Dense`, `Sparse`, or `Auto` (the default): dense for small or mostly full active
+        /// boxes ([`vdb::Layout::Auto`]).
+        #[serde(default, skip_serializing_if = "is_auto")]
+        layout: vdb::Layout,
     },
     /// Values written in the file, `x` fastest: `density[(z·ny + y)·nx + x]`.
     Raw {
@@ -209,6 +215,10 @@ pub struct VolumeEntry {
 
 fn one() -> f32 {
     1.0
+}
+
+fn is_auto(layout: &vdb::Layout) -> bool {
+    *layout == vdb::Layout::Auto
 }
 
 /// Placement of a grid's unit cube: scale to `size`, rotate, then put its centre (or its
@@ -434,8 +444,9 @@ impl SceneFile {
         let material_names =
             unique_names("materials", self.materials.iter().map(|m| m.name.as_str())).map_err(model)?;
         let mut grids = Vec::with_capacity(self.grids.len());
+        let mut slots = Vec::with_capacity(self.grids.len());
         for (i, entry) in self.grids.iter().enumerate() {
-            grids.push(Arc::new(entry.source.build(base).map_err(|e| match e {
+            let built = entry.source.build(base).map_err(|e| match e {
                 SourceError::Model(e) => model(e.within(&format!("grids[{i}].source"))),
                 SourceError::Vol(source) => SceneFileError::Vol {
                     path: origin.to_owned(),
@@ -447,22 +458,37 @@ impl SceneFile {
                     field: format!("grids[{i}] {:?}", entry.name),
                     source: Box::new(source),
                 },
-            })?));
+            })?;
+            slots.push(built.into_slot(&mut grids));
         }
         let mut volumes = Vec::with_capacity(self.volumes.len());
+        // The scene's volumes made from each volume entry (several for a sparse grid).
+        let mut from_entry = Vec::with_capacity(self.volumes.len());
         for (i, v) in self.volumes.iter().enumerate() {
             let at = |f: &str| format!("volumes[{i}].{f}");
             let grid = resolve(&grid_names, &v.grid, "grid").map_err(|e| model(ModelError::new(at("grid"), e)))?;
             let material = resolve(&material_names, &v.material, "material")
                 .map_err(|e| model(ModelError::new(at("material"), e)))?;
             let transform = v.transform.transform().map_err(|e| model(e.within(&at("transform"))))?;
-            volumes.push(Volume {
-                name: v.name.clone().unwrap_or_else(|| v.grid.clone()),
-                grid,
-                material,
-                transform,
-                density_scale: v.density_scale,
-            });
+            let name = v.name.clone().unwrap_or_else(|| v.grid.clone());
+            let first = volumes.len();
+            match &slots[grid] {
+                Slot::One(grid) => {
+                    volumes.push(Volume { name, grid: *grid, material, transform, density_scale: v.density_scale });
+                }
+                Slot::Bricks(set) => {
+                    for (k, b) in set.bricks.iter().enumerate() {
+                        volumes.push(Volume {
+                            name: format!("{name} brick {k}"),
+                            grid: b.grid,
+                            material,
+                            transform: brick_transform(&transform, set.dims, b.offset, b.dims),
+                            density_scale: v.density_scale * b.scale,
+                        });
+                    }
+                }
+            }
+            from_entry.push(first..volumes.len());
         }
         let mut scene = Scene {
             grids,
@@ -481,16 +507,22 @@ impl SceneFile {
             g.append_to(&mut scene).map_err(|e| model(e.within(&format!("generators[{i}]"))))?;
             made_by.push(first..scene.volumes.len());
         }
-        scene.validate().map_err(|e| model(self.in_file_terms(e, &made_by)))?;
+        scene.validate().map_err(|e| model(self.in_file_terms(e, &from_entry, &made_by)))?;
         Ok(scene)
     }
 
     /// A core error about `volumes[N]` in the file's words: the file writes `size` where the
-    /// core has `Transform::scale` and `centre` or `corner` where it has `translation`, and
-    /// volumes past the file's own were made by a generator (`made_by[k]` holds generator
-    /// `k`'s volumes).
-    fn in_file_terms(&self, mut e: ModelError, made_by: &[std::ops::Range<usize>]) -> ModelError {
-        let Some((n, rest)) = e
+    /// core has `Transform::scale` and `centre` or `corner` where it has `translation`, the
+    /// scene's volumes `from_entry[i]` come from the file's `volumes[i]` (several bricks of a
+    /// sparse grid, or one volume), and volumes past those were made by a generator
+    /// (`made_by[k]` holds generator `k`'s volumes).
+    fn in_file_terms(
+        &self,
+        mut e: ModelError,
+        from_entry: &[std::ops::Range<usize>],
+        made_by: &[std::ops::Range<usize>],
+    ) -> ModelError {
+        let Some((index, rest)) = e
             .path
             .strip_prefix("volumes[")
             .and_then(|r| r.split_once(']'))
@@ -498,7 +530,18 @@ impl SceneFile {
         else {
             return e;
         };
-        if let Some(entry) = self.volumes.get(n) {
+        let found = from_entry.iter().position(|r| r.contains(&index));
+        if let Some((n, entry)) = found.and_then(|n| Some((n, self.volumes.get(n)?))) {
+            e.path = format!("volumes[{n}]{rest}");
+            let range = &from_entry[n];
+            if range.len() > 1 {
+                e.reason = format!(
+                    "{} (in brick {} of the {} of its sparse grid)",
+                    e.reason,
+                    index - range.start,
+                    range.len()
+                );
+            }
             if let Some(field) = rest.strip_prefix(".transform.scale") {
                 e.path = format!("volumes[{n}].transform.size{field}");
             } else if let Some(field) = rest.strip_prefix(".transform.translation") {
@@ -509,8 +552,8 @@ impl SceneFile {
                         format!("{} (the value is the box's corner u = 0 that the centre and size give)", e.reason);
                 }
             }
-        } else if let Some(k) = made_by.iter().position(|r| r.contains(&n)) {
-            e.path = format!("generators[{k}]: volumes[{n}]{rest}");
+        } else if let Some(k) = made_by.iter().position(|r| r.contains(&index)) {
+            e.path = format!("generators[{k}]: volumes[{index}]{rest}");
         }
         e
     }
@@ -589,9 +632,83 @@ impl From<ModelError> for SourceError {
     }
 }
 
+/// What a grid source builds: one grid, or the bricks of a sparse grid.
+enum Built {
+    One(Grid),
+    Bricks(BrickSet<Arc<Grid>>),
+}
+
+/// A sparse grid: the cells of a `dims` box, of which only `bricks` are stored; `G` is a
+/// brick's grid (built) or its index in the scene's grids (placed).
+struct BrickSet<G> {
+    dims: UVec3,
+    bricks: Vec<PlacedBrick<G>>,
+}
+
+/// One brick: the cells `offset .. offset + dims` of its set's box, drawn with `grid` at
+/// `scale` times the volume's density scale (a constant brick is a shared grid of ones).
+struct PlacedBrick<G> {
+    grid: G,
+    offset: UVec3,
+    dims: UVec3,
+    scale: f32,
+}
+
+/// Where a grid entry's grids are in the scene.
+enum Slot {
+    One(usize),
+    Bricks(BrickSet<usize>),
+}
+
+impl Built {
+    /// Appends the grids to `grids`; constant bricks of the same size share one grid of ones.
+    fn into_slot(self, grids: &mut Vec<Arc<Grid>>) -> Slot {
+        match self {
+            Self::One(g) => {
+                grids.push(Arc::new(g));
+                Slot::One(grids.len() - 1)
+            }
+            Self::Bricks(set) => {
+                // Only the grids of ones are shared (the set holds them more than once).
+                let mut shared: Vec<(Arc<Grid>, usize)> = Vec::new();
+                let bricks = set
+                    .bricks
+                    .into_iter()
+                    .map(|b| {
+                        let known = shared.iter().find(|(g, _)| Arc::ptr_eq(g, &b.grid)).map(|(_, i)| *i);
+                        let grid = known.unwrap_or_else(|| {
+                            if Arc::strong_count(&b.grid) > 1 {
+                                shared.push((b.grid.clone(), grids.len()));
+                            }
+                            grids.push(b.grid);
+                            grids.len() - 1
+                        });
+                        PlacedBrick { grid, offset: b.offset, dims: b.dims, scale: b.scale }
+                    })
+                    .collect();
+                Slot::Bricks(BrickSet { dims: set.dims, bricks })
+            }
+        }
+    }
+}
+
+/// The placement of the cells `offset .. offset + dims` of a `box_dims` grid whose unit cube
+/// `parent` places: the same rotation, the sub-box's size and corner (computed in f64 so that
+/// the bricks' cell centres land where the whole grid's would, to f32 rounding).
+fn brick_transform(parent: &Transform, box_dims: UVec3, offset: UVec3, dims: UVec3) -> Transform {
+    let size = parent.scale.as_dvec3();
+    let cell = size / box_dims.as_dvec3();
+    let corner = (cell * offset.as_dvec3()).as_vec3();
+    Transform {
+        scale: (cell * dims.as_dvec3()).as_vec3(),
+        rotation: parent.rotation,
+        translation: (parent.translation.as_dvec3() + (parent.rotation * corner).as_dvec3()).as_vec3(),
+    }
+}
+
 impl GridSource {
     /// The grid; relative `.vol`, `.vdb` and `.nvdb` paths are resolved against `base`.
-    fn build(&self, base: &Path) -> Result<Grid, SourceError> {
+    fn build(&self, base: &Path) -> Result<Built, SourceError> {
         if let Self::Constant { dims, .. }
         | Self::Sphere { dims, .. }
         | Self::Gaussian { dims, .. }
@@ -599,7 +716,7 @@ impl GridSource {
         {
             check_cells(*dims)?;
         }
-        Ok(match self {
+        Ok(Built::One(match self {
             Self::Vol { path, density_channel, temperature_channel, emission_channel } => {
                 let full = base.join(path);
                 let vol = VolGrid::read(&full).map_err(SourceError::Vol)?;
@@ -645,20 +762,16 @@ impl GridSource {
                 }
                 grid
             }
-            Self::Vdb { path, grid, temperature, fog_from_level_set, level_set_width } => {
-                let full = base.join(path);
+            // The one source that may build bricks rather than one grid.
+            Self::Vdb { path, grid, temperature, fog_from_level_set, level_set_width, layout } => {
                 let options = vdb::LoadOptions {
                     fog_from_level_set: *fog_from_level_set,
                     level_set_width: *level_set_width,
                     max_cells: MAX_CELLS,
+                    layout: *layout,
+                    ..vdb::LoadOptions::default()
                 };
-                let d = vdb::load_density(&full, grid.as_deref(), temperature.as_deref(), &options)
-                    .map_err(SourceError::Vdb)?;
-                let mut g = Grid::try_new(d.dims, d.density)?;
-                if let Some(t) = d.temperature {
-                    g = g.with_temperature(t)?;
-                }
-                g
+                return vdb_source(&base.join(path), grid.as_deref(), temperature.as_deref(), &options);
             }
             Self::Raw { dims, density, temperature, emission } => {
                 let mut grid = Grid::try_new(*dims, density.clone())?;
@@ -684,8 +797,62 @@ impl GridSource {
             }
             Self::Gaussian { dims, sigma, peak } => procedural::gaussian_blob(*dims, *sigma, *peak)?,
             Self::Analytic { dims, density } => procedural::asymmetric_field(*dims, *density)?,
-        })
+        }))
     }
+}
+
+/// A `Vdb` source's grid: one grid in the dense layout, bricks in the sparse one.
+fn vdb_source(
+    path: &Path,
+    grid: Option<&str>,
+    temperature: Option<&str>,
+    options: &vdb::LoadOptions,
+) -> Result<Built, SourceError> {
+    let loaded = vdb::load(path, grid, temperature, options).map_err(SourceError::Vdb)?;
+    Ok(match loaded {
+        vdb::Loaded::Dense(d) => {
+            let mut g = Grid::try_new(d.dims, d.density)?;
+            if let Some(t) = d.temperature {
+                g = g.with_temperature(t)?;
+            }
+            Built::One(g)
+        }
+        vdb::Loaded::Sparse(b) => Built::Bricks(bricks(b)?),
+    })
+}
+
+/// A sparse grid's bricks as grids: cells as they are, constant bricks as instances of one
+/// grid of ones per brick size, their value carried as density scale (the renderers apply
+/// the scale before a material's attenuation curve, so this is exact).
+fn bricks(b: vdb::Bricks) -> Result<BrickSet<Arc<Grid>>, ModelError> {
+    let mut ones: Vec<(UVec3, Arc<Grid>)> = Vec::new();
+    let mut out = Vec::with_capacity(b.bricks.len());
+    for brick in b.bricks {
+        let (grid, scale) = match brick.values {
+            vdb::BrickValues::Cells(values) => {
+                let mut g = Grid::try_new(brick.dims, values)?;
+                if let Some(t) = brick.temperature {
+                    g = g.with_temperature(t)?;
+                }
+                (Arc::new(g), 1.0)
+            }
+            vdb::BrickValues::Constant(v) => {
+                let shared = ones.iter().find(|(d, _)| *d == brick.dims).map(|(_, g)| g.clone());
+                let g = match shared {
+                    Some(g) => g,
+                    None => {
+                        let n = brick.dims.as_u64vec3().element_product() as usize;
+                        let g = Arc::new(Grid::try_new(brick.dims, vec![1.0; n])?);
+                        ones.push((brick.dims, g.clone()));
+                        g
+                    }
+                };
+                (g, v)
+            }
+        };
+        out.push(PlacedBrick { grid, offset: brick.offset, dims: brick.dims, scale });
+    }
+    Ok(BrickSet { dims: b.dims, bricks: out })
 }
 
 #[cfg(test)]

@@ -759,7 +759,7 @@ impl Lattice {
     fn for_group(group: &[&Member]) -> Self {
         let r = group[0].transform.rotation;
         let same_rotation = group.iter().all(|m| m.transform.rotation.dot(r).abs() > 1.0 - 1e-6);
-        let cell_of = |m: &Member| m.transform.scale / m.dims.as_vec3();
+        let cell_of = |m: &Member| m.transform.cell_size(m.dims);
         let cell = if same_rotation {
             group.iter().fold(Vec3::INFINITY, |c, m| c.min(cell_of(m)))
         } else {

@@ -13,10 +13,10 @@ use std::time::Instant;
 use std::sync::Arc;
 
 use glam::{UVec3, Vec3};
+use kasumi_core::NoProgress;
 use kasumi_core::io::image_io::read_image;
 use kasumi_core::metrics::rel_l2_blocks;
 use kasumi_core::pipeline::{SplatSettings, render_splat};
-use kasumi_core::progress::NoProgress;
 use kasumi_core::reference::{self, ReferenceSettings};
 use kasumi_core::scene::{Camera, Light, Material, MaterialKind, Phase, Projection, Transform, Volume};
 use kasumi_core::{Image, Scene, procedural, test_scenes};

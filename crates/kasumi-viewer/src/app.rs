@@ -22,12 +22,14 @@ use std::time::Instant;
 use eframe::egui_wgpu;
 use egui::{Color32, ColorImage, Pos2, Rect, Sense, TextureHandle, TextureOptions, Vec2};
 use kasumi_core::Image;
+use kasumi_core::io::image_io::{self, ToneMap};
 use kasumi_scenes::SceneFile;
 
 use crate::camera_control::{ORBIT_RADIANS_PER_PIXEL, ZOOM_PER_SCROLL_POINT};
 use crate::gpu_view::{GpuView, Tone, ViewCallback};
 use crate::panels;
 use crate::reference_job::{ReferenceJob, ReferencePass};
+use crate::scene_io;
 use crate::stages::{Compositor, SplatStages};
 use crate::state::{FrameMode, Method, ViewerState};
 use crate::study_chart::Study;
@@ -85,29 +87,29 @@ struct Screenshot {
 
 /// The viewer application.
 pub struct ViewerApp {
-    pub(crate) state: ViewerState,
-    pub(crate) file: SceneFile,
-    pub(crate) stages: SplatStages,
+    state: ViewerState,
+    file: SceneFile,
+    stages: SplatStages,
     /// Where the splats are drawn.
-    pub(crate) draw_path: DrawPath,
+    draw_path: DrawPath,
     /// The view texture of the CPU path (splat image without a GPU view, reference images).
     texture: Option<TextureHandle>,
     /// The GPU view holds the current stream (the splat view can be painted).
     gpu_ready: bool,
     /// The quality the latest stream was rendered at, and its internal size.
-    pub(crate) frame_mode: (FrameMode, [u32; 2]),
+    frame_mode: (FrameMode, [u32; 2]),
     /// The texture no longer shows [`Self::shown_image`] (a display toggle changed).
-    pub(crate) texture_stale: bool,
+    texture_stale: bool,
     /// The method the texture was last made for.
     shown_method: Method,
     /// Size of the 3D view in physical pixels.
-    pub(crate) view_size: [u32; 2],
+    view_size: [u32; 2],
     /// Last error of an edit, a load or a save, shown in the panel.
-    pub(crate) message: Option<String>,
-    pub(crate) reference: Option<ReferenceView>,
+    message: Option<String>,
+    reference: Option<ReferenceView>,
     /// Recent frame intervals while rendering continuously, seconds (CPU stages, upload and
     /// the GPU's drawing, as paced by the swap chain).
-    pub(crate) frame_times: VecDeque<f64>,
+    frame_times: VecDeque<f64>,
     /// Start of the previous frame that changed the image.
     last_frame: Option<Instant>,
     /// Time of the last mouse-wheel zoom.
@@ -115,11 +117,11 @@ pub struct ViewerApp {
     /// What the stages read, as of the previous frame (to tell a drag that edits the scene).
     edit_key: Option<SceneKey>,
     /// Text fields of the file section.
-    pub(crate) paths: panels::Paths,
+    paths: panels::Paths,
     screenshot: Option<Screenshot>,
     outcome: Arc<Mutex<Outcome>>,
     /// The scene's `kasumi study`, when one is found (the live chart of the Timings panel).
-    pub(crate) study: Option<Study>,
+    study: Option<Study>,
 }
 
 /// What a window run reports back to [`crate::run_state`]'s caller.
@@ -197,7 +199,7 @@ impl ViewerApp {
     }
 
     /// Replaces the scene (after "open").
-    pub(crate) fn replace(&mut self, state: ViewerState, file: SceneFile) {
+    fn replace(&mut self, state: ViewerState, file: SceneFile) {
         self.paths = panels::Paths::for_state(&state);
         let (study, error) = find_study(&state);
         self.study = study;
@@ -211,9 +213,102 @@ impl ViewerApp {
         self.reference = None;
     }
 
+    /// Draws the control panel and carries out what it asks.
+    fn controls(&mut self, ui: &mut egui::Ui) {
+        let study = self.study.as_ref().map(|study| {
+            let (settings, _) = self.state.frame_settings(self.frame_mode.0, self.view_size);
+            (study, study.error_for(&settings))
+        });
+        let readout = panels::Readout {
+            draw_path: self.draw_path.describe(),
+            compositor: self.stages.compositor().describe(),
+            gpu: matches!(self.stages.compositor(), Compositor::Gpu(_)),
+            times: self.stages.times(),
+            frame_interval: median(&self.frame_times),
+            mode: self.mode_label(),
+            view_size: self.view_size,
+            splats: self.stages.splat_count(),
+            view_levels: self.stages.instances_per_level(),
+            light_levels: self.stages.instances_per_light_level(),
+            study,
+        };
+        let reference = self.reference.as_mut().map(|r| panels::ReferenceReadout {
+            show_difference: &mut r.show_difference,
+            pass: r.pass.as_ref(),
+            progress: r.job.is_running().then(|| r.job.progress()),
+            rel_l2: r.rel_l2,
+            error: r.error.as_deref(),
+        });
+        let panel = panels::Panel {
+            state: &mut self.state,
+            paths: &mut self.paths,
+            message: self.message.as_deref(),
+            reference,
+            readout,
+        };
+        for action in panels::show(panel, ui) {
+            self.apply(action);
+        }
+    }
+
+    /// Carries out one of the panel's actions; failures go to the panel's message line.
+    fn apply(&mut self, action: panels::Action) {
+        use panels::Action;
+        match action {
+            Action::Open(path) => match scene_io::load(Some(&path)).and_then(|l| {
+                let file = l.file.clone();
+                Ok((ViewerState::new(l.scene, l.path)?, file))
+            }) {
+                Ok((state, file)) => {
+                    self.replace(state, file);
+                    self.message = None;
+                }
+                Err(e) => self.message = Some(e.to_string()),
+            },
+            Action::OpenDefault => match scene_io::load(None) {
+                Ok(l) => match ViewerState::new(l.scene, None) {
+                    Ok(state) => self.replace(state, l.file),
+                    Err(e) => self.message = Some(e.to_string()),
+                },
+                Err(e) => self.message = Some(e.to_string()),
+            },
+            Action::SaveScene(path) => {
+                self.message = Some(match scene_io::save(&path, &self.file, &self.state.scene, self.view_size) {
+                    Ok(lost) if lost.is_empty() => format!("saved {}", path.display()),
+                    Ok(lost) => {
+                        format!("saved {}; edits of material(s) {} are not kept", path.display(), lost.join(", "))
+                    }
+                    Err(e) => e.to_string(),
+                });
+            }
+            Action::SaveImage(path) => {
+                let s = &self.state.scene;
+                let tone = ToneMap { background: s.background, exposure: s.film.exposure };
+                self.message = Some(match self.shown_image() {
+                    Ok(image) => match image_io::write_image(&path, image, tone) {
+                        Ok(()) => format!("saved {}", path.display()),
+                        Err(e) => e.to_string(),
+                    },
+                    Err(e) => e,
+                });
+            }
+            Action::UseCpu => {
+                self.stages.set_compositor(Compositor::Cpu(CpuCompositor::default()));
+                self.texture_stale = true;
+            }
+            Action::TryGpu => {
+                let (c, why) = Compositor::auto();
+                self.message = why.map(|w| format!("no GPU adapter: {w}"));
+                self.stages.set_compositor(c);
+                self.texture_stale = true;
+            }
+            Action::Redraw => self.texture_stale = true,
+        }
+    }
+
     /// The image currently shown: the splat image (composited now if the view shows it on the
     /// GPU), or the reference / difference.
-    pub(crate) fn shown_image(&mut self) -> Result<&Image, String> {
+    fn shown_image(&mut self) -> Result<&Image, String> {
         match (&self.state.method, &self.reference) {
             (Method::Reference, Some(ReferenceView { show_difference: true, difference: Some(d), .. })) => Ok(d),
             (Method::Reference, Some(ReferenceView { pass: Some(p), .. })) => Ok(&p.image),
@@ -442,7 +537,7 @@ impl ViewerApp {
     }
 
     /// Which quality the shown splat frame was rendered at.
-    pub(crate) fn mode_label(&self) -> String {
+    fn mode_label(&self) -> String {
         let (mode, size) = self.frame_mode;
         match mode {
             FrameMode::Refined => "refined".to_owned(),
@@ -499,7 +594,7 @@ impl eframe::App for ViewerApp {
             self.shown_method = self.state.method;
             self.texture_stale = true;
         }
-        egui::Panel::right("controls").default_size(330.0).show(ui, |ui| panels::show(self, ui));
+        egui::Panel::right("controls").default_size(330.0).show(ui, |ui| self.controls(ui));
         let mut rect = Rect::NOTHING;
         let mut changed = false;
         egui::CentralPanel::no_frame().show(ui, |ui| {
@@ -572,7 +667,7 @@ fn difference(a: &Image, b: &Image) -> Image {
 }
 
 /// Median of the recent frame times (0 when empty).
-pub(crate) fn median(times: &VecDeque<f64>) -> f64 {
+fn median(times: &VecDeque<f64>) -> f64 {
     let mut v: Vec<f64> = times.iter().copied().collect();
     v.sort_by(f64::total_cmp);
     v.get(v.len() / 2).copied().unwrap_or(0.0)

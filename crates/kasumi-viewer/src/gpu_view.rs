@@ -13,7 +13,7 @@
 //!    fullscreen triangle.
 //! 2. **Tone map** ([`GpuView::paint`], from the callback's `paint`): `shaders/tonemap.wgsl`
 //!    draws one triangle over the callback's viewport, composites over the background, scales
-//!    by `2^exposure`, clamps and sRGB-encodes — `kasumi_core::image::tone_map`, the PNG
+//!    by `2^exposure`, clamps and sRGB-encodes — `kasumi_core::tone_map`, the PNG
 //!    output's tone map. eframe picks a non-sRGB surface (`Rgba8Unorm`/`Bgra8Unorm`, egui
 //!    blends in gamma space), so the shader encodes itself; on an sRGB target it writes linear
 //!    values and lets the hardware encode.

@@ -9,6 +9,25 @@
 //!
 //! `kasumi view --bench` ([`mod@bench`]) drives the same state, stages and GPU view on a headless
 //! device through a scripted orbit and a light sweep and prints the median frame times.
+//!
+//! ## Usage
+//!
+//! The viewer's state and stages run without a window: here the scripted orbit and light
+//! sweep of `kasumi view --bench` on a small built-in scene, composited on the CPU.
+//!
+//! ```
+//! use kasumi_viewer::bench::{self, BenchCompositor};
+//! use kasumi_viewer::state::FrameMode;
+//! use kasumi_viewer::ViewerState;
+//!
+//! let state = ViewerState::new(kasumi_core::test_scenes::hg_medium(48, 48), None)?;
+//! let report = bench::run(state, [48, 48], &BenchCompositor::Cpu, FrameMode::Refined)?;
+//! // Moving the camera never re-runs the light pass; moving the light always does.
+//! assert_eq!(report.orbit.light_passes, 0);
+//! assert_eq!(report.light_sweep.light_passes, bench::FRAMES);
+//! println!("{report}");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub mod app;
 pub mod bench;

@@ -3,25 +3,25 @@
 //! Every widget edits [`ViewerState`] (directly for plain values, through its methods for
 //! anything with a convention attached, such as the light direction); the stages notice the
 //! change on the next update. Widgets clamp to the model's ranges (albedo in `[0, 1]`,
-//! `|g| < 1`, …), so an edit cannot make the scene invalid.
+//! `|g| < 1`, …), so an edit cannot make the scene invalid. What needs more than the state
+//! (opening or saving a file, switching the compositor) comes back as an [`Action`] for the
+//! app to carry out: the panel knows the app only through [`Panel`].
 
 use std::path::{Path, PathBuf};
 
 use egui::{DragValue, Ui};
 use glam::Vec3;
-use kasumi_core::io::image_io::{self, ToneMap};
+use kasumi_core::MergeSettings;
 use kasumi_core::light_pass::{BufferResolution, LightPassMode};
 use kasumi_core::lod::LodSettings;
-use kasumi_core::merge::MergeSettings;
+use kasumi_core::pipeline::StageTimes;
 use kasumi_core::scene::{AttenuationCurve, Light, MaterialKind, Phase, Projection};
 use kasumi_core::splat::Compositing;
 
-use crate::app::{ViewerApp, median};
 use crate::light_gizmo::{self, GizmoFrame};
-use crate::scene_io;
-use crate::stages::Compositor;
+use crate::reference_job::ReferencePass;
 use crate::state::{Method, ViewerState};
-use kasumi_core::compositor::CpuCompositor;
+use crate::study_chart::Study;
 
 /// Text fields of the file section.
 #[derive(Clone, Debug, Default)]
@@ -43,22 +43,96 @@ impl Paths {
     }
 }
 
-/// Draws the whole panel.
-pub(crate) fn show(app: &mut ViewerApp, ui: &mut Ui) {
+/// What a click asks of the app, carried out after the panel is drawn.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub(crate) enum Action {
+    /// Open this scene file.
+    Open(PathBuf),
+    /// Open the built-in default scene.
+    OpenDefault,
+    /// Save the edited scene here.
+    SaveScene(PathBuf),
+    /// Save the image shown here (PNG or EXR by extension).
+    SaveImage(PathBuf),
+    /// Composite images on the CPU.
+    UseCpu,
+    /// Composite images on a GPU adapter if one exists.
+    TryGpu,
+    /// Upload the shown image again (a display toggle changed).
+    Redraw,
+}
+
+/// The reference comparison as the method section shows it.
+pub(crate) struct ReferenceReadout<'a> {
+    /// Show `|splat − reference|` instead of the reference.
+    pub show_difference: &'a mut bool,
+    /// The latest finished pass.
+    pub pass: Option<&'a ReferencePass>,
+    /// The running job's progress, while it runs.
+    pub progress: Option<f32>,
+    /// `relL2` of the splat image against the latest full-size pass.
+    pub rel_l2: Option<f64>,
+    /// An error that stopped the job.
+    pub error: Option<&'a str>,
+}
+
+/// What the timings section shows.
+pub(crate) struct Readout<'a> {
+    /// Where the splats are drawn.
+    pub draw_path: String,
+    /// Where images are composited.
+    pub compositor: String,
+    /// Images are composited on a GPU.
+    pub gpu: bool,
+    /// The latest stage times.
+    pub times: StageTimes,
+    /// Median interval between frames rendered back to back, seconds (0 when idle).
+    pub frame_interval: f64,
+    /// The quality of the latest frame.
+    pub mode: String,
+    /// The 3D view's size in physical pixels.
+    pub view_size: [u32; 2],
+    /// Splats in the latest stream.
+    pub splats: usize,
+    /// Instances drawn at each view level.
+    pub view_levels: &'a [usize],
+    /// Instances lit at each light level.
+    pub light_levels: &'a [usize],
+    /// The scene's study, with the error it gives the current settings.
+    pub study: Option<(&'a Study, Option<f64>)>,
+}
+
+/// The panel's view of the app: what it edits and what it shows.
+pub(crate) struct Panel<'a> {
+    pub state: &'a mut ViewerState,
+    pub paths: &'a mut Paths,
+    /// The last error of an edit, a load or a save.
+    pub message: Option<&'a str>,
+    pub reference: Option<ReferenceReadout<'a>>,
+    pub readout: Readout<'a>,
+}
+
+/// Draws the whole panel and returns what the app should do.
+pub(crate) fn show(panel: Panel<'_>, ui: &mut Ui) -> Vec<Action> {
+    let Panel { state, paths, message, mut reference, readout } = panel;
+    let mut actions = Vec::new();
     egui::ScrollArea::vertical().show(ui, |ui| {
         ui.heading("kasumi");
-        ui.label(app.state.title());
-        if let Some(m) = &app.message {
+        ui.label(state.title());
+        if let Some(m) = message {
             ui.colored_label(ui.visuals().warn_fg_color, m);
         }
-        egui::CollapsingHeader::new("File").default_open(false).show(ui, |ui| file(app, ui));
-        egui::CollapsingHeader::new("Camera").default_open(true).show(ui, |ui| camera(&mut app.state, ui));
-        egui::CollapsingHeader::new("Lights").default_open(true).show(ui, |ui| lights(&mut app.state, ui));
-        egui::CollapsingHeader::new("Material").default_open(false).show(ui, |ui| material(&mut app.state, ui));
-        egui::CollapsingHeader::new("Quality").default_open(false).show(ui, |ui| quality(&mut app.state, ui));
-        egui::CollapsingHeader::new("Method").default_open(true).show(ui, |ui| method(app, ui));
-        egui::CollapsingHeader::new("Timings").default_open(true).show(ui, |ui| timings(app, ui));
+        egui::CollapsingHeader::new("File").default_open(false).show(ui, |ui| file(paths, ui, &mut actions));
+        egui::CollapsingHeader::new("Camera").default_open(true).show(ui, |ui| camera(state, ui));
+        egui::CollapsingHeader::new("Lights").default_open(true).show(ui, |ui| lights(state, ui));
+        egui::CollapsingHeader::new("Material").default_open(false).show(ui, |ui| material(state, ui));
+        egui::CollapsingHeader::new("Quality").default_open(false).show(ui, |ui| quality(state, ui));
+        egui::CollapsingHeader::new("Method")
+            .default_open(true)
+            .show(ui, |ui| method(state, reference.as_mut(), ui, &mut actions));
+        egui::CollapsingHeader::new("Timings").default_open(true).show(ui, |ui| timings(&readout, ui, &mut actions));
     });
+    actions
 }
 
 fn vec3_row(ui: &mut Ui, label: &str, v: &mut Vec3, speed: f32) -> bool {
@@ -90,56 +164,26 @@ fn colour_strength(ui: &mut Ui, label: &str, v: &mut Vec3, max: f32) {
     });
 }
 
-fn file(app: &mut ViewerApp, ui: &mut Ui) {
+fn file(paths: &mut Paths, ui: &mut Ui, actions: &mut Vec<Action>) {
     ui.horizontal(|ui| {
-        ui.text_edit_singleline(&mut app.paths.open);
+        ui.text_edit_singleline(&mut paths.open);
         if ui.button("Open").clicked() {
-            let path = PathBuf::from(app.paths.open.trim());
-            match scene_io::load(Some(&path)).and_then(|l| {
-                let file = l.file.clone();
-                Ok((ViewerState::new(l.scene, l.path)?, file))
-            }) {
-                Ok((state, file)) => {
-                    app.replace(state, file);
-                    app.message = None;
-                }
-                Err(e) => app.message = Some(e.to_string()),
-            }
+            actions.push(Action::Open(PathBuf::from(paths.open.trim())));
         }
     });
     if ui.button("Open the default scene").clicked() {
-        match scene_io::load(None) {
-            Ok(l) => match ViewerState::new(l.scene, None) {
-                Ok(state) => app.replace(state, l.file),
-                Err(e) => app.message = Some(e.to_string()),
-            },
-            Err(e) => app.message = Some(e.to_string()),
-        }
+        actions.push(Action::OpenDefault);
     }
     ui.horizontal(|ui| {
-        ui.text_edit_singleline(&mut app.paths.save_scene);
+        ui.text_edit_singleline(&mut paths.save_scene);
         if ui.button("Save scene").clicked() {
-            let path = PathBuf::from(app.paths.save_scene.trim());
-            app.message = Some(match scene_io::save(&path, &app.file, &app.state.scene, app.view_size) {
-                Ok(lost) if lost.is_empty() => format!("saved {}", path.display()),
-                Ok(lost) => format!("saved {}; edits of material(s) {} are not kept", path.display(), lost.join(", ")),
-                Err(e) => e.to_string(),
-            });
+            actions.push(Action::SaveScene(PathBuf::from(paths.save_scene.trim())));
         }
     });
     ui.horizontal(|ui| {
-        ui.text_edit_singleline(&mut app.paths.save_image);
+        ui.text_edit_singleline(&mut paths.save_image);
         if ui.button("Save image").on_hover_text("PNG: tone-mapped over the background; EXR: linear").clicked() {
-            let path = PathBuf::from(app.paths.save_image.trim());
-            let s = &app.state.scene;
-            let tone = ToneMap { background: s.background, exposure: s.film.exposure };
-            app.message = Some(match app.shown_image() {
-                Ok(image) => match image_io::write_image(&path, image, tone) {
-                    Ok(()) => format!("saved {}", path.display()),
-                    Err(e) => e.to_string(),
-                },
-                Err(e) => e,
-            });
+            actions.push(Action::SaveImage(PathBuf::from(paths.save_image.trim())));
         }
     });
 }
@@ -393,16 +437,21 @@ fn quality(state: &mut ViewerState, ui: &mut Ui) {
     });
 }
 
-fn method(app: &mut ViewerApp, ui: &mut Ui) {
+fn method(
+    state: &mut ViewerState,
+    reference: Option<&mut ReferenceReadout<'_>>,
+    ui: &mut Ui,
+    actions: &mut Vec<Action>,
+) {
     ui.horizontal(|ui| {
-        ui.radio_value(&mut app.state.method, Method::Splat, "splat");
-        ui.radio_value(&mut app.state.method, Method::Reference, "reference (progressive)");
+        ui.radio_value(&mut state.method, Method::Splat, "splat");
+        ui.radio_value(&mut state.method, Method::Reference, "reference (progressive)");
     });
-    let Some(r) = app.reference.as_mut() else { return };
-    if ui.checkbox(&mut r.show_difference, "show |splat − reference|").changed() {
-        app.texture_stale = true;
+    let Some(r) = reference else { return };
+    if ui.checkbox(r.show_difference, "show |splat − reference|").changed() {
+        actions.push(Action::Redraw);
     }
-    if let Some(p) = &r.pass {
+    if let Some(p) = r.pass {
         ui.label(format!(
             "pass {}/{}: {}×{} at {}×{} rays per pixel, {:.1} s",
             p.pass.0,
@@ -414,33 +463,28 @@ fn method(app: &mut ViewerApp, ui: &mut Ui) {
             p.seconds
         ));
     }
-    if r.job.is_running() {
-        ui.add(egui::ProgressBar::new(r.job.progress()).show_percentage());
+    if let Some(progress) = r.progress {
+        ui.add(egui::ProgressBar::new(progress).show_percentage());
     }
     if let Some(e) = r.rel_l2 {
         ui.label(format!("relL2 (splat vs reference) = {:.2}%", 100.0 * e));
     }
-    if let Some(e) = &r.error {
+    if let Some(e) = r.error {
         ui.colored_label(ui.visuals().error_fg_color, e);
     }
 }
 
-fn timings(app: &mut ViewerApp, ui: &mut Ui) {
-    ui.label(app.draw_path.describe());
+fn timings(r: &Readout<'_>, ui: &mut Ui, actions: &mut Vec<Action>) {
+    ui.label(&r.draw_path);
     ui.horizontal(|ui| {
-        ui.label(format!("images: {}", app.stages.compositor().describe()));
-        let gpu = matches!(app.stages.compositor(), Compositor::Gpu(_));
-        if gpu && ui.small_button("use CPU").clicked() {
-            app.stages.set_compositor(Compositor::Cpu(CpuCompositor::default()));
-            app.texture_stale = true;
-        } else if !gpu && ui.small_button("try GPU").clicked() {
-            let (c, why) = Compositor::auto();
-            app.message = why.map(|w| format!("no GPU adapter: {w}"));
-            app.stages.set_compositor(c);
-            app.texture_stale = true;
+        ui.label(format!("images: {}", r.compositor));
+        if r.gpu && ui.small_button("use CPU").clicked() {
+            actions.push(Action::UseCpu);
+        } else if !r.gpu && ui.small_button("try GPU").clicked() {
+            actions.push(Action::TryGpu);
         }
     });
-    let t = app.stages.times();
+    let t = r.times;
     egui::Grid::new("timings").show(ui, |ui| {
         for (name, s) in [("light pass", t.light_pass), ("view pass", t.view_pass), ("composite / upload", t.composite)]
         {
@@ -449,33 +493,32 @@ fn timings(app: &mut ViewerApp, ui: &mut Ui) {
             ui.end_row();
         }
         ui.label("frame interval (median)");
-        ui.label(format!("{:.1} ms", 1e3 * median(&app.frame_times)));
+        ui.label(format!("{:.1} ms", 1e3 * r.frame_interval));
         ui.end_row();
         ui.label("last frame");
-        ui.label(app.mode_label());
+        ui.label(&r.mode);
         ui.end_row();
         ui.label("view size");
-        ui.label(format!("{}×{}", app.view_size[0], app.view_size[1]));
+        ui.label(format!("{}×{}", r.view_size[0], r.view_size[1]));
         ui.end_row();
         ui.label("splats");
-        ui.label(app.stages.splat_count().to_string());
+        ui.label(r.splats.to_string());
         ui.end_row();
         ui.label("instances per view level");
-        ui.label(format!("{:?}", app.stages.instances_per_level()));
+        ui.label(format!("{:?}", r.view_levels));
         ui.end_row();
         ui.label("instances per light level");
-        ui.label(format!("{:?}", app.stages.instances_per_light_level()));
+        ui.label(format!("{:?}", r.light_levels));
         ui.end_row();
     });
     ui.label(
         "A light edit re-runs the light pass; a camera edit only the view pass and compositor (light levels come \
          from the shadow buffer, not the camera).",
     );
-    if let Some(study) = &app.study {
+    if let Some((study, error)) = r.study {
         ui.separator();
         ui.label(format!("speed against accuracy ({})", study.path.display()));
-        let seconds = if app.frame_times.is_empty() { t.total() } else { median(&app.frame_times) };
-        let (settings, _) = app.state.frame_settings(app.frame_mode.0, app.view_size);
-        study.show(ui, seconds, study.error_for(&settings));
+        let seconds = if r.frame_interval > 0.0 { r.frame_interval } else { t.total() };
+        study.show(ui, seconds, error);
     }
 }

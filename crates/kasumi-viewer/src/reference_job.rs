@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
-use kasumi_core::progress::Progress;
+use kasumi_core::Progress;
 use kasumi_core::reference::{self, ReferenceSettings};
 use kasumi_core::{Image, Scene};
 

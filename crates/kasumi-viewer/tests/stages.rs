@@ -369,7 +369,7 @@ fn small_cloud_view_error_against_the_reference() {
     let scene = state.scene_for_size(200, 150);
     let t = std::time::Instant::now();
     let settings = kasumi_core::reference::ReferenceSettings::default();
-    let reference = kasumi_core::reference::render(&scene, &settings, &kasumi_core::progress::NoProgress).unwrap();
+    let reference = kasumi_core::reference::render(&scene, &settings, &kasumi_core::NoProgress).unwrap();
     println!("reference 200×150: {:.1} s", t.elapsed().as_secs_f64());
     for (name, mode, view) in [
         ("refined 200×150", FrameMode::Refined, [200, 150]),
@@ -455,7 +455,7 @@ fn cloud_in_the_viewer() {
         let lod = Lod::new(&scene, &ls).expect("mip chains");
         let (coarse, stats) = lod.apply(&scene, &scene.view(), &ls);
         let texels = light_pass::texels_at_volumes(&scene, &settings.light).expect("texels");
-        let (light, light_stats) = lod.apply_light(&scene, &ls, &texels);
+        let (light, light_stats) = lod.apply_light(&scene, &ls, &texels, None);
         let occupied = |s: &kasumi_core::Scene| -> usize {
             let per_grid: Vec<usize> = s.grids.iter().map(|g| Occupancy::of(g).len()).collect();
             s.volumes.iter().map(|v| per_grid[v.grid]).sum()

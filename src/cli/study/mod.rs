@@ -9,7 +9,8 @@
 //! then measures every point against it:
 //!
 //! - the splat method over its knobs: the `--quality` levels, the level-of-detail bias, the
-//!   shadow texels per cell, occlusion culling off, the paper's look, and `--merge` cells where
+//!   shadow texels per cell, occlusion culling off, light levels that follow the view,
+//!   the paper's look, and `--merge` cells where
 //!   the scene has groups of instances that merge;
 //! - the reference at coarser settings (fewer rays per pixel, longer steps), so both methods
 //!   are curves of error against time;
@@ -53,15 +54,15 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail, ensure};
 use glam::{Quat, Vec3, Vec4};
+use kasumi_core::Image;
+use kasumi_core::NoProgress;
 use kasumi_core::Scene;
-use kasumi_core::image::Image;
 use kasumi_core::io::image_io::{self, ToneMap};
 use kasumi_core::light_pass::{BufferResolution, LightPassSettings};
-use kasumi_core::lod::LodSettings;
+use kasumi_core::lod::{LightLevels, LodSettings};
 use kasumi_core::merge::{MergeSettings, merge_instances};
 use kasumi_core::metrics::{self, FlipSettings};
 use kasumi_core::pipeline::{Quality, SplatSettings};
-use kasumi_core::progress::NoProgress;
 use kasumi_core::reference::{self, ReferenceSettings};
 use kasumi_core::variation::{self, Param};
 
@@ -318,6 +319,7 @@ fn trade_off_jobs(scene: &Scene, quick: bool) -> Vec<(&'static str, String, Job)
     let merges =
         |cells: u32| merge_instances(scene, &MergeSettings::with_cells(cells)).is_ok_and(|(_, stats)| stats.groups > 0);
     let merged = |cells: u32| SplatSettings { merge: Some(MergeSettings::with_cells(cells)), ..d };
+    let follow = LodSettings { light_levels: LightLevels::FollowView, ..LodSettings::default() };
     if scene.voxel_count() > LARGE_SCENE_VOXELS && merges(64) {
         // Drawing every instance of such a scene takes many minutes a point (docs/lod.md §5):
         // the study measures what `kasumi render` advises for it, the merged grids.
@@ -327,6 +329,8 @@ fn trade_off_jobs(scene: &Scene, quick: bool) -> Vec<(&'static str, String, Job)
         }
         let low = SplatSettings { merge: Some(MergeSettings::with_cells(256)), ..Quality::Low.settings() };
         jobs.push(("splat", "merge=256,quality=low".into(), Job::Splat(low)));
+        let follow_merged = SplatSettings { lod: Some(follow), ..merged(256) };
+        jobs.push(("splat", "merge=256,light=follow-view".into(), Job::Splat(follow_merged)));
         jobs.push(("reference", "spp=1,step=1".into(), Job::Reference(coarse_reference(1, 1.0))));
         jobs.push(("reference", "spp=2,step=0.5".into(), Job::Reference(coarse_reference(2, 0.5))));
         return jobs;
@@ -348,6 +352,8 @@ fn trade_off_jobs(scene: &Scene, quick: bool) -> Vec<(&'static str, String, Job)
         jobs.push(("splat", format!("texels={t}"), Job::Splat(with_texels(t))));
     }
     jobs.push(("splat", "culling=off".into(), Job::Splat(SplatSettings { occlusion: None, ..d })));
+    // Light levels that follow the view: no finer than it draws.
+    jobs.push(("splat", "light=follow-view".into(), Job::Splat(SplatSettings { lod: Some(follow), ..d })));
     jobs.push(("splat", "paper".into(), Job::Splat(SplatSettings::paper())));
     if merges(64) {
         for cells in [64, 128, 256] {

@@ -7,8 +7,8 @@
 //! double scalar grids of the standard `5_4_3` tree, stored as half or full floats,
 //! uncompressed, zip (zlib) or Blosc (LZ4 or zlib inside), with active-mask compression and
 //! its per-node flags (`NO_MASK_OR_INACTIVE_VALS` … `NO_MASK_AND_ALL_VALS`). Tiles (blocks
-//! stored as one value, from 8³ to 4096³ voxels) are expanded, and the background value
-//! fills whatever the tree does not store. The index-to-world transform is read for
+//! stored as one value, from 8³ to 4096³ voxels) are expanded (into constant bricks in the
+//! sparse layout), and the background value fills whatever the tree does not store. The index-to-world transform is read for
 //! `UniformScaleMap`, `ScaleMap`, `UniformScaleTranslateMap`, `ScaleTranslateMap`,
 //! `TranslationMap` and axis-aligned `AffineMap`s; other maps (rotations, frustums) are
 //! refused with their name. Level sets are refused unless converted
@@ -32,13 +32,65 @@
 //! it, every cell gets the value the tree holds there (leaf values, active or not, then tile
 //! values, then the background), as OpenVDB's accessors would return.
 //!
-//! # Memory
+//! # Layouts
 //!
-//! The file is read only if it is a regular file, and no more than its length. Its sizes are
-//! checked against the bytes present before anything is allocated from them. The grid is
-//! made dense over the active box, which must have at most [`LoadOptions::max_cells`] cells
-//! (2²⁷ by default): the scene model places one dense grid per volume, so a sparse file costs
-//! its active box, not only its leaves.
+//! [`load_density`] makes the active box one dense grid ([`Density`]). [`load`] can keep the
+//! grid sparse instead ([`Bricks`]): the box is cut into the 8³ blocks of OpenVDB's leaves
+//! (aligned to multiples of 8 in index space, cut by the box at its faces), and only blocks
+//! that hold a non-zero value are kept — leaves with all 512 values, tiles as constant bricks.
+//! Each brick becomes a volume of its own, with the grid's material, placed over its cells of
+//! the box, so a mostly empty 1000³ grid costs what its leaves cost.
+//!
+//! **Why this is exact.** A volume's density is the trilinear interpolation of its grid
+//! padded with one cell of zeros, `ρ(x) = Σᵢ vᵢ·tent³(x − cᵢ)` over its cells `i` (centres
+//! `cᵢ`, one cell wide tents), which is linear in the cell values. The renderers sum over
+//! volumes: extinction `σt = Σₖ γₖ·ρₖ`, shadows `σ't = Σₖ γₖ·ρ'ₖ` with
+//! `ρ'ₖ = trilinear(c(sₖ·vᵢ))` (the attenuation curve applied per cell, after the density
+//! scale `sₖ`, with `c(0) = 0`), and per-cell emission and temperature enter as
+//! `γ·trilinear(ρᵢ·Ieᵢ)` (`shading::emission_at`), again a sum over cells. So cutting
+//! the cells into disjoint bricks, each a volume with the same material, leaves every one of
+//! these fields unchanged: a brick's tents are the whole grid's tents of its cells, no apron
+//! of neighbour cells is needed, and the cells left out are zero (which the sparse layout
+//! requires of the background: it refuses a grid whose background is not zero density). A
+//! constant brick is an instance of a grid of ones whose density scale is the value, which
+//! the renderers apply before the curve: the same again.
+//!
+//! **What differs.** The fields are the same; the discretisations of the renderers follow the
+//! volumes, so images agree to their discretisation error rather than to rounding:
+//!
+//! - the light pass's shadow-buffer texels are laid from the light-space footprint of the
+//!   volumes' boxes, which the bricks change (3·10⁻⁴ relL2 on `assets/smoke-vdb.ron`'s low
+//!   sun; 3·10⁻⁶ with a light along a grid axis, whose footprint they keep);
+//! - the view pass keeps the generation order (volumes, then cells) for splats of equal depth,
+//!   so a camera looking along a grid axis, whose cells of one slice share a depth, blends
+//!   them in another order;
+//! - the reference cuts its eye-ray steps at every volume's entry and exit, so its midpoint
+//!   samples move (its O(h²) quadrature error; the shadow integral is exact either way);
+//! - level of detail works per instance: each brick picks its own level and its mip chain
+//!   stops at one cell per brick (8³ → 1³ in three levels), where the dense grid's chain goes
+//!   on coarser; both are the method's level-of-detail approximation;
+//! - Phong normals from `−∇ρ` (central differences of one volume's field) see zero beyond a
+//!   brick's face, so they differ in the cells at brick faces.
+//!
+//! [`Layout::Auto`] keeps the dense layout where it costs little: when the active box has at
+//! most [`AUTO_DENSE_CELLS`] (2²⁴) cells, when at least half of it lies in blocks that a leaf
+//! or non-zero tile touches, or when the background is not zero density; otherwise, and
+//! whenever the box exceeds [`LoadOptions::max_cells`], it goes sparse.
+//!
+//! # Memory and reading
+//!
+//! The file is read only if it is a regular file. A `.vdb` file is read in pieces: the header
+//! and each grid descriptor, whose offsets are checked against the file's length before the
+//! next is sought (the next descriptor follows the previous grid's data), then only the byte
+//! range of each grid asked for (at most 8 GiB). A `.nvdb` file's header and grid count are
+//! checked against its length before the file (at most 8 GiB) is read. Every size inside a
+//! grid is checked against the bytes present before anything is allocated from it; errors
+//! name the file, the byte offset and what was expected there.
+//!
+//! The dense layout must have at most [`LoadOptions::max_cells`] cells (2²⁷ by default). The
+//! sparse layout is limited instead by its bricks ([`LoadOptions::max_bricks`], 2²⁰) and the
+//! cells they store ([`LoadOptions::max_brick_cells`], 2²⁷): its cost follows the active
+//! leaves, not the box.
 
 use std::borrow::Cow;
 use std::path::{Path, PathBuf};
@@ -249,7 +301,20 @@ impl SparseGrid {
     }
 }
 
-/// How [`load_density`] turns a grid into density.
+/// How a grid's cells become kasumi grids ([`load`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Layout {
+    /// Dense when the active box is small ([`AUTO_DENSE_CELLS`]) or at least half covered by
+    /// the grid's 8³ blocks, sparse otherwise (module docs, "Layouts").
+    #[default]
+    Auto,
+    /// One grid over the active box (at most [`LoadOptions::max_cells`] cells).
+    Dense,
+    /// One brick per 8³ block that holds anything ([`Bricks`]).
+    Sparse,
+}
+
+/// How [`load_density`] and [`load`] turn a grid into density.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LoadOptions {
     /// Convert a level set to fog: `density = clamp(−sdf / width, 0, 1)`, so density is 1 from
@@ -258,16 +323,41 @@ pub struct LoadOptions {
     /// The `width` of that ramp in world units; `None` takes the level set's background
     /// value, its narrow-band half-width (usually 3 voxels).
     pub level_set_width: Option<f32>,
-    /// Most cells the active box may have (the dense grid costs 4 bytes per cell).
+    /// Most cells the active box may have in the dense layout (4 bytes per cell).
     pub max_cells: u64,
+    /// Dense, sparse, or chosen by the grid ([`load`] only; [`load_density`] is dense).
+    pub layout: Layout,
+    /// Most bricks the sparse layout builds.
+    pub max_bricks: usize,
+    /// Most cells the sparse layout's bricks may hold in all (constant bricks hold none).
+    pub max_brick_cells: u64,
 }
 
 /// Default [`LoadOptions::max_cells`]: 2²⁷ (512³) cells, 512 MiB of density.
 pub const DEFAULT_MAX_CELLS: u64 = 1 << 27;
 
+/// Default [`LoadOptions::max_bricks`]: 2²⁰ bricks (a scene volume each).
+pub const DEFAULT_MAX_BRICKS: usize = 1 << 20;
+
+/// Default [`LoadOptions::max_brick_cells`]: 2²⁷ cells, 512 MiB of density in bricks.
+pub const DEFAULT_MAX_BRICK_CELLS: u64 = 1 << 27;
+
+/// [`Layout::Auto`] keeps active boxes of at most this many cells (2²⁴, 64 MiB) dense.
+pub const AUTO_DENSE_CELLS: u64 = 1 << 24;
+
+/// Edge of a brick in voxels: an OpenVDB leaf.
+pub const BRICK: i32 = 8;
+
 impl Default for LoadOptions {
     fn default() -> Self {
-        Self { fog_from_level_set: false, level_set_width: None, max_cells: DEFAULT_MAX_CELLS }
+        Self {
+            fog_from_level_set: false,
+            level_set_width: None,
+            max_cells: DEFAULT_MAX_CELLS,
+            layout: Layout::Auto,
+            max_bricks: DEFAULT_MAX_BRICKS,
+            max_brick_cells: DEFAULT_MAX_BRICK_CELLS,
+        }
     }
 }
 
@@ -307,8 +397,10 @@ pub enum Format {
 
 /// OpenVDB's magic number, stored as a little-endian 64-bit integer.
 const VDB_MAGIC: u64 = 0x5644_4220;
-/// Largest file accepted (the whole file is read into memory).
+/// Most bytes read into memory at once: a whole `.nvdb` file, or one grid of a `.vdb` file.
 const MAX_FILE: u64 = 8 << 30;
+/// Longest name read from a `.vdb` file's header (grid, type and metadata names).
+const MAX_NAME: u64 = 1 << 16;
 /// Most leaves a grid may have (2²¹ leaves are 2³⁰ voxels, 4 GiB of values).
 pub(crate) const MAX_LEAVES: usize = 1 << 21;
 
@@ -370,16 +462,14 @@ pub(crate) fn choose(
 
 /// Reads the grids `names` (each `None` = the only grid) from a `.vdb` or `.nvdb` file. The
 /// first name is also served by a file's only grid when that grid has no name.
+///
+/// A `.vdb` file is read piece by piece: the header and every grid descriptor first, each
+/// size and offset checked against the file's length before anything is allocated from it,
+/// then only the byte ranges of the grids asked for. A `.nvdb` file's header is checked the
+/// same way before the file is read whole.
 pub fn read_grids(path: &Path, names: &[Option<&str>]) -> Result<Vec<SparseGrid>, VdbError> {
     let io = |source: std::io::Error| VdbError::Io { path: path.to_owned(), source };
     let (mut file, len) = input::open_regular(path, ".vdb or .nvdb").map_err(io)?;
-    if len > MAX_FILE {
-        return Err(VdbError::Unsupported {
-            path: path.to_owned(),
-            what: format!("the file is {len} bytes, more than the {MAX_FILE} kasumi reads"),
-            fix: "split it or lower its resolution".to_owned(),
-        });
-    }
     // The format is checked from the first bytes before the rest is read.
     let head = input::read_exactly(&mut file, len.min(64)).map_err(io)?;
     let format = detect(&head).ok_or_else(|| VdbError::Format {
@@ -391,20 +481,32 @@ pub fn read_grids(path: &Path, names: &[Option<&str>]) -> Result<Vec<SparseGrid>
             &head[..head.len().min(8)]
         ),
     })?;
-    if format == Format::NanoVdb {
-        nanovdb::check_header(&head, len, path)?;
-    }
-    let mut bytes = head;
-    bytes.extend(input::read_exactly(&mut file, len - bytes.len() as u64).map_err(io)?);
     match format {
         Format::OpenVdb => {
-            let file = VdbFile::parse(&bytes, path)?;
-            names.iter().enumerate().map(|(i, n)| file.read_grid(file.choose(*n, i == 0)?)).collect()
+            // The cursor reads from the start; the first bytes were only looked at.
+            std::io::Seek::rewind(&mut file).map_err(io)?;
+            let mut cur = FileCursor::new(file, len, path);
+            let file = VdbFile::parse(&mut cur)?;
+            names.iter().enumerate().map(|(i, n)| file.read_grid(&mut cur, file.choose(*n, i == 0)?)).collect()
         }
         Format::NanoVdb => {
+            nanovdb::check_header(&head, len, path)?;
+            if len > MAX_FILE {
+                return Err(too_large(path, len));
+            }
+            let mut bytes = head;
+            bytes.extend(input::read_exactly(&mut file, len - bytes.len() as u64).map_err(io)?);
             let file = nanovdb::NanoFile::parse(&bytes, path)?;
             names.iter().enumerate().map(|(i, n)| file.read_grid(choose(path, &file.listing(), *n, i == 0)?)).collect()
         }
+    }
+}
+
+fn too_large(path: &Path, len: u64) -> VdbError {
+    VdbError::Unsupported {
+        path: path.to_owned(),
+        what: format!("{len} bytes to read at once, more than the {MAX_FILE} kasumi reads"),
+        fix: "split the file or lower the grid's resolution".to_owned(),
     }
 }
 
@@ -412,112 +514,452 @@ pub fn read_grids(path: &Path, names: &[Option<&str>]) -> Result<Vec<SparseGrid>
 /// active box, with `temperature` (a second grid of the same file, sampled on the same cells)
 /// if asked for. Fails with a message naming the file for anything that is not a density
 /// field (level sets unless converted, points, vectors) and for boxes larger than
-/// `options.max_cells`.
+/// `options.max_cells`. Always dense, whatever `options.layout` says ([`load`] honours it).
 pub fn load_density(
     path: &Path,
     grid: Option<&str>,
     temperature: Option<&str>,
     options: &LoadOptions,
 ) -> Result<Density, VdbError> {
-    let mut names = vec![grid];
-    names.extend(temperature.map(Some));
-    let mut grids = read_grids(path, &names)?.into_iter();
-    let Some(g) = grids.next() else {
-        return Err(VdbError::NoGrid {
-            path: path.to_owned(),
-            problem: "no grid read".to_owned(),
-            available: String::new(),
-        });
-    };
-    let unsupported =
-        |what: String, fix: &str| VdbError::Unsupported { path: path.to_owned(), what, fix: fix.to_owned() };
-    let level_set = g.class == GridClass::LevelSet;
-    if level_set && !options.fog_from_level_set {
-        return Err(unsupported(
-            format!("grid {:?} is a level set (a signed distance field, negative inside), not a density", g.name),
-            "convert it to a fog volume (OpenVDB's `vdb_tool -l2f` or Houdini's VDB Convert to fog), or set \
-             `fog_from_level_set: true` on the grid source to convert it while loading",
-        ));
+    Prepared::read(path, grid, temperature, options)?.dense(options)
+}
+
+/// One block of a [`Bricks`] grid: the cells `offset .. offset + dims` of the active box.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Brick {
+    /// First cell of the brick, counted from the active box's corner
+    /// ([`Bricks::index_min`]).
+    pub offset: UVec3,
+    /// Cells along x, y, z (8 each, fewer where the block is cut by the active box).
+    pub dims: UVec3,
+    /// The brick's density.
+    pub values: BrickValues,
+    /// Temperatures over the same cells, `x` fastest, when [`load`] was asked for them.
+    pub temperature: Option<Vec<f32>>,
+}
+
+/// A brick's density.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BrickValues {
+    /// One value per cell, `x` fastest.
+    Cells(Vec<f32>),
+    /// The same value (> 0) in every cell: a tile, or a leaf of equal values. Only bricks
+    /// without temperatures are constant.
+    Constant(f32),
+}
+
+/// A grid kept sparse: the active box of [`Density`], of which only the 8³ blocks that hold
+/// a non-zero value are stored.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Bricks {
+    /// The grid's name in the file.
+    pub name: String,
+    /// What the file said the values are.
+    pub class: GridClass,
+    /// Index of the active box's first cell (as [`Density::index_min`]).
+    pub index_min: IVec3,
+    /// Cells of the active box along x, y, z (as [`Density::dims`]).
+    pub dims: UVec3,
+    /// The blocks, in increasing `(z, y, x)` order of their origins.
+    pub bricks: Vec<Brick>,
+    /// Active voxels of the density grid in the file.
+    pub active_voxels: u64,
+    /// Index to world.
+    pub map: IndexMap,
+    /// World position of the active box's corner `u = 0` (as [`Density::world_min`]).
+    pub world_min: DVec3,
+    /// World position of its corner `u = 1` (as [`Density::world_max`]).
+    pub world_max: DVec3,
+}
+
+impl Bricks {
+    /// Cells the bricks store (constant bricks store none): what their values cost, four bytes
+    /// each (twice with temperatures).
+    #[must_use]
+    pub fn stored_cells(&self) -> u64 {
+        self.bricks
+            .iter()
+            .map(|b| match b.values {
+                BrickValues::Cells(ref v) => v.len() as u64,
+                BrickValues::Constant(_) => 0,
+            })
+            .sum()
     }
-    let (index_min, index_max) = g
-        .active_bbox()
-        .ok_or_else(|| unsupported(format!("grid {:?} has no active voxels", g.name), "name a grid that holds data"))?;
-    let dims64 = (index_max.as_i64vec3() - index_min.as_i64vec3() + 1).as_u64vec3();
-    let cells = dims64.x.checked_mul(dims64.y).and_then(|n| n.checked_mul(dims64.z));
-    let dims = match cells {
-        Some(n) if n <= options.max_cells && dims64.max_element() <= u64::from(u32::MAX) => dims64.as_uvec3(),
-        _ => {
+}
+
+/// A grid read by [`load`], in the layout chosen.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Loaded {
+    /// One grid over the active box.
+    Dense(Density),
+    /// Its non-empty 8³ blocks.
+    Sparse(Bricks),
+}
+
+/// [`load_density`] in the layout `options.layout` asks for: [`Layout::Dense`] as
+/// [`load_density`], [`Layout::Sparse`] as [`Bricks`], [`Layout::Auto`] by the rule of the
+/// module docs ("Layouts"). The sparse layout needs a grid whose background is zero density
+/// (a fog volume's 0, a level set's outside); it fails for others, which `Auto` keeps dense.
+pub fn load(
+    path: &Path,
+    grid: Option<&str>,
+    temperature: Option<&str>,
+    options: &LoadOptions,
+) -> Result<Loaded, VdbError> {
+    let p = Prepared::read(path, grid, temperature, options)?;
+    let sparse = match options.layout {
+        Layout::Dense => false,
+        Layout::Sparse => true,
+        Layout::Auto => {
+            // In this order, so that small boxes never count their blocks.
+            let cells = p.box_cells();
+            p.density_of(p.grid.background) == 0.0
+                && cells > AUTO_DENSE_CELLS
+                && (cells > options.max_cells || cells / 2 > p.tile_blocks().1.saturating_mul(512))
+        }
+    };
+    if sparse { p.sparse(options).map(Loaded::Sparse) } else { p.dense(options).map(Loaded::Dense) }
+}
+
+/// A density grid read and checked, with its active box, before it is laid out.
+struct Prepared<'a> {
+    path: &'a Path,
+    grid: SparseGrid,
+    temperature: Option<SparseGrid>,
+    index_min: IVec3,
+    index_max: IVec3,
+    /// The level-set ramp width when the grid is converted to fog.
+    ramp: Option<f32>,
+}
+
+impl<'a> Prepared<'a> {
+    fn read(
+        path: &'a Path,
+        grid: Option<&str>,
+        temperature: Option<&str>,
+        options: &LoadOptions,
+    ) -> Result<Self, VdbError> {
+        let mut names = vec![grid];
+        names.extend(temperature.map(Some));
+        let mut grids = read_grids(path, &names)?.into_iter();
+        let Some(g) = grids.next() else {
+            return Err(VdbError::NoGrid {
+                path: path.to_owned(),
+                problem: "no grid read".to_owned(),
+                available: String::new(),
+            });
+        };
+        let unsupported =
+            |what: String, fix: &str| VdbError::Unsupported { path: path.to_owned(), what, fix: fix.to_owned() };
+        let level_set = g.class == GridClass::LevelSet;
+        if level_set && !options.fog_from_level_set {
             return Err(unsupported(
-                format!(
-                    "grid {:?}'s active box {}×{}×{} (index {index_min} to {index_max}) has more than the {} cells \
-                     kasumi makes dense",
-                    g.name, dims64.x, dims64.y, dims64.z, options.max_cells
-                ),
-                "crop or resample the grid to a smaller box (kasumi holds one dense grid per volume)",
+                format!("grid {:?} is a level set (a signed distance field, negative inside), not a density", g.name),
+                "convert it to a fog volume (OpenVDB's `vdb_tool -l2f` or Houdini's VDB Convert to fog), or set \
+                 `fog_from_level_set: true` on the grid source to convert it while loading",
             ));
         }
-    };
-    let mut density = g.sample_box(index_min, dims);
-    if level_set {
-        let width = options.level_set_width.unwrap_or(g.background);
-        if !(width.is_finite() && width > 0.0) {
-            return Err(unsupported(
-                format!("the level set's ramp width {width} (its background value unless `level_set_width` is given)"),
-                "give `level_set_width` > 0 in world units",
-            ));
-        }
-        for v in &mut density {
-            *v = (-*v / width).clamp(0.0, 1.0);
-        }
-    }
-    let voxel = |i: usize| {
-        let (nx, ny) = (dims.x as usize, dims.y as usize);
-        index_min + IVec3::new((i % nx) as i32, ((i / nx) % ny) as i32, (i / (nx * ny)) as i32)
-    };
-    if let Some(i) = density.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
-        return Err(unsupported(
-            format!("grid {:?}: voxel {} holds {}, but density must be finite and ≥ 0", g.name, voxel(i), density[i]),
-            "clamp the grid to ≥ 0 (e.g. with a VDB Activate/Clip or a volume wrangle) before loading it",
-        ));
-    }
-    let temperature = match grids.next() {
-        None => None,
-        Some(t) => {
-            if t.map != g.map {
-                return Err(unsupported(
-                    format!("temperature grid {:?} has another transform than density grid {:?}", t.name, g.name),
-                    "resample the temperature grid onto the density grid's transform",
-                ));
-            }
-            let values = t.sample_box(index_min, dims);
-            if let Some(i) = values.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+        let ramp = if level_set {
+            let width = options.level_set_width.unwrap_or(g.background);
+            if !(width.is_finite() && width > 0.0) {
                 return Err(unsupported(
                     format!(
-                        "temperature grid {:?}: voxel {} holds {}, not a kelvin value ≥ 0",
-                        t.name,
-                        voxel(i),
-                        values[i]
+                        "the level set's ramp width {width} (its background value unless `level_set_width` is given)"
                     ),
-                    "store temperatures in kelvin",
+                    "give `level_set_width` > 0 in world units",
                 ));
             }
-            Some(values)
+            Some(width)
+        } else {
+            None
+        };
+        let (index_min, index_max) = g.active_bbox().ok_or_else(|| {
+            unsupported(format!("grid {:?} has no active voxels", g.name), "name a grid that holds data")
+        })?;
+        let temperature = grids.next();
+        if let Some(t) = &temperature
+            && t.map != g.map
+        {
+            return Err(unsupported(
+                format!("temperature grid {:?} has another transform than density grid {:?}", t.name, g.name),
+                "resample the temperature grid onto the density grid's transform",
+            ));
         }
-    };
-    let lo = index_min.as_dvec3() - 0.5;
-    let hi = index_max.as_dvec3() + 0.5;
-    Ok(Density {
-        name: g.name.clone(),
-        class: g.class.clone(),
-        index_min,
-        dims,
-        density,
-        temperature,
-        active_voxels: g.active_voxel_count(),
-        map: g.map,
-        world_min: g.map.to_world(lo),
-        world_max: g.map.to_world(hi),
-    })
+        Ok(Self { path, grid: g, temperature, index_min, index_max, ramp })
+    }
+
+    fn unsupported(&self, what: String, fix: &str) -> VdbError {
+        VdbError::Unsupported { path: self.path.to_owned(), what, fix: fix.to_owned() }
+    }
+
+    /// The density a stored value stands for (the level-set ramp, or the value itself).
+    fn density_of(&self, v: f32) -> f32 {
+        match self.ramp {
+            Some(width) => (-v / width).clamp(0.0, 1.0),
+            None => v,
+        }
+    }
+
+    fn box_dims(&self) -> glam::U64Vec3 {
+        (self.index_max.as_i64vec3() - self.index_min.as_i64vec3() + 1).as_u64vec3()
+    }
+
+    fn box_cells(&self) -> u64 {
+        let d = self.box_dims();
+        d.x.saturating_mul(d.y).saturating_mul(d.z)
+    }
+
+    fn world_box(&self) -> (DVec3, DVec3) {
+        let map = self.grid.map;
+        (map.to_world(self.index_min.as_dvec3() - 0.5), map.to_world(self.index_max.as_dvec3() + 0.5))
+    }
+
+    /// The density grid's stored values over `dims` voxels from `min`, `x` fastest, as
+    /// density (finite, ≥ 0), and the temperature grid's values there (kelvin ≥ 0); errors
+    /// name the voxel.
+    fn checked(
+        &self,
+        min: IVec3,
+        dims: UVec3,
+        stored: Vec<f32>,
+        temperature: Option<Vec<f32>>,
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>), VdbError> {
+        let voxel = |i: usize| {
+            let (nx, ny) = (dims.x as usize, dims.y as usize);
+            min + IVec3::new((i % nx) as i32, ((i / nx) % ny) as i32, (i / (nx * ny)) as i32)
+        };
+        let mut density = stored;
+        if self.ramp.is_some() {
+            for v in &mut density {
+                *v = self.density_of(*v);
+            }
+        }
+        if let Some(i) = density.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(self.unsupported(
+                format!(
+                    "grid {:?}: voxel {} holds {}, but density must be finite and ≥ 0",
+                    self.grid.name,
+                    voxel(i),
+                    density[i]
+                ),
+                "clamp the grid to ≥ 0 (e.g. with a VDB Activate/Clip or a volume wrangle) before loading it",
+            ));
+        }
+        let temperature = match (&self.temperature, temperature) {
+            (Some(t), Some(values)) => {
+                if let Some(i) = values.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+                    return Err(self.unsupported(
+                        format!(
+                            "temperature grid {:?}: voxel {} holds {}, not a kelvin value ≥ 0",
+                            t.name,
+                            voxel(i),
+                            values[i]
+                        ),
+                        "store temperatures in kelvin",
+                    ));
+                }
+                Some(values)
+            }
+            _ => None,
+        };
+        Ok((density, temperature))
+    }
+
+    fn dense(self, options: &LoadOptions) -> Result<Density, VdbError> {
+        let (index_min, index_max) = (self.index_min, self.index_max);
+        let dims64 = self.box_dims();
+        let cells = dims64.x.checked_mul(dims64.y).and_then(|n| n.checked_mul(dims64.z));
+        let dims = match cells {
+            Some(n) if n <= options.max_cells && dims64.max_element() <= u64::from(u32::MAX) => dims64.as_uvec3(),
+            _ => {
+                return Err(self.unsupported(
+                    format!(
+                        "grid {:?}'s active box {}×{}×{} (index {index_min} to {index_max}) has more than the {} \
+                         cells kasumi makes dense",
+                        self.grid.name, dims64.x, dims64.y, dims64.z, options.max_cells
+                    ),
+                    "give `layout: Sparse` on the grid source to keep only its 8³ blocks, or crop or resample the \
+                     grid to a smaller box",
+                ));
+            }
+        };
+        let stored = self.grid.sample_box(index_min, dims);
+        let temperature = self.temperature.as_ref().map(|t| t.sample_box(index_min, dims));
+        let (density, temperature) = self.checked(index_min, dims, stored, temperature)?;
+        let (world_min, world_max) = self.world_box();
+        Ok(Density {
+            name: self.grid.name.clone(),
+            class: self.grid.class.clone(),
+            index_min,
+            dims,
+            density,
+            temperature,
+            active_voxels: self.grid.active_voxel_count(),
+            map: self.grid.map,
+            world_min,
+            world_max,
+        })
+    }
+
+    /// The 8³-aligned block range (first and last origin) of each tile with non-zero density
+    /// inside the active box, and how many blocks the leaves and those tiles touch (an upper
+    /// bound: a leaf inside a tile counts twice).
+    fn tile_blocks(&self) -> (Vec<(IVec3, IVec3)>, u64) {
+        let (lo, hi) = (self.index_min, self.index_max);
+        let align = |p: IVec3| p & IVec3::splat(!(BRICK - 1));
+        let mut count = self.leaves_in_box().count() as u64;
+        let mut tiles = Vec::new();
+        for t in &self.grid.tiles {
+            let (a, b) = (t.origin.max(lo), (t.origin + IVec3::splat(t.size as i32 - 1)).min(hi));
+            if a.cmpgt(b).any() || self.density_of(t.value) == 0.0 {
+                continue;
+            }
+            let (a, b) = (align(a), align(b));
+            let n = ((b - a) / BRICK + 1).as_u64vec3();
+            count = count.saturating_add(n.x * n.y * n.z);
+            tiles.push((a, b));
+        }
+        (tiles, count)
+    }
+
+    fn leaves_in_box(&self) -> impl Iterator<Item = &Leaf> {
+        let (lo, hi) = (self.index_min, self.index_max);
+        self.grid.leaves.iter().filter(move |l| l.origin.cmple(hi).all() && (l.origin + (BRICK - 1)).cmpge(lo).all())
+    }
+
+    /// Origins of the 8³ blocks inside the active box that a leaf or a non-zero tile touches,
+    /// sorted by `(z, y, x)`; more than `max` of them is an error, found before any is listed.
+    fn candidate_blocks(&self, max: u64) -> Result<Vec<IVec3>, VdbError> {
+        let (tiles, count) = self.tile_blocks();
+        if count > max {
+            return Err(self.too_many_bricks(count, max));
+        }
+        let mut blocks: Vec<IVec3> = self.leaves_in_box().map(|l| l.origin & IVec3::splat(!(BRICK - 1))).collect();
+        for (a, b) in tiles {
+            for z in (a.z..=b.z).step_by(BRICK as usize) {
+                for y in (a.y..=b.y).step_by(BRICK as usize) {
+                    for x in (a.x..=b.x).step_by(BRICK as usize) {
+                        blocks.push(IVec3::new(x, y, z));
+                    }
+                }
+            }
+        }
+        blocks.sort_unstable_by_key(|p| (p.z, p.y, p.x));
+        blocks.dedup();
+        Ok(blocks)
+    }
+
+    fn too_many_bricks(&self, count: u64, max: u64) -> VdbError {
+        self.unsupported(
+            format!(
+                "grid {:?} needs {count} bricks of 8³ voxels (its leaves and non-zero tiles inside the active box \
+                 {} to {}), more than the {max} kasumi builds",
+                self.grid.name, self.index_min, self.index_max
+            ),
+            "crop the grid to the region the scene shows, or resample it coarser",
+        )
+    }
+
+    fn sparse(self, options: &LoadOptions) -> Result<Bricks, VdbError> {
+        let background = self.density_of(self.grid.background);
+        if background != 0.0 {
+            return Err(self.unsupported(
+                format!(
+                    "grid {:?} has background density {background}, which the sparse layout cannot leave out",
+                    self.grid.name
+                ),
+                "give `layout: Dense` on the grid source (or let `Auto` choose it)",
+            ));
+        }
+        let blocks = self.candidate_blocks(options.max_bricks as u64)?;
+        let density = BlockIndex::new(&self.grid);
+        let temperature = self.temperature.as_ref().map(BlockIndex::new);
+        let mut bricks = Vec::new();
+        let mut stored = 0u64;
+        for block in blocks {
+            let min = block.max(self.index_min);
+            let dims = ((block + (BRICK - 1)).min(self.index_max) - min + 1).as_uvec3();
+            let raw = density.block(block, min, dims);
+            let t = temperature.as_ref().map(|t| t.block(block, min, dims));
+            let (values, temperatures) = self.checked(min, dims, raw, t)?;
+            if values.iter().all(|&v| v == 0.0) {
+                continue;
+            }
+            let values = match values.first() {
+                Some(&v) if temperatures.is_none() && values.iter().all(|&w| w == v) => BrickValues::Constant(v),
+                _ => {
+                    stored += values.len() as u64;
+                    BrickValues::Cells(values)
+                }
+            };
+            if stored > options.max_brick_cells {
+                return Err(self.unsupported(
+                    format!(
+                        "grid {:?}'s bricks hold more than the {} cells kasumi keeps (8³ blocks inside the active box \
+                         {} to {})",
+                        self.grid.name, options.max_brick_cells, self.index_min, self.index_max
+                    ),
+                    "crop the grid to the region the scene shows, or resample it coarser",
+                ));
+            }
+            bricks.push(Brick { offset: (min - self.index_min).as_uvec3(), dims, values, temperature: temperatures });
+        }
+        let (world_min, world_max) = self.world_box();
+        Ok(Bricks {
+            name: self.grid.name.clone(),
+            class: self.grid.class.clone(),
+            index_min: self.index_min,
+            dims: self.box_dims().as_uvec3(),
+            bricks,
+            active_voxels: self.grid.active_voxel_count(),
+            map: self.grid.map,
+            world_min,
+            world_max,
+        })
+    }
+}
+
+/// Leaves and tiles of a grid by origin, to read one 8³ block at a time.
+struct BlockIndex<'g> {
+    grid: &'g SparseGrid,
+    leaves: std::collections::HashMap<IVec3, usize>,
+    tiles: std::collections::HashMap<(IVec3, u32), f32>,
+}
+
+impl<'g> BlockIndex<'g> {
+    fn new(grid: &'g SparseGrid) -> Self {
+        // Later entries win, as in [`SparseGrid::sample_box`], which writes them in order.
+        let leaves = grid.leaves.iter().enumerate().map(|(i, l)| (l.origin, i)).collect();
+        let tiles = grid.tiles.iter().map(|t| ((t.origin, t.size), t.value)).collect();
+        Self { grid, leaves, tiles }
+    }
+
+    /// The values of `g` over `dims` voxels from `min`, inside the 8³ block at `block`, `x`
+    /// fastest: the leaf's values if the block is a leaf, else the tile holding it, else the
+    /// background.
+    fn block(&self, block: IVec3, min: IVec3, dims: UVec3) -> Vec<f32> {
+        let g = self.grid;
+        let n = dims.as_u64vec3().element_product() as usize;
+        let Some(leaf) = self.leaves.get(&block).and_then(|&i| g.leaves.get(i)) else {
+            let tile = [8u32, 128, 4096].iter().find_map(|&size| {
+                let origin = block & IVec3::splat(!(size as i32 - 1));
+                self.tiles.get(&(origin, size)).copied()
+            });
+            return vec![tile.unwrap_or(g.background); n];
+        };
+        let mut out = Vec::with_capacity(n);
+        let local = min - block;
+        for z in 0..dims.z as i32 {
+            for y in 0..dims.y as i32 {
+                for x in 0..dims.x as i32 {
+                    let p = local + IVec3::new(x, y, z);
+                    let v = leaf.values.get(((p.x * 8 + p.y) * 8 + p.z) as usize).copied();
+                    out.push(v.unwrap_or(g.background));
+                }
+            }
+        }
+        out
+    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -653,8 +1095,10 @@ struct Descriptor {
     type_name: String,
     half: bool,
     instance_parent: String,
-    grid_pos: usize,
-    end_pos: usize,
+    /// File offset of the grid's data (compression flags, metadata, transform, tree).
+    grid_pos: u64,
+    /// File offset just past the grid's data.
+    end_pos: u64,
 }
 
 /// What a descriptor's type string holds.
@@ -700,11 +1144,137 @@ fn value_kind(type_name: &str) -> ValueKind {
     }
 }
 
-/// An OpenVDB file: its format version and grid descriptors.
+/// An OpenVDB file's grid descriptors, read without the grids' data.
 struct VdbFile<'a> {
-    bytes: &'a [u8],
     path: &'a Path,
     grids: Vec<Descriptor>,
+}
+
+/// Reads little-endian values from an open file at a tracked offset, checking every length
+/// against the bytes the file has before reading (or allocating) anything.
+struct FileCursor<'a> {
+    file: std::io::BufReader<std::fs::File>,
+    pos: u64,
+    len: u64,
+    path: &'a Path,
+    context: String,
+}
+
+impl<'a> FileCursor<'a> {
+    fn new(file: std::fs::File, len: u64, path: &'a Path) -> Self {
+        Self { file: std::io::BufReader::new(file), pos: 0, len, path, context: String::new() }
+    }
+
+    fn err(&self, at: u64, reason: impl Into<String>) -> VdbError {
+        let reason = reason.into();
+        VdbError::Format {
+            path: self.path.to_owned(),
+            offset: at,
+            reason: if self.context.is_empty() { reason } else { format!("{}: {reason}", self.context) },
+        }
+    }
+
+    fn io(&self, source: std::io::Error) -> VdbError {
+        VdbError::Io { path: self.path.to_owned(), source }
+    }
+
+    fn remaining(&self) -> u64 {
+        self.len.saturating_sub(self.pos)
+    }
+
+    fn check(&self, n: u64, what: &str) -> Result<(), VdbError> {
+        if n > self.remaining() {
+            return Err(self.err(
+                self.pos,
+                format!("{what} needs {n} bytes, but only {} are left (is the file truncated?)", self.remaining()),
+            ));
+        }
+        Ok(())
+    }
+
+    fn seek(&mut self, to: u64) -> Result<(), VdbError> {
+        let delta = i64::try_from(to).ok().zip(i64::try_from(self.pos).ok()).map(|(t, p)| t - p);
+        match delta {
+            Some(d) => self.file.seek_relative(d).map_err(|e| self.io(e))?,
+            None => return Err(self.err(self.pos, format!("offset {to} lies outside the file"))),
+        }
+        self.pos = to;
+        Ok(())
+    }
+
+    fn take(&mut self, n: u64, what: &str) -> Result<Vec<u8>, VdbError> {
+        self.check(n, what)?;
+        let bytes = input::read_exactly(&mut self.file, n).map_err(|e| self.io(e))?;
+        self.pos += n;
+        Ok(bytes)
+    }
+
+    fn skip(&mut self, n: u64, what: &str) -> Result<(), VdbError> {
+        self.check(n, what)?;
+        self.seek(self.pos + n)
+    }
+
+    fn array<const N: usize>(&mut self, what: &str) -> Result<[u8; N], VdbError> {
+        let v = self.take(N as u64, what)?;
+        let mut a = [0u8; N];
+        a.copy_from_slice(&v);
+        Ok(a)
+    }
+
+    fn u8(&mut self, what: &str) -> Result<u8, VdbError> {
+        Ok(self.array::<1>(what)?[0])
+    }
+    fn u32(&mut self, what: &str) -> Result<u32, VdbError> {
+        Ok(u32::from_le_bytes(self.array(what)?))
+    }
+    fn i32(&mut self, what: &str) -> Result<i32, VdbError> {
+        Ok(i32::from_le_bytes(self.array(what)?))
+    }
+    fn u64(&mut self, what: &str) -> Result<u64, VdbError> {
+        Ok(u64::from_le_bytes(self.array(what)?))
+    }
+    fn i64(&mut self, what: &str) -> Result<i64, VdbError> {
+        Ok(i64::from_le_bytes(self.array(what)?))
+    }
+
+    /// A `u32` length and that many bytes, as text; the length is checked first. These are
+    /// names (of grids, types, metadata), so one longer than [`MAX_NAME`] is corruption.
+    fn string(&mut self, what: &str) -> Result<String, VdbError> {
+        let at = self.pos;
+        let n = u64::from(self.u32(what)?);
+        if n > self.remaining() || n > MAX_NAME {
+            return Err(self.err(
+                at,
+                format!("{what} is {n} bytes long, expected at most {MAX_NAME} and the {} left", self.remaining()),
+            ));
+        }
+        Ok(String::from_utf8_lossy(&self.take(n, what)?).into_owned())
+    }
+
+    /// Skips a metadata table (count, then name, type name, byte length and bytes each).
+    fn skip_meta(&mut self) -> Result<(), VdbError> {
+        let at = self.pos;
+        let count = u64::from(self.u32("the metadata count")?);
+        // Every entry takes at least 12 bytes: a count that cannot fit is corruption.
+        if count > self.remaining() / 12 {
+            return Err(
+                self.err(at, format!("{count} metadata entries cannot fit in the {} bytes left", self.remaining()))
+            );
+        }
+        for _ in 0..count {
+            let key = self.string("a metadata name")?;
+            self.string("a metadata type")?;
+            let value_at = self.pos;
+            let n = u64::from(self.u32("a metadata size")?);
+            if n > self.remaining() {
+                return Err(
+                    self.err(value_at, format!("metadata {key:?} is {n} bytes, only {} are left", self.remaining()))
+                );
+            }
+            self.skip(n, "a metadata value")?;
+        }
+        Ok(())
+    }
 }
 
 /// Strips OpenVDB's unique-name suffix (`"\x1e"` and a number) from a descriptor name.
@@ -744,8 +1314,11 @@ fn read_meta(cur: &mut Cursor<'_>) -> Result<(Option<String>, Option<String>), V
 }
 
 impl<'a> VdbFile<'a> {
-    fn parse(bytes: &'a [u8], path: &'a Path) -> Result<Self, VdbError> {
-        let mut cur = Cursor::new(bytes, path);
+    /// Reads the header and the grid descriptors. Each descriptor's offsets are checked
+    /// against the file's length before the next descriptor (which follows that grid's data)
+    /// is sought; no grid data is read.
+    fn parse(cur: &mut FileCursor<'a>) -> Result<Self, VdbError> {
+        let path = cur.path;
         let magic = cur.u64("the magic number")?;
         if magic != VDB_MAGIC {
             return Err(cur.err(0, format!("magic number {magic:#x}, expected 0x56444220")));
@@ -760,8 +1333,8 @@ impl<'a> VdbFile<'a> {
         }
         let _library = (cur.u32("the library version")?, cur.u32("the library version")?);
         let has_offsets = cur.u8("the grid-offsets flag")? != 0;
-        cur.take(36, "the file's UUID")?;
-        read_meta(&mut cur)?;
+        cur.skip(36, "the file's UUID")?;
+        cur.skip_meta()?;
         if !has_offsets {
             return Err(VdbError::Unsupported {
                 path: path.to_owned(),
@@ -771,7 +1344,8 @@ impl<'a> VdbFile<'a> {
         }
         let at = cur.pos;
         let count = cur.i32("the grid count")?;
-        if count < 0 || count as usize > cur.remaining() / 40 {
+        // A descriptor takes at least 36 bytes (three string lengths, three offsets).
+        if count < 0 || count as u64 > cur.remaining() / 36 {
             return Err(cur.err(at, format!("grid count {count} cannot fit in the {} bytes left", cur.remaining())));
         }
         let mut grids = Vec::with_capacity(count as usize);
@@ -782,19 +1356,17 @@ impl<'a> VdbFile<'a> {
             let instance_parent = cur.string("the instance parent's name")?;
             let at = cur.pos;
             let pos = [cur.i64("the grid position")?, cur.i64("the block position")?, cur.i64("the end position")?];
-            let ok = pos[0] as usize >= cur.pos
+            let ok = u64::try_from(pos[0]).is_ok_and(|p| p >= cur.pos)
                 && pos[0] <= pos[1]
                 && pos[1] <= pos[2]
-                && pos[2] as u64 <= bytes.len() as u64;
-            if pos[0] < 0 || !ok {
+                && u64::try_from(pos[2]).is_ok_and(|p| p <= cur.len);
+            if !ok {
                 return Err(cur.err(
                     at,
                     format!(
-                        "grid data at bytes {}..{} (blocks at {}) lies outside the {}-byte file (is it truncated?)",
-                        pos[0],
-                        pos[2],
-                        pos[1],
-                        bytes.len()
+                        "grid data at bytes {}..{} (blocks at {}), expected within bytes {}..{} of the {}-byte file \
+                         (is it truncated?)",
+                        pos[0], pos[2], pos[1], cur.pos, cur.len, cur.len
                     ),
                 ));
             }
@@ -807,13 +1379,29 @@ impl<'a> VdbFile<'a> {
                 type_name,
                 half,
                 instance_parent: strip_suffix(&instance_parent).to_owned(),
-                grid_pos: pos[0] as usize,
-                end_pos: pos[2] as usize,
+                grid_pos: pos[0] as u64,
+                end_pos: pos[2] as u64,
             });
             // The next descriptor follows this grid's data.
-            cur.pos = pos[2] as usize;
+            if i + 1 < count {
+                cur.seek(pos[2] as u64)?;
+            }
         }
-        Ok(Self { bytes, path, grids })
+        cur.context.clear();
+        Ok(Self { path, grids })
+    }
+
+    /// The bytes of grid `d` (its metadata, transform and tree), read from the file.
+    fn grid_bytes(&self, cur: &mut FileCursor<'_>, d: &Descriptor) -> Result<Vec<u8>, VdbError> {
+        let n = d.end_pos - d.grid_pos;
+        if n > MAX_FILE {
+            return Err(too_large(self.path, n));
+        }
+        cur.context = format!("grid {:?}", d.name);
+        cur.seek(d.grid_pos)?;
+        let bytes = cur.take(n, "the grid's data")?;
+        cur.context.clear();
+        Ok(bytes)
     }
 
     fn choose(&self, wanted: Option<&str>, lenient: bool) -> Result<&Descriptor, VdbError> {
@@ -822,7 +1410,7 @@ impl<'a> VdbFile<'a> {
         Ok(&self.grids[choose(self.path, &listing, wanted, lenient)?])
     }
 
-    fn read_grid(&self, d: &Descriptor) -> Result<SparseGrid, VdbError> {
+    fn read_grid(&self, file: &mut FileCursor<'_>, d: &Descriptor) -> Result<SparseGrid, VdbError> {
         let value_size = match value_kind(&d.type_name) {
             ValueKind::Float(n) => n,
             ValueKind::Refused { what, fix } => {
@@ -839,21 +1427,22 @@ impl<'a> VdbFile<'a> {
         } else {
             self.grids.iter().find(|g| g.name == d.instance_parent).ok_or_else(|| VdbError::Format {
                 path: self.path.to_owned(),
-                offset: d.grid_pos as u64,
+                offset: d.grid_pos,
                 reason: format!(
                     "grid {:?} is an instance of {:?}, which is not in the file",
                     d.name, d.instance_parent
                 ),
             })?
         };
-        let mut cur = Cursor::new(&self.bytes[..d.end_pos.max(data_of.end_pos)], self.path);
-        cur.pos = d.grid_pos;
+        let own = self.grid_bytes(file, d)?;
+        let parent = if std::ptr::eq(data_of, d) { None } else { Some(self.grid_bytes(file, data_of)?) };
+        let mut cur = Cursor::new(&own, self.path);
+        cur.base = d.grid_pos;
         cur.context = format!("grid {:?}", d.name);
-        let at = cur.pos;
         let compression = cur.u32("the grid's compression flags")?;
         if compression & !(COMPRESS_ZIP | COMPRESS_ACTIVE_MASK | COMPRESS_BLOSC) != 0 {
             return Err(
-                cur.err(at, format!("compression flags {compression:#x}, expected a combination of 0x1, 0x2, 0x4"))
+                cur.err(0, format!("compression flags {compression:#x}, expected a combination of 0x1, 0x2, 0x4"))
             );
         }
         let (class, meta_name) = read_meta(&mut cur)?;
@@ -864,9 +1453,12 @@ impl<'a> VdbFile<'a> {
             Some(other) => GridClass::Other(other.to_owned()),
         };
         let map = read_transform(&mut cur)?;
-        if !d.instance_parent.is_empty() {
+        if let Some(bytes) = &parent {
             // Skip the parent's metadata and transform to reach its tree.
-            cur.pos = data_of.grid_pos;
+            let context = cur.context.clone();
+            cur = Cursor::new(bytes, self.path);
+            cur.base = data_of.grid_pos;
+            cur.context = context;
             cur.u32("the parent's compression flags")?;
             read_meta(&mut cur)?;
             read_transform(&mut cur)?;

@@ -71,7 +71,7 @@ impl Plane {
     }
 
     /// Adds optical depth `tau` to the current slab at face texel `t` (inside the plane).
-    pub fn deposit(&mut self, t: IVec2, tau: f32) {
+    pub(crate) fn deposit(&mut self, t: IVec2, tau: f32) {
         let i = self.index(t);
         self.slab[i] += tau;
         let r = self.dirty.get_or_insert([t.x, t.y, t.x + 1, t.y + 1]);
@@ -104,7 +104,7 @@ impl Plane {
     }
 
     /// Ends a slab: its deposit joins the optical depth in front of the next one.
-    pub fn end_slab(&mut self) {
+    pub(crate) fn end_slab(&mut self) {
         let Some(r) = self.dirty.take() else { return };
         for y in r[1]..r[3] {
             let row = self.index(IVec2::new(r[0], y));

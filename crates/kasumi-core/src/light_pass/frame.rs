@@ -61,7 +61,7 @@ impl Face {
 
     /// Continuous texel coordinates (texel centres at `i + ½`) of plane coordinates `p`.
     #[must_use]
-    pub fn texel_coords(&self, p: Vec2) -> Vec2 {
+    pub(crate) fn texel_coords(&self, p: Vec2) -> Vec2 {
         (p - self.origin) / self.texel
     }
 
@@ -69,7 +69,7 @@ impl Face {
     /// unit direction, and where integration starts (`-∞` for parallel light, the light itself
     /// for a point light).
     #[must_use]
-    pub fn texel_ray(&self, t: IVec2, near: Vec3) -> (Vec3, Vec3, f32) {
+    pub(crate) fn texel_ray(&self, t: IVec2, near: Vec3) -> (Vec3, Vec3, f32) {
         let p = self.origin + (t.as_vec2() + 0.5) * self.texel;
         match self.projection {
             Projection::Orthographic => {
@@ -276,7 +276,7 @@ impl LightFrame {
     /// The face whose buffer holds the shadow at `x`: the only one, or the cube face of the
     /// dominant axis of `x − position`.
     #[must_use]
-    pub fn face_of(&self, x: Vec3) -> usize {
+    pub(crate) fn face_of(&self, x: Vec3) -> usize {
         match self.point {
             Some(p) if self.faces.len() == 6 => {
                 let d = x - p;

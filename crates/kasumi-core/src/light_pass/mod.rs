@@ -12,7 +12,7 @@
 //! 1. every absorbing voxel deposits `γ·ρ'·F` into the slab layer of the buffer, where
 //!    `ρ' = c(ρ)` is its density after the material's attenuation curve and `F` is the exact
 //!    line integral of its tent³ kernel along the light through each texel centre
-//!    ([`crate::kernel`]) — the same kernel the splats use, so the buffer holds the trilinear
+//!    (`crate::kernel`) — the same kernel the splats use, so the buffer holds the trilinear
 //!    field's optical depth;
 //! 2. every lit voxel reads `τ = B + S/2` bilinearly at its centre's projection, `B` the depth
 //!    of all earlier slabs and `S` the current slab's own deposit, and stores `T = exp(−τ)`;
@@ -205,11 +205,25 @@ fn frames(scene: &Scene, settings: &LightPassSettings, sources: &[Source], activ
 }
 
 impl LightPassSettings {
+    /// These settings with the automatic texel `2^octaves` times larger ([`BufferResolution::Auto`]
+    /// only: a fixed resolution stays), for a view that draws no cell finer than that
+    /// ([`crate::lod::Lod::light_octaves`]).
+    #[must_use]
+    pub fn coarsened(&self, octaves: u32) -> Self {
+        match self.resolution {
+            BufferResolution::Auto { texels_per_cell } if octaves > 0 => Self {
+                resolution: BufferResolution::Auto { texels_per_cell: texels_per_cell / (1u32 << octaves) as f32 },
+                ..*self
+            },
+            _ => *self,
+        }
+    }
+
     /// These settings for `coarse`, a copy of `fine` with some volumes at coarser levels
     /// ([`crate::lod::Lod::apply_light`]): with [`BufferResolution::Auto`] the texel stays the
     /// one `fine` gets, so coarser cells never coarsen the shadow buffer as well.
     #[must_use]
-    pub fn for_coarser(&self, fine: &Scene, coarse: &Scene) -> Self {
+    pub(crate) fn for_coarser(&self, fine: &Scene, coarse: &Scene) -> Self {
         let BufferResolution::Auto { texels_per_cell } = self.resolution else { return *self };
         let cells = |s: &Scene| {
             let sources: Vec<Source> = s.volumes.iter().map(|v| source(s, v)).collect();
@@ -228,7 +242,7 @@ impl LightPassSettings {
 /// lights; for a point light the angular texel times the distance to the volume's nearest
 /// point), as the pass at `settings` would lay them out; `f32::INFINITY` for volumes no pass
 /// visits. This is the light-space footprint [`crate::lod::Lod::apply_light`] chooses levels
-/// from; it does not depend on the camera.
+/// from; it reads no camera (a view enters only through [`LightPassSettings::coarsened`]).
 pub fn texels_at_volumes(scene: &Scene, settings: &LightPassSettings) -> Result<Vec<f32>, ModelError> {
     settings.validate()?;
     let sources: Vec<Source> = scene.volumes.iter().map(|v| source(scene, v)).collect();
@@ -289,11 +303,10 @@ pub fn run(scene: &Scene, settings: &LightPassSettings, lit: &mut LitScene) -> R
 
 fn source(scene: &Scene, v: &Volume) -> Source {
     let m = scene.material_of(v);
-    let dims = scene.grid_of(v).dims().as_vec3();
-    let lin = v.transform.linear();
-    let cell = [lin.col(0) / dims.x, lin.col(1) / dims.y, lin.col(2) / dims.z];
+    let axes = v.transform.cell_axes(scene.grid_of(v).dims());
+    let cell = [axes.col(0), axes.col(1), axes.col(2)];
     let gamma = if m.absorbs() && v.density_scale > 0.0 { m.gamma } else { 0.0 };
-    Source { gamma, lit: is_lit(m), cell, to_kernel: Mat3::from_cols(cell[0], cell[1], cell[2]).inverse() }
+    Source { gamma, lit: is_lit(m), cell, to_kernel: axes.inverse() }
 }
 
 /// Centre and half-edge vectors of the support of volume `i` (its box grown by half a cell).

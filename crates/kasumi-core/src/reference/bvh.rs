@@ -3,7 +3,7 @@
 //!
 //! Built top-down by median split: each node's items are partitioned at the median centroid
 //! along the longest axis of their centroid bounds (`select_nth_unstable`, O(n) per level,
-//! O(n log n) in all), down to leaves of at most [`LEAF_SIZE`] items. Median splits keep the
+//! O(n log n) in all), down to leaves of at most `LEAF_SIZE` items. Median splits keep the
 //! tree balanced whatever the overlap (depth ⌈log₂(n / 4)⌉ + 1). Every leaf holds at least two
 //! items (for n ≥ 2), so there are fewer than n nodes of 32 bytes; with each box's index and a
 //! copy of its bounds in leaf order (28 bytes) that is under 60 bytes a box: memory linear in
@@ -15,7 +15,7 @@ use glam::Vec3;
 use crate::scene::Aabb;
 
 /// Items per leaf at most.
-pub const LEAF_SIZE: usize = 4;
+pub(crate) const LEAF_SIZE: usize = 4;
 
 /// One node: its bounds, and either a leaf's item range or an interior node's right child.
 #[derive(Clone, Copy, Debug)]
@@ -70,7 +70,7 @@ impl Bvh {
 
     /// [`Self::for_each_hit`] until `hit` returns false: the query then stops (a shadow ray
     /// that is already opaque needs no more boxes).
-    pub fn try_for_each_hit(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32, mut hit: impl FnMut(u32) -> bool) {
+    pub(crate) fn try_for_each_hit(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32, mut hit: impl FnMut(u32) -> bool) {
         if self.nodes.is_empty() {
             return;
         }

@@ -25,8 +25,8 @@
 //!
 //! Over each step of length Δ the extinction σ = Σk σk (absorbing volumes only), the source
 //! `S = Σk σk·Jk` and the emission `ε = Σe εe` of non-absorbing volumes are taken constant at
-//! their values at the step's midpoint (`σk = γk·ρk`, `Jk` from [`crate::shading::source`]
-//! with `Ie` from [`crate::shading::emission_at`]). With this piecewise-constant medium the
+//! their values at the step's midpoint (`σk = γk·ρk`, `Jk` from `crate::shading::source`
+//! with `Ie` from `crate::shading::emission_at`). With this piecewise-constant medium the
 //! transport equation is integrated exactly:
 //!
 //! `ΔB = T · ∫₀^Δ e^{−σs} ds · (S + ε) = T · Δ · (1 − e^{−σΔ})/(σΔ) · (S + ε)`, then

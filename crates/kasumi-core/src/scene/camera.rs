@@ -128,7 +128,7 @@ impl View {
 
     /// Screen coordinates in [-1, 1] (x right, y up) of continuous pixel position `p`.
     #[must_use]
-    pub fn pixel_to_ndc(&self, p: Vec2) -> Vec2 {
+    pub(crate) fn pixel_to_ndc(&self, p: Vec2) -> Vec2 {
         Vec2::new(2.0 * p.x / self.width as f32 - 1.0, 1.0 - 2.0 * p.y / self.height as f32)
     }
 

@@ -56,7 +56,7 @@ fn vec_text(v: Vec3) -> String {
 }
 
 /// Checks that every coordinate of `v` is finite and within ±[`MAX_COORDINATE`].
-pub fn check_coordinate(path: &str, v: Vec3) -> Result<(), ModelError> {
+pub(crate) fn check_coordinate(path: &str, v: Vec3) -> Result<(), ModelError> {
     if v.is_finite() && v.abs().max_element() <= MAX_COORDINATE {
         Ok(())
     } else {
@@ -71,7 +71,7 @@ pub fn check_coordinate(path: &str, v: Vec3) -> Result<(), ModelError> {
 }
 
 /// Checks that every component of the size `v` is in [[`MIN_SIZE`], [`MAX_SIZE`]].
-pub fn check_size(path: &str, v: Vec3) -> Result<(), ModelError> {
+pub(crate) fn check_size(path: &str, v: Vec3) -> Result<(), ModelError> {
     if v.is_finite() && v.min_element() >= MIN_SIZE && v.max_element() <= MAX_SIZE {
         Ok(())
     } else {
@@ -191,7 +191,7 @@ impl Scene {
     fn check_extent(&self) -> Result<(), ModelError> {
         let cell = |i: usize| {
             let v = &self.volumes[i];
-            (v.transform.scale / self.grid_of(v).dims().as_vec3()).min_element()
+            v.transform.cell_size(self.grid_of(v).dims()).min_element()
         };
         let Some(finest) = (0..self.volumes.len()).min_by(|&a, &b| cell(a).total_cmp(&cell(b))) else {
             return Ok(());

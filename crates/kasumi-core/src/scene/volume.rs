@@ -198,7 +198,7 @@ impl Grid {
     /// Outward normal at `u` in unit-cube coordinates: the stored channel if present, else
     /// `−∇ρ / |∇ρ|`; zero where undefined.
     #[must_use]
-    pub fn normal_local(&self, u: Vec3) -> Vec3 {
+    pub(crate) fn normal_local(&self, u: Vec3) -> Vec3 {
         match &self.normal {
             Some(n) => trilinear(self.dims, u, |i| n[i]).normalize_or_zero(),
             None => (-self.gradient(u)).normalize_or_zero(),
@@ -297,7 +297,7 @@ impl Transform {
 
     /// World-space direction to unit-cube coordinates (no translation).
     #[must_use]
-    pub fn dir_to_local(&self, d: Vec3) -> Vec3 {
+    pub(crate) fn dir_to_local(&self, d: Vec3) -> Vec3 {
         (self.rotation.inverse() * d) / self.scale
     }
 
@@ -307,9 +307,22 @@ impl Transform {
         Mat3::from_quat(self.rotation) * Mat3::from_diagonal(self.scale)
     }
 
+    /// The world edge vectors of one cell of a grid of `dims` cells placed by this transform
+    /// (columns: the edges along the grid's x, y and z).
+    #[must_use]
+    pub fn cell_axes(&self, dims: UVec3) -> Mat3 {
+        self.linear() * Mat3::from_diagonal(dims.as_vec3().recip())
+    }
+
+    /// The world edge lengths of one cell of a grid of `dims` cells placed by this transform.
+    #[must_use]
+    pub fn cell_size(&self, dims: UVec3) -> Vec3 {
+        self.scale / dims.as_vec3()
+    }
+
     /// Local normal (unit-cube coordinates) to a world unit normal (inverse transpose).
     #[must_use]
-    pub fn normal_to_world(&self, n: Vec3) -> Vec3 {
+    pub(crate) fn normal_to_world(&self, n: Vec3) -> Vec3 {
         (self.rotation * (n / self.scale)).normalize_or_zero()
     }
 
@@ -415,7 +428,7 @@ impl Volume {
     /// Half a cell of the grid in unit-cube units: how far the zero-padded field reaches
     /// outside the unit cube.
     #[must_use]
-    pub fn support_pad(grid: &Grid) -> Vec3 {
+    pub(crate) fn support_pad(grid: &Grid) -> Vec3 {
         0.5 / grid.dims().as_vec3()
     }
 }

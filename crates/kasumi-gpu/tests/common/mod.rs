@@ -10,7 +10,7 @@ use kasumi_core::compositor::CpuCompositor;
 use kasumi_core::light_pass::{self, LightPassSettings};
 use kasumi_core::lit::LitScene;
 use kasumi_core::scene::{Camera, Projection, View};
-use kasumi_core::splat::{Compositing, Splat, SplatFrame, SplatStream};
+use kasumi_core::splat::{CellBasis, Compositing, Splat, SplatStream};
 use kasumi_core::view_pass::ViewPass;
 use kasumi_core::{Image, Scene};
 use kasumi_gpu::{GpuContext, HeadlessRenderer};
@@ -71,7 +71,7 @@ pub fn orthographic(eye: Vec3, height: f32, width: u32, h: u32) -> View {
 
 /// A ball of `n³` cells of edge `cell` centred at `centre`, rotated by `rotation`, with a smooth
 /// density falloff; `sigma(r)` and `colour(r)` at normalised radius `r` (cells with `r > 1` are
-/// dropped). Appends one frame and its splats.
+/// dropped). Appends one basis and its splats.
 pub fn ball(
     stream: &mut SplatStream,
     n: u32,
@@ -82,8 +82,8 @@ pub fn ball(
     colour: impl Fn(f32, Vec3) -> Vec3,
 ) {
     let axes = Mat3::from_quat(rotation) * Mat3::from_diagonal(Vec3::splat(cell));
-    let frame = stream.frames.len() as u32;
-    stream.frames.push(SplatFrame::from_cell_axes(axes));
+    let basis = stream.bases.len() as u32;
+    stream.bases.push(CellBasis::from_cell_axes(axes));
     let half = n as f32 / 2.0;
     for k in 0..n {
         for j in 0..n {
@@ -94,7 +94,7 @@ pub fn ball(
                     continue;
                 }
                 let p = centre + axes * (u * half);
-                stream.splats.push(Splat { centre: p.into(), frame, sigma: sigma(r), colour: colour(r, u).into() });
+                stream.splats.push(Splat { centre: p.into(), basis, sigma: sigma(r), colour: colour(r, u).into() });
             }
         }
     }
