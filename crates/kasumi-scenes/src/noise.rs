@@ -129,7 +129,9 @@ pub fn gradient_noise(p: Vec3, seed: u64) -> f32 {
     let w = Vec3::new(fade(f.x), fade(f.y), fade(f.z));
     let corner = |dx: i32, dy: i32, dz: i32| {
         let d = f - Vec3::new(dx as f32, dy as f32, dz as f32);
-        grad_dot(hash3(ix + dx, iy + dy, iz + dz, seed), d)
+        // `as i32` saturates for huge `p` (a scene may size a cloud up to f32::MAX): the
+        // neighbour of the last lattice point wraps around rather than overflowing.
+        grad_dot(hash3(ix.wrapping_add(dx), iy.wrapping_add(dy), iz.wrapping_add(dz), seed), d)
     };
     let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
     let x00 = lerp(corner(0, 0, 0), corner(1, 0, 0), w.x);
@@ -225,4 +227,20 @@ pub(crate) fn non_negative_rgb(path: &str, v: Vec3) -> Result<(), ModelError> {
 /// `Ok` when `v` is finite; otherwise an error naming `path`.
 pub(crate) fn finite(path: &str, v: Vec3) -> Result<(), ModelError> {
     if v.is_finite() { Ok(()) } else { Err(ModelError::new(path, format!("{v} must be finite"))) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn noise_far_from_the_origin_does_not_overflow() {
+        // Found by the `scene` fuzz target: a cloud of size 1e38 samples noise at ~1e38, which
+        // overflowed `i32` (a panic with overflow checks, as in debug builds and fuzzing).
+        for p in [Vec3::new(1e38, -1e38, 3e9), Vec3::splat(i32::MAX as f32), Vec3::splat(f32::MAX)] {
+            let _ = gradient_noise(p, 7);
+            let _ = fbm(p, 4, 7);
+        }
+        assert_eq!(gradient_noise(Vec3::new(1.0, 2.0, 3.0), 7), 0.0, "zero on the lattice");
+    }
 }

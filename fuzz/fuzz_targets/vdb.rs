@@ -1,0 +1,19 @@
+//! OpenVDB `.vdb` files through `kasumi_core::io::vdb::load_density`, the reader behind a
+//! scene's `Vdb` grid source.
+#![no_main]
+
+use std::path::PathBuf;
+use std::sync::LazyLock;
+
+use kasumi_core::io::vdb::{self, Format};
+use libfuzzer_sys::fuzz_target;
+
+static PATH: LazyLock<PathBuf> = LazyLock::new(|| kasumi_fuzz::scratch_path("vdb"));
+
+fuzz_target!(|data: &[u8]| {
+    // NanoVDB input belongs to the `nanovdb` target; anything else fails on its first bytes.
+    if vdb::detect(data) != Some(Format::OpenVdb) {
+        return;
+    }
+    kasumi_fuzz::with_file(&PATH, data, |p| kasumi_fuzz::load_grids(p, data.len() % 2 == 1));
+});
