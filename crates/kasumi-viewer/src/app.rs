@@ -10,7 +10,7 @@
 //! ([`crate::gpu_view`]): accumulated in fp32 offscreen, tone-mapped into egui's pass, no
 //! read-back. Otherwise — and for the reference method's images — an [`Image`] is composited
 //! (the CPU compositor, or kasumi-gpu's headless one), tone-mapped on the CPU and shown as a
-//! texture. Both tone maps are PNG output's (`kasumi_core::image`: over the background,
+//! texture. Both tone maps are PNG output's (`kasumi_core::tone_map`: over the background,
 //! `2^exposure`, clamped, sRGB), one texel per physical pixel, so the view region of a
 //! screenshot *is* the rendered image.
 
