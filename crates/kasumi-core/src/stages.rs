@@ -355,7 +355,7 @@ impl Stages {
         let same_inputs = self.light.as_ref().is_some_and(|l| l.inputs == inputs);
         let same_lod = self.light.as_ref().is_some_and(|l| l.lod == light_lod);
         let mut light_levels_changed = false;
-        let held_octaves = self.light.as_ref().map(|l| l.octaves);
+        let last_octaves = self.light.as_ref().map(|l| l.octaves);
         let mut octaves = 0;
         if let Some((lod, ls)) = levels {
             let fresh = self.light_scene.is_none();
@@ -365,7 +365,7 @@ impl Stages {
                 LightLevels::FollowView => {
                     // The shadow texel and each light level follow what the view draws.
                     octaves = lod.light_octaves(scene, view_levels, ls.max_level);
-                    if !same_inputs || !same_lod || fresh || view_levels_changed || held_octaves != Some(octaves) {
+                    if !same_inputs || !same_lod || fresh || view_levels_changed || last_octaves != Some(octaves) {
                         let texels = light_pass::texels_at_volumes(scene, &settings.light.coarsened(octaves))?;
                         light_levels_changed = light_scene.set_levels(scene, lod, ls, |i| {
                             lod.light_level(scene, ls, texels[i], i).max(view_levels[i])
@@ -387,7 +387,7 @@ impl Stages {
         // A change of the level-of-detail settings alone (entering or leaving a drag's
         // interactive frames) re-runs the pass only if it changed a light level.
         let lod_toggled = self.light.as_ref().is_some_and(|l| l.lod.is_some() != light_lod.is_some());
-        let octaves_changed = held_octaves.is_some_and(|held| held != octaves);
+        let octaves_changed = last_octaves.is_some_and(|last| last != octaves);
         if !same_inputs || light_levels_changed || lod_toggled || octaves_changed {
             let light_scene = self.light_scene.as_ref().map_or(scene, |l| &l.scene);
             let light_settings = match levels {
