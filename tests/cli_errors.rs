@@ -333,6 +333,26 @@ fn renders_beyond_the_memory_limit_are_refused_with_the_estimate() {
     refused(dir.path(), &[&args[..], &["--memory-limit", "lots"]].concat(), &["\"lots\"", "8G"]);
     let out = kasumi(&[&args[..], &["--memory-limit", "0.5G"]].concat());
     assert!(out.status.success(), "{}", out.stderr);
+    // The scene's own grids count before they are built: forty 512³ boxes (20 GiB) stop at the
+    // second, and `render` names it with the flag.
+    let grids: Vec<String> =
+        (0..40).map(|i| format!("(name: \"g{i}\", source: Constant(dims: (512, 512, 512), density: 1))")).collect();
+    let text = format!(
+        r#"(version: 1, film: (width: 8, height: 8),
+    camera: (position: (0, 0, 5), target: (0, 0, 0), up: (0, 1, 0), projection: Orthographic(height: 4)),
+    grids: [{}])"#,
+        grids.join(",\n")
+    );
+    let boxes = dir.path().join("boxes.ron");
+    std::fs::write(&boxes, text).unwrap();
+    let out = refused(
+        dir.path(),
+        &["render", s(&boxes), "-o", s(&o), "--memory-limit", "600M"],
+        &[
+            "boxes.ron: grids[1] \"g1\": the scene's grids and volumes need at least 1.0 GiB, above the memory limit of 600.0 MiB",
+        ],
+    );
+    assert!(out.stderr.contains("--memory-limit"), "{}", out.stderr);
 }
 
 #[test]
@@ -345,6 +365,12 @@ fn long_renders_print_progress_lines_when_stderr_is_not_a_terminal() {
     let out = common::kasumi_env(&args, &[("KASUMI_PROGRESS_SECONDS", Some("0"))]);
     assert!(out.status.success(), "{}", out.stderr);
     assert!(out.stderr.contains("kasumi: reference: ") && out.stderr.contains("% ("), "{}", out.stderr);
+    // Splat renders name the stage each line is about.
+    let args = ["render", s(&scene), "-o", s(&o), "--backend", "cpu", "--size", "64x64"];
+    let out = common::kasumi_env(&args, &[("KASUMI_PROGRESS_SECONDS", Some("0"))]);
+    assert!(out.status.success(), "{}", out.stderr);
+    assert!(out.stderr.contains("kasumi: splat: light pass: 25% (16 of 64)"), "{}", out.stderr);
+    assert!(out.stderr.contains("kasumi: splat: composite: 25% (1 of 4)"), "{}", out.stderr);
 }
 
 #[test]

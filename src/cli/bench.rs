@@ -17,6 +17,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, ensure};
 use glam::{Quat, Vec3};
+use kasumi_core::NoProgress;
 use kasumi_scenes::file;
 use kasumi_scenes::generator::Generator;
 use serde::Serialize;
@@ -108,7 +109,7 @@ fn run(args: Args) -> Result<()> {
                 p.template_resolution = args.template_resolution.unwrap_or(p.template_resolution);
             }
         }
-        let mut scene = scene_file.build(&args.scene)?;
+        let mut scene = scene_file.build_within(&args.scene, file::default_memory_limit())?;
         if let Some([w, h]) = args.size {
             (scene.film.width, scene.film.height) = (w, h);
         }
@@ -119,7 +120,7 @@ fn run(args: Args) -> Result<()> {
             let turn = Quat::from_axis_angle(camera.up.normalize_or(Vec3::Y), azimuth.to_radians());
             scene.camera.position = camera.target + turn * (camera.position - camera.target);
             let t = Instant::now();
-            let (_, stages, drawn) = compositing::render(&mut compositor, &scene, &settings)?;
+            let (_, stages, drawn) = compositing::render(&mut compositor, &scene, &settings, &NoProgress)?;
             let seconds = t.elapsed().as_secs_f64();
             let (splats, drawn_level_voxels) = (drawn.splats, drawn.drawn_voxels);
             let f = Frame {

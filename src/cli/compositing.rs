@@ -5,10 +5,10 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::ValueEnum;
-use kasumi_core::Image;
 use kasumi_core::Scene;
 use kasumi_core::compositor::CpuCompositor;
 use kasumi_core::pipeline::{self, SplatSettings, StageTimes, StreamReport, StreamStats};
+use kasumi_core::{Image, Progress};
 use kasumi_gpu::Compositor;
 
 /// Where the splat method composites.
@@ -39,15 +39,16 @@ pub fn compositor(backend: Option<Backend>, tile: u32) -> Result<Compositor> {
 }
 
 /// The splat image of `scene` with `compositor`, the seconds of each stage (compositing
-/// included) and what the stages drew.
+/// included) and what the stages drew; `progress` hears each stage start.
 pub fn render(
     compositor: &mut Compositor,
     scene: &Scene,
     settings: &SplatSettings,
+    progress: &dyn Progress,
 ) -> Result<(Image, StageTimes, StreamStats)> {
-    let StreamReport { view, stream, mut times, stats } = pipeline::splat_stream(scene, settings)?;
+    let StreamReport { view, stream, mut times, stats } = pipeline::splat_stream_reporting(scene, settings, progress)?;
     let t = Instant::now();
-    let image = compositor.render(&view, &stream, settings.compositing)?;
+    let image = compositor.render_reporting(&view, &stream, settings.compositing, progress)?;
     times.composite = t.elapsed().as_secs_f64();
     Ok((image, times, stats))
 }

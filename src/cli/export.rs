@@ -41,7 +41,7 @@ fn run(args: Args) -> Result<()> {
     let inputs = paths::scene_inputs(&args.scene, &scene_file);
     let xml = ("--mitsuba", args.mitsuba.as_path());
     paths::check_outputs(&paths::named(&inputs), &[xml])?;
-    let scene = scene_file.build(&args.scene)?;
+    let scene = scene_file.build_within(&args.scene, kasumi_scenes::file::default_memory_limit())?;
     let options = ExportOptions { spp: args.spp, max_depth: args.max_depth, max_baked_cells: args.max_baked_cells };
     let context = || format!("exporting {} to {}", args.scene.display(), args.mitsuba.display());
     // Built first and written after a second check: the grid files' names, beside OUT.xml,

@@ -1,9 +1,13 @@
 //! Progress of long renders, behind the core's [`Progress`] trait: a bar on a terminal, and
 //! otherwise a line on stderr every [`PERIOD`] (so that a render in a log, a pipe or a batch
-//! job still shows it is alive and how far it got, without filling the log).
+//! job still shows it is alive and how far it got, without filling the log). A render of
+//! several stages (the splat method) names each as it starts, and a stage that reports no
+//! units (merging, a GPU composite) still gets a line every period with its time.
 
 use std::io::IsTerminal;
-use std::sync::Mutex;
+use std::sync::mpsc::{self, RecvTimeoutError};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
@@ -13,18 +17,100 @@ use kasumi_core::Progress;
 /// variable `KASUMI_PROGRESS_SECONDS` changes it (docs/cli.md).
 pub const PERIOD: Duration = Duration::from_secs(10);
 
-/// Progress lines for a stderr that is not a terminal.
-struct Lines {
+/// What the next progress line says.
+struct LineState {
     what: String,
+    stage: Option<String>,
+    /// When the render, or its current stage, started.
     start: Instant,
-    period: Duration,
+    done: u64,
+    total: u64,
     /// When the last line was printed.
-    last: Mutex<Instant>,
+    last: Instant,
+}
+
+impl LineState {
+    fn print(&mut self, now: Instant) {
+        self.last = now;
+        let elapsed = now.duration_since(self.start).as_secs_f64();
+        let what = match &self.stage {
+            Some(stage) => format!("{}: {stage}", self.what),
+            None => self.what.clone(),
+        };
+        if self.total == 0 {
+            eprintln!("kasumi: {what}: {} elapsed", duration_text(elapsed));
+            return;
+        }
+        let (done, total) = (self.done, self.total);
+        let left = if done > 0 { elapsed * (total - done.min(total)) as f64 / done as f64 } else { f64::NAN };
+        let eta = if left.is_finite() { format!(", about {} left", duration_text(left)) } else { String::new() };
+        eprintln!(
+            "kasumi: {what}: {:.0}% ({done} of {total}), {} elapsed{eta}",
+            100.0 * done as f64 / total as f64,
+            duration_text(elapsed)
+        );
+    }
+}
+
+/// Progress lines for a stderr that is not a terminal, and the thread that prints one when a
+/// period passes without any.
+struct Lines {
+    state: Arc<Mutex<LineState>>,
+    period: Duration,
+    stop: mpsc::Sender<()>,
+    heartbeat: Option<JoinHandle<()>>,
+}
+
+impl Lines {
+    fn new(what: &str, period: Duration) -> Self {
+        let now = Instant::now();
+        let state = Arc::new(Mutex::new(LineState {
+            what: what.to_owned(),
+            stage: None,
+            start: now,
+            done: 0,
+            total: 0,
+            last: now,
+        }));
+        let (stop, stopped) = mpsc::channel::<()>();
+        // At least a second between heartbeats, even when every advance prints a line.
+        let beat = period.max(Duration::from_secs(1));
+        let shared = Arc::clone(&state);
+        let heartbeat = std::thread::spawn(move || {
+            while let Err(RecvTimeoutError::Timeout) = stopped.recv_timeout(beat) {
+                let mut s = shared.lock().unwrap_or_else(PoisonError::into_inner);
+                let now = Instant::now();
+                if now.duration_since(s.last) >= beat {
+                    s.print(now);
+                }
+            }
+        });
+        Self { state, period, stop, heartbeat: Some(heartbeat) }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, LineState> {
+        self.state.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn end(&mut self) {
+        // A send fails only when the thread has already ended.
+        let _ = self.stop.send(());
+        if let Some(h) = self.heartbeat.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+impl Drop for Lines {
+    fn drop(&mut self) {
+        self.end();
+    }
 }
 
 /// An indicatif bar (on a terminal) or periodic lines (elsewhere) fed by a renderer's
-/// [`Progress::advance`] calls.
+/// [`Progress::advance`] and [`Progress::stage`] calls.
 pub struct Bar {
+    what: String,
     bar: ProgressBar,
     lines: Option<Lines>,
 }
@@ -46,14 +132,16 @@ impl Bar {
             .and_then(|s| s.trim().parse::<f64>().ok())
             .filter(|s| s.is_finite() && *s >= 0.0)
             .map_or(PERIOD, Duration::from_secs_f64);
-        let start = Instant::now();
-        let lines = (!terminal).then(|| Lines { what: what.to_owned(), start, period, last: Mutex::new(start) });
-        Self { bar, lines }
+        let lines = (!terminal).then(|| Lines::new(what, period));
+        Self { what: what.to_owned(), bar, lines }
     }
 
-    /// Removes the bar from the terminal.
-    pub fn finish(&self) {
+    /// Removes the bar from the terminal and stops the lines.
+    pub fn finish(&mut self) {
         self.bar.finish_and_clear();
+        if let Some(lines) = &mut self.lines {
+            lines.end();
+        }
     }
 }
 
@@ -75,25 +163,28 @@ impl Progress for Bar {
         }
         self.bar.set_position(done);
         let Some(lines) = &self.lines else { return };
+        let mut s = lines.lock();
+        (s.done, s.total) = (done, total);
         let now = Instant::now();
-        let mut last = lines.last.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-        if now.duration_since(*last) < lines.period || done >= total {
-            return;
+        if now.duration_since(s.last) >= lines.period && done < total {
+            s.print(now);
         }
-        *last = now;
-        let elapsed = now.duration_since(lines.start).as_secs_f64();
-        let left = if done > 0 { elapsed * (total - done) as f64 / done as f64 } else { f64::NAN };
-        let eta = if left.is_finite() { format!(", about {} left", duration_text(left)) } else { String::new() };
-        eprintln!(
-            "kasumi: {}: {:.0}% ({done} of {total}), {} elapsed{eta}",
-            lines.what,
-            100.0 * done as f64 / total.max(1) as f64,
-            duration_text(elapsed)
-        );
     }
 
     fn is_cancelled(&self) -> bool {
         false
+    }
+
+    fn stage(&self, name: &str) {
+        self.bar.set_message(format!("{}: {name}", self.what));
+        self.bar.set_length(0);
+        self.bar.set_position(0);
+        self.bar.reset_elapsed();
+        let Some(lines) = &self.lines else { return };
+        let mut s = lines.lock();
+        let now = Instant::now();
+        // No line yet: a stage gets one when it has run a period (short renders stay quiet).
+        (s.stage, s.start, s.done, s.total, s.last) = (Some(name.to_owned()), now, 0, 0, now);
     }
 }
 

@@ -33,7 +33,7 @@ use kasumi_core::pipeline::{self, Quality, SplatSettings};
 use kasumi_core::reference::{self, ReferenceSettings};
 use kasumi_core::scene::View;
 use kasumi_gpu::CompositorKind;
-use kasumi_scenes::file::SceneFile;
+use kasumi_scenes::file::{self, SceneFile, bytes_text};
 
 use super::compositing::{self, Backend};
 use super::paths;
@@ -181,7 +181,7 @@ fn run(args: Args) -> Result<()> {
     };
 
     let t = Instant::now();
-    let scene_file = kasumi_scenes::file::read(&args.scene)?;
+    let scene_file = file::read(&args.scene)?;
     check_outputs(&args, &scene_file)?;
     for (name, path) in paths::grids_outside_the_scene_folder(&scene_file) {
         eprintln!(
@@ -190,7 +190,7 @@ fn run(args: Args) -> Result<()> {
             path.display()
         );
     }
-    let mut scene = scene_file.build(&args.scene)?;
+    let mut scene = scene_file.build_within(&args.scene, memory_limit(&args).0)?;
     if let Some([w, h]) = args.size {
         scene.film.width = w;
         scene.film.height = h;
@@ -431,27 +431,6 @@ pub fn memory_needed(scene: &Scene, args: &Args, voxels: u64) -> Result<u64> {
 /// transform, about 100 B).
 const REFERENCE_BYTES_PER_VOLUME: u64 = 128;
 
-/// The default `--memory-limit`: 80% of `MemTotal` in `/proc/meminfo`, which leaves room for
-/// the rest of the machine; `None` (no limit) where that file cannot be read.
-fn default_memory_limit() -> Option<u64> {
-    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = info.lines().find(|l| l.starts_with("MemTotal:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024 / 5 * 4)
-}
-
-/// `1.5 GiB`, `300.0 MiB`, `12 B`.
-pub fn bytes_text(bytes: u64) -> String {
-    let b = bytes as f64;
-    match bytes {
-        0..1024 => format!("{bytes} B"),
-        1024..0x10_0000 => format!("{:.1} KiB", b / 1024.0),
-        0x10_0000..0x4000_0000 => format!("{:.1} MiB", b / 1048576.0),
-        _ if b < 1099511627776.0 => format!("{:.1} GiB", b / 1073741824.0),
-        _ => format!("{:.1} TiB", b / 1099511627776.0),
-    }
-}
-
 /// Parses `--memory-limit`: bytes, or a number with `K`, `M`, `G` or `T` (powers of 1024, an
 /// optional `B` or `iB` after it).
 pub fn parse_bytes(s: &str) -> Result<u64, String> {
@@ -475,6 +454,15 @@ pub fn parse_bytes(s: &str) -> Result<u64, String> {
     }
 }
 
+/// The memory limit and where it comes from: `--memory-limit`, else
+/// [`file::default_memory_limit`].
+fn memory_limit(args: &Args) -> (Option<u64>, &'static str) {
+    match args.memory_limit {
+        Some(l) => (Some(l), "--memory-limit"),
+        None => (file::default_memory_limit(), "the default limit, 80% of this machine's memory"),
+    }
+}
+
 /// Refuses a render whose estimated memory is above the limit, or whose estimated time is
 /// above [`MAX_SECONDS`] without `--force`, and says the time when it is above a minute.
 fn check_cost(scene: &Scene, args: &Args) -> Result<()> {
@@ -482,10 +470,7 @@ fn check_cost(scene: &Scene, args: &Args) -> Result<()> {
     let voxels =
         if args.method == Method::Splat { pipeline::drawn_voxel_estimate(scene, &splat_settings(args)) } else { 0 };
     let needed = memory_needed(scene, args, voxels)?;
-    let (limit, what) = match args.memory_limit {
-        Some(l) => (Some(l), "--memory-limit".to_owned()),
-        None => (default_memory_limit(), "the default limit, 80% of this machine's memory".to_owned()),
-    };
+    let (limit, what) = memory_limit(args);
     if let Some(limit) = limit
         && needed > limit
     {
@@ -523,7 +508,7 @@ fn render_reference(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Ima
     let settings = reference_settings(args);
     stats.adapter = cpu_adapter();
     let t = Instant::now();
-    let bar = Bar::new("reference");
+    let mut bar = Bar::new("reference");
     let image = reference::render(scene, &settings, &bar);
     bar.finish();
     stats.stage_seconds.insert("reference".into(), t.elapsed().as_secs_f64());
@@ -559,7 +544,10 @@ fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> 
     if compositor.kind() == CompositorKind::Gpu {
         stats.stage_seconds.insert("gpu_setup".into(), t.elapsed().as_secs_f64());
     }
-    let (image, times, drawn) = compositing::render(&mut compositor, scene, &settings).with_context(context)?;
+    let mut bar = Bar::new("splat");
+    let rendered = compositing::render(&mut compositor, scene, &settings, &bar);
+    bar.finish();
+    let (image, times, drawn) = rendered.with_context(context)?;
     stats.splat = Some(drawn);
     stats.stage_seconds.insert("light_pass".into(), times.light_pass);
     stats.stage_seconds.insert("view_pass".into(), times.view_pass);

@@ -44,12 +44,12 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail, ensure};
 use glam::Vec3;
-use kasumi_core::Image;
 use kasumi_core::Scene;
 use kasumi_core::io::image_io::{self, ToneMap};
 use kasumi_core::metrics::{self, FlipSettings};
 use kasumi_core::pipeline::{SplatSettings, StageTimes};
 use kasumi_core::reference::{self, ReferenceSettings};
+use kasumi_core::{Image, NoProgress};
 use kasumi_scenes::file::{self, SceneFile};
 use kasumi_scenes::generator::Generator;
 use serde::{Deserialize, Serialize};
@@ -275,7 +275,7 @@ fn run(args: Args) -> Result<()> {
         if args.quick {
             reduce(&mut scene_file);
         }
-        let mut scene = scene_file.build(&path)?;
+        let mut scene = scene_file.build_within(&path, file::default_memory_limit())?;
         for (k, &[w, h]) in args.sizes.iter().enumerate() {
             scene.film.width = w;
             scene.film.height = h;
@@ -348,7 +348,8 @@ fn measure(
     splat_settings: &SplatSettings,
     compositor: &mut kasumi_gpu::Compositor,
 ) -> Result<(Row, Image)> {
-    let (splat, splat_seconds, splat_cpu_seconds) = timed(|| compositing::render(compositor, scene, splat_settings));
+    let (splat, splat_seconds, splat_cpu_seconds) =
+        timed(|| compositing::render(compositor, scene, splat_settings, &NoProgress));
     let (splat, stages, drawn) = splat?;
     let splats = drawn.splats;
     eprintln!(
@@ -488,12 +489,12 @@ fn reference_tiles(
     tiles: &[[u32; 4]],
     convergence: bool,
 ) -> Result<(Image, CachedTiles)> {
-    let bar = Bar::new("reference tiles");
+    let mut bar = Bar::new("reference tiles");
     let (reference, seconds, cpu_seconds) = timed(|| reference::render_tiles(scene, settings, tiles, &bar));
     bar.finish();
     let reference = strip(&reference?, tiles);
     let convergence_rel_l2 = if convergence {
-        let bar = Bar::new("refined reference tiles");
+        let mut bar = Bar::new("refined reference tiles");
         let refined = reference::render_tiles(scene, &settings.refined(), tiles, &bar);
         bar.finish();
         Some(metrics::rel_l2(&reference, &strip(&refined?, tiles))?)

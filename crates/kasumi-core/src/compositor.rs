@@ -13,10 +13,13 @@
 //!   emissive splats) with every channel clamped to `[0, 1]` after each blend, as on the
 //!   paper's 8-bit framebuffer.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use glam::{Vec2, Vec4};
 use rayon::prelude::*;
 
 use crate::image::Image;
+use crate::progress::{NoProgress, Progress};
 use crate::scene::View;
 use crate::splat::{Compositing, SplatStream, splat_fragment, splat_pixel_bounds};
 
@@ -52,6 +55,18 @@ impl CpuCompositor {
     /// Composites `stream` (back to front) for `view` into `image`, which is resized to the
     /// view and overwritten: premultiplied radiance, `alpha = 1 − T`, no background.
     pub fn composite(&mut self, view: &View, stream: &SplatStream, mode: Compositing, image: &mut Image) {
+        self.composite_reporting(view, stream, mode, image, &NoProgress);
+    }
+
+    /// [`CpuCompositor::composite`], telling `progress` the rows of tiles done.
+    pub fn composite_reporting(
+        &mut self,
+        view: &View,
+        stream: &SplatStream,
+        mode: Compositing,
+        image: &mut Image,
+        progress: &dyn Progress,
+    ) {
         let (w, h) = (view.width, view.height);
         if image.width() != w || image.height() != h {
             *image = Image::new(w, h);
@@ -79,6 +94,7 @@ impl CpuCompositor {
         });
         let bins = &self.bins[..chunks];
         let row_len = (w * ts) as usize;
+        let done = AtomicU64::new(0);
         image.pixels_mut().par_chunks_mut(row_len).enumerate().for_each(|(j, rows)| {
             let y0 = j as u32 * ts;
             let rows_here = (rows.len() / w as usize) as u32;
@@ -104,6 +120,7 @@ impl CpuCompositor {
                     }
                 }
             }
+            progress.advance(done.fetch_add(1, Ordering::Relaxed) + 1, ty as u64);
         });
     }
 }

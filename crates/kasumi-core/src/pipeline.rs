@@ -19,6 +19,7 @@ use crate::lit::LitScene;
 use crate::lod::{LightLevels, Lod, LodSettings};
 use crate::merge::{MergeSettings, MergeStats};
 use crate::occlusion::OcclusionSettings;
+use crate::progress::{NoProgress, Progress};
 use crate::scene::{Scene, View};
 use crate::splat::{Compositing, SplatStream};
 use crate::stages::Stages;
@@ -318,10 +319,19 @@ pub struct StreamStats {
 /// compositor — this crate's or kasumi-gpu's — draws, and what was drawn. Merging, the mip
 /// chains and the choice of levels count as light-pass time.
 pub fn splat_stream(scene: &Scene, settings: &SplatSettings) -> Result<StreamReport, ModelError> {
+    splat_stream_reporting(scene, settings, &NoProgress)
+}
+
+/// [`splat_stream`], naming each stage to `progress` as it starts ([`Stages::update_reporting`]).
+pub fn splat_stream_reporting(
+    scene: &Scene,
+    settings: &SplatSettings,
+    progress: &dyn Progress,
+) -> Result<StreamReport, ModelError> {
     scene.validate()?;
     let t = Instant::now();
     let mut stages = Stages::new();
-    stages.update(scene, [scene.film.width, scene.film.height], settings, false)?;
+    stages.update_reporting(scene, [scene.film.width, scene.film.height], settings, false, progress)?;
     let total = t.elapsed().as_secs_f64();
     let mut times = stages.times();
     times.light_pass = (total - times.view_pass).max(0.0);

@@ -2,7 +2,9 @@
 //!
 //! Renderers call [`Progress::advance`] as work units (tiles, volumes, …) finish and poll
 //! [`Progress::is_cancelled`] between units; when it answers `true` they stop and return
-//! [`Cancelled`]. The CLI wraps a progress bar in this trait, the viewer a cancel flag.
+//! [`Cancelled`]. A render of several stages (the splat method's light pass, view pass and
+//! compositor) names each as it starts with [`Progress::stage`]; `advance` then counts that
+//! stage's units. The CLI wraps a progress bar in this trait, the viewer a cancel flag.
 //! Implementations must be cheap and thread-safe: renderers call them from rayon workers.
 
 use thiserror::Error;
@@ -14,6 +16,10 @@ pub trait Progress: Sync {
 
     /// True when the caller wants the render to stop as soon as possible.
     fn is_cancelled(&self) -> bool;
+
+    /// A stage named `name` starts; the following [`Progress::advance`] calls count its
+    /// units. Single-stage renders never call it.
+    fn stage(&self, _name: &str) {}
 }
 
 /// Reports nothing and never cancels.

@@ -51,6 +51,7 @@ use crate::lod::{LightLevels, Lod, LodSettings};
 use crate::merge::{MergeSettings, MergeStats, merge_instances};
 use crate::occlusion::OcclusionSettings;
 use crate::pipeline::{SplatSettings, StageTimes};
+use crate::progress::{NoProgress, Progress};
 use crate::scene::{AttenuationCurve, Camera, Light, Material, Scene, View};
 use crate::splat::{Compositing, SplatStream};
 use crate::view_pass::ViewPass;
@@ -294,12 +295,25 @@ impl Stages {
         settings: &SplatSettings,
         hold_levels: bool,
     ) -> Result<StagesRun, ModelError> {
+        self.update_reporting(scene, size, settings, hold_levels, &NoProgress)
+    }
+
+    /// [`Stages::update`], naming each stage that runs to `progress` (`merge`, `levels`,
+    /// `light pass`, `view pass`) and counting the light pass's voxels.
+    pub fn update_reporting(
+        &mut self,
+        scene: &Scene,
+        size: [u32; 2],
+        settings: &SplatSettings,
+        hold_levels: bool,
+        progress: &dyn Progress,
+    ) -> Result<StagesRun, ModelError> {
         let Some(m) = settings.merge else {
             if self.merged.take().is_some() {
                 self.reset();
             }
             self.merge_stats = MergeStats::default();
-            return self.update_scene(scene, size, settings, hold_levels);
+            return self.update_scene(scene, size, settings, hold_levels, progress);
         };
         let key = MergeKey::of(scene, m);
         let mut merged = match self.merged.take() {
@@ -307,13 +321,14 @@ impl Stages {
             _ => {
                 // Other volumes: every buffer below was made for the old ones.
                 self.reset();
+                progress.stage("merge");
                 let (merged, stats) = merge_instances(scene, &m)?;
                 self.merge_stats = stats;
                 (key, merged)
             }
         };
         copy_edits(&mut merged.1, scene);
-        let ran = self.update_scene(&merged.1, size, settings, hold_levels);
+        let ran = self.update_scene(&merged.1, size, settings, hold_levels, progress);
         self.merged = Some(merged);
         ran
     }
@@ -324,9 +339,13 @@ impl Stages {
         size: [u32; 2],
         settings: &SplatSettings,
         hold_levels: bool,
+        progress: &dyn Progress,
     ) -> Result<StagesRun, ModelError> {
         let mut ran = StagesRun::default();
         let view = scene.camera.view(size[0], size[1]);
+        if settings.lod.is_some() {
+            progress.stage("levels");
+        }
         let lod = Self::chains(&mut self.lod, scene, settings.lod.as_ref())?;
         let levels = lod.zip(settings.lod.as_ref());
         if levels.is_none() {
@@ -403,7 +422,8 @@ impl Stages {
                 _ => LitScene::new(light_scene),
             };
             // On failure `lit` is dropped, so the next update starts from fresh records.
-            light_pass::run(light_scene, &light_settings, &mut lit)?;
+            progress.stage("light pass");
+            light_pass::run_reporting(light_scene, &light_settings, &mut lit, progress)?;
             self.light = Some(LightState { inputs, lod: light_lod, octaves, lit });
             self.times.light_pass = t.elapsed().as_secs_f64();
             ran.light_pass = true;
@@ -416,6 +436,7 @@ impl Stages {
         let view_inputs = ViewInputs::of(scene, size, settings);
         if ran.light_pass || view_levels_changed || self.view_inputs.as_ref() != Some(&view_inputs) {
             let t = Instant::now();
+            progress.stage("view pass");
             let view_scene = self.view_scene.as_ref().map_or(scene, |l| &l.scene);
             let light_scene = self.light_scene.as_ref().map_or(scene, |l| &l.scene);
             self.view_pass.set_occlusion(settings.occlusion);

@@ -4,10 +4,10 @@
 
 use std::fmt;
 
-use kasumi_core::Image;
 use kasumi_core::compositor::CpuCompositor;
 use kasumi_core::scene::View;
 use kasumi_core::splat::{Compositing, SplatStream};
+use kasumi_core::{Image, NoProgress, Progress};
 
 use crate::{AdapterRequest, GpuContext, GpuError, HeadlessRenderer};
 
@@ -65,10 +65,23 @@ impl Compositor {
     /// Blends `stream` (back to front, for `view`) into a new image: premultiplied radiance
     /// without the background, `alpha = 1 − T`.
     pub fn render(&mut self, view: &View, stream: &SplatStream, compositing: Compositing) -> Result<Image, GpuError> {
+        self.render_reporting(view, stream, compositing, &NoProgress)
+    }
+
+    /// [`Self::render`], naming the stage (`composite`) to `progress` and, on the CPU,
+    /// counting its rows of tiles.
+    pub fn render_reporting(
+        &mut self,
+        view: &View,
+        stream: &SplatStream,
+        compositing: Compositing,
+        progress: &dyn Progress,
+    ) -> Result<Image, GpuError> {
+        progress.stage("composite");
         match self {
             Self::Cpu(c) => {
                 let mut image = Image::new(view.width, view.height);
-                c.composite(view, stream, compositing, &mut image);
+                c.composite_reporting(view, stream, compositing, &mut image, progress);
                 Ok(image)
             }
             // The renderer makes its own image: a second one would double a large film's memory.

@@ -110,9 +110,9 @@ impl Params {
     /// Checks every field; the error names it (`cloud.particles`) and the valid range.
     pub fn validate(&self) -> Result<(), ModelError> {
         noise::count("cloud.particles", self.particles, 1, 10_000_000)?;
-        noise::finite("cloud.base_centre", self.base_centre)?;
+        noise::position("cloud.base_centre", self.base_centre)?;
         for (axis, v) in ["x", "y", "z"].iter().zip(self.size.to_array()) {
-            noise::positive(&format!("cloud.size.{axis}"), v)?;
+            noise::length(&format!("cloud.size.{axis}"), v)?;
         }
         noise::count("cloud.lobes", self.lobes, 1, 10_000)?;
         noise::within("cloud.overlap", self.overlap, 0.1, 1000.0)?;

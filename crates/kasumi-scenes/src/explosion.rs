@@ -185,15 +185,15 @@ impl Params {
     /// Checks every field; the error names it (`explosion.time`) and the valid range.
     pub fn validate(&self) -> Result<(), ModelError> {
         noise::count("explosion.particles", self.particles, 1, 10_000_000)?;
-        noise::finite("explosion.centre", self.centre)?;
+        noise::position("explosion.centre", self.centre)?;
         noise::within("explosion.time", self.time, 0.0, 600.0)?;
         noise::within("explosion.burn_time", self.burn_time, 0.0, 600.0)?;
-        noise::positive("explosion.source_radius", self.source_radius)?;
+        noise::length("explosion.source_radius", self.source_radius)?;
         noise::non_negative("explosion.speed", self.speed)?;
         noise::non_negative("explosion.drag", self.drag)?;
         noise::non_negative("explosion.buoyancy", self.buoyancy)?;
         noise::positive("explosion.ambient_kelvin", self.ambient_kelvin)?;
-        noise::positive("explosion.radius", self.radius)?;
+        noise::length("explosion.radius", self.radius)?;
         noise::non_negative("explosion.growth", self.growth)?;
         noise::within("explosion.step", self.step, 1e-4, 1.0)?;
         if self.time / self.step > 1e6 {

@@ -340,6 +340,22 @@ pub enum SceneFileError {
         /// The reader's error (it names the `.vdb` file); boxed to keep every result small.
         source: Box<VdbError>,
     },
+    /// The grids and volumes would take more memory than the build's limit.
+    #[error(
+        "{path}: {field}: the scene's grids and volumes need at least {}, above the memory limit of {}; make the grids or generators smaller (dims, particles, templates, template_resolution), or raise the limit (kasumi's --memory-limit)",
+        bytes_text(*needed),
+        bytes_text(*limit)
+    )]
+    Memory {
+        /// The scene file.
+        path: PathBuf,
+        /// The entry that reached the limit (`grids[3] "fog"`, `generators[0]`).
+        field: String,
+        /// Bytes counted up to and including that entry.
+        needed: u64,
+        /// The limit.
+        limit: u64,
+    },
 }
 
 /// A field path shown before a parse message, or nothing at the top level.
@@ -406,9 +422,32 @@ pub fn parse(text: &str, path: &Path) -> Result<SceneFile, SceneFileError> {
     Ok(file)
 }
 
-/// Reads, builds and validates the scene file at `path`.
+/// Reads, builds and validates the scene file at `path` within [`default_memory_limit`].
 pub fn load(path: &Path) -> Result<Scene, SceneFileError> {
-    read(path)?.build(path)
+    read(path)?.build_within(path, default_memory_limit())
+}
+
+/// The memory a build may take by default: 80% of `MemTotal` in `/proc/meminfo`, which leaves
+/// room for the rest of the machine; `None` (no limit) where that file cannot be read.
+#[must_use]
+pub fn default_memory_limit() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024 / 5 * 4)
+}
+
+/// `1.5 GiB`, `300.0 MiB`, `12 B`.
+#[must_use]
+pub fn bytes_text(bytes: u64) -> String {
+    let b = bytes as f64;
+    match bytes {
+        0..1024 => format!("{bytes} B"),
+        1024..0x10_0000 => format!("{:.1} KiB", b / 1024.0),
+        0x10_0000..0x4000_0000 => format!("{:.1} MiB", b / 1048576.0),
+        _ if b < 1099511627776.0 => format!("{:.1} GiB", b / 1073741824.0),
+        _ => format!("{:.1} TiB", b / 1099511627776.0),
+    }
 }
 
 /// Reads and parses the scene file at `path` without building it. Only a regular file of at
@@ -433,8 +472,18 @@ pub fn default_scene() -> Result<Scene, SceneFileError> {
 
 impl SceneFile {
     /// Builds and validates the scene. `origin` is the scene file's path: relative `.vol` paths
-    /// are resolved against its folder, and errors name it.
+    /// are resolved against its folder, and errors name it. No memory limit applies beyond the
+    /// per-grid and per-generator bounds; [`SceneFile::build_within`] adds one.
     pub fn build(&self, origin: &Path) -> Result<Scene, SceneFileError> {
+        self.build_within(origin, None)
+    }
+
+    /// [`SceneFile::build`], refusing a scene whose grids and volumes would take more than
+    /// `memory_limit` bytes before it allocates them: a procedural grid's size is known from
+    /// its `dims` and checked before it is filled, a file's grid is counted as it is read, and
+    /// a generator is counted when it is done. Each of those is bounded (512³ cells a grid,
+    /// 10 M particles a generator), so no build passes the limit by more than one of them.
+    pub fn build_within(&self, origin: &Path, memory_limit: Option<u64>) -> Result<Scene, SceneFileError> {
         let model = |error: ModelError| SceneFileError::Model { path: origin.to_owned(), error };
         if self.version != VERSION {
             return Err(SceneFileError::Version { path: origin.to_owned(), found: self.version });
@@ -443,9 +492,20 @@ impl SceneFile {
         let grid_names = unique_names("grids", self.grids.iter().map(|g| g.name.as_str())).map_err(model)?;
         let material_names =
             unique_names("materials", self.materials.iter().map(|m| m.name.as_str())).map_err(model)?;
-        let mut grids = Vec::with_capacity(self.grids.len());
+        let over = |field: String, needed: u64| match memory_limit {
+            Some(limit) if needed > limit => {
+                Err(SceneFileError::Memory { path: origin.to_owned(), field, needed, limit })
+            }
+            _ => Ok(()),
+        };
+        let mut used = 0u64;
+        let mut grids: Vec<Arc<Grid>> = Vec::with_capacity(self.grids.len());
         let mut slots = Vec::with_capacity(self.grids.len());
         for (i, entry) in self.grids.iter().enumerate() {
+            let field = || format!("grids[{i}] {:?}", entry.name);
+            if let Some(bytes) = entry.source.bytes_before_build() {
+                over(field(), used + bytes)?;
+            }
             let built = entry.source.build(base).map_err(|e| match e {
                 SourceError::Model(e) => model(e.within(&format!("grids[{i}].source"))),
                 SourceError::Vol(source) => SceneFileError::Vol {
@@ -459,7 +519,10 @@ impl SceneFile {
                     source: Box::new(source),
                 },
             })?;
+            let before = grids.len();
             slots.push(built.into_slot(&mut grids));
+            used += grids[before..].iter().map(|g| g.channel_bytes()).sum::<u64>();
+            over(field(), used)?;
         }
         let mut volumes = Vec::with_capacity(self.volumes.len());
         // The scene's volumes made from each volume entry (several for a sparse grid).
@@ -489,6 +552,8 @@ impl SceneFile {
                 }
             }
             from_entry.push(first..volumes.len());
+            used += ((volumes.len() - first) * size_of::<Volume>()) as u64;
+            over(format!("volumes[{i}]"), used)?;
         }
         let mut scene = Scene {
             grids,
@@ -504,7 +569,11 @@ impl SceneFile {
         let mut made_by = Vec::with_capacity(self.generators.len());
         for (i, g) in self.generators.iter().enumerate() {
             let first = scene.volumes.len();
+            let grids_before = scene.grids.len();
             g.append_to(&mut scene).map_err(|e| model(e.within(&format!("generators[{i}]"))))?;
+            used += scene.grids[grids_before..].iter().map(|g| g.channel_bytes()).sum::<u64>()
+                + ((scene.volumes.len() - first) * size_of::<Volume>()) as u64;
+            over(format!("generators[{i}]"), used)?;
             made_by.push(first..scene.volumes.len());
         }
         scene.validate().map_err(|e| model(self.in_file_terms(e, &from_entry, &made_by)))?;
@@ -707,6 +776,18 @@ fn brick_transform(parent: &Transform, box_dims: UVec3, offset: UVec3, dims: UVe
 }
 
 impl GridSource {
+    /// Bytes the grid will take, where that is known before building it: the procedural
+    /// shapes' `dims` (one density value a cell). Files are counted once read.
+    fn bytes_before_build(&self) -> Option<u64> {
+        match self {
+            Self::Constant { dims, .. }
+            | Self::Sphere { dims, .. }
+            | Self::Gaussian { dims, .. }
+            | Self::Analytic { dims, .. } => Some(4 * dims.as_u64vec3().element_product()),
+            Self::Vol { .. } | Self::Vdb { .. } | Self::Raw { .. } => None,
+        }
+    }
+
     /// The grid; relative `.vol`, `.vdb` and `.nvdb` paths are resolved against `base`.
     fn build(&self, base: &Path) -> Result<Built, SourceError> {
         if let Self::Constant { dims, .. }
@@ -785,8 +866,7 @@ impl GridSource {
             }
             Self::Constant { dims, density } => {
                 // `procedural::constant_box` fills cell by cell through a closure; one fill is
-                // five times faster, which matters for a 512³ box that a memory check may then
-                // refuse: the check should answer at once.
+                // five times faster, which matters for a 512³ box.
                 if !(density.is_finite() && *density >= 0.0) {
                     return Err(ModelError::new("density", format!("{density} must be a finite number ≥ 0")).into());
                 }

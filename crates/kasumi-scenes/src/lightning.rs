@@ -26,7 +26,7 @@ use std::collections::VecDeque;
 use std::sync::Arc;
 
 use glam::{Quat, UVec3, Vec3};
-use kasumi_core::scene::{Grid, Light, Material, MaterialKind, Transform, Volume};
+use kasumi_core::scene::{Grid, Light, MAX_COORDINATE, Material, MaterialKind, Transform, Volume};
 use kasumi_core::{ModelError, Scene};
 use serde::{Deserialize, Serialize};
 
@@ -122,20 +122,20 @@ impl Params {
     /// Checks every field; the error names it (`lightning.segments`) and the valid range.
     pub fn validate(&self) -> Result<(), ModelError> {
         noise::count("lightning.segments", self.segments, 1, 1_000_000)?;
-        noise::finite("lightning.start", self.start)?;
-        if !(self.ground_y.is_finite() && self.ground_y < self.start.y) {
+        noise::position("lightning.start", self.start)?;
+        if !(self.ground_y >= -MAX_COORDINATE && self.ground_y < self.start.y) {
             return Err(ModelError::new(
                 "lightning.ground_y",
-                format!("{} must be finite and below start.y = {}", self.ground_y, self.start.y),
+                format!("{} must be ≥ −{MAX_COORDINATE:e} and below start.y = {}", self.ground_y, self.start.y),
             ));
         }
-        noise::positive("lightning.step_length", self.step_length)?;
+        noise::length("lightning.step_length", self.step_length)?;
         noise::within("lightning.tortuosity", self.tortuosity, 0.0, 10.0)?;
         noise::within("lightning.persistence", self.persistence, 0.0, 1.0)?;
         noise::within("lightning.branch_probability", self.branch_probability, 0.0, 1.0)?;
         noise::within("lightning.branch_brightness", self.branch_brightness, 0.0, 1.0)?;
         noise::within("lightning.branch_steps", self.branch_steps, 1.0, 1e6)?;
-        noise::positive("lightning.radius", self.radius)?;
+        noise::length("lightning.radius", self.radius)?;
         noise::count("lightning.template_resolution", self.template_resolution, 2, 64)?;
         noise::non_negative("lightning.gamma", self.gamma)?;
         noise::non_negative_rgb("lightning.emission", self.emission)?;

@@ -15,6 +15,7 @@
 
 use glam::{Quat, Vec3};
 use kasumi_core::ModelError;
+use kasumi_core::scene::{MAX_COORDINATE, MAX_SIZE, MIN_SIZE};
 
 /// SplitMix64: a small, fast, seeded pseudorandom stream.
 #[derive(Clone, Debug)]
@@ -224,9 +225,27 @@ pub(crate) fn non_negative_rgb(path: &str, v: Vec3) -> Result<(), ModelError> {
     }
 }
 
-/// `Ok` when `v` is finite; otherwise an error naming `path`.
-pub(crate) fn finite(path: &str, v: Vec3) -> Result<(), ModelError> {
-    if v.is_finite() { Ok(()) } else { Err(ModelError::new(path, format!("{v} must be finite"))) }
+/// `Ok` when every coordinate of the position `v` is within ±[`MAX_COORDINATE`] (the bound
+/// the scene's volumes and camera keep for f32 precision); otherwise an error naming `path`.
+pub(crate) fn position(path: &str, v: Vec3) -> Result<(), ModelError> {
+    if v.is_finite() && v.abs().max_element() <= MAX_COORDINATE {
+        Ok(())
+    } else {
+        Err(ModelError::new(
+            path,
+            format!("{v} must be finite and within ±{MAX_COORDINATE:e} world units on every axis (f32 precision)"),
+        ))
+    }
+}
+
+/// `Ok` when the length `v` is in [[`MIN_SIZE`], [`MAX_SIZE`]] world units, the range of a
+/// volume's size; otherwise an error naming `path`.
+pub(crate) fn length(path: &str, v: f32) -> Result<(), ModelError> {
+    if (MIN_SIZE..=MAX_SIZE).contains(&v) {
+        Ok(())
+    } else {
+        Err(ModelError::new(path, format!("{v} must be in [{MIN_SIZE:e}, {MAX_SIZE:e}] world units (f32 precision)")))
+    }
 }
 
 #[cfg(test)]

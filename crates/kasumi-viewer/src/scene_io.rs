@@ -36,7 +36,7 @@ pub fn load(path: Option<&Path>) -> Result<LoadedScene, ViewerError> {
         Some(p) => (file::read(p).map_err(ViewerError::Scene)?, p.to_owned()),
         None => (file::default_scene_file().map_err(ViewerError::Scene)?, PathBuf::from(file::DEFAULT_SCENE_NAME)),
     };
-    let scene = file.build(&origin).map_err(ViewerError::Scene)?;
+    let scene = file.build_within(&origin, file::default_memory_limit()).map_err(ViewerError::Scene)?;
     Ok(LoadedScene { file, scene, path: path.map(Path::to_owned) })
 }
 

@@ -281,7 +281,7 @@ impl Region {
     }
 
     fn reference(&self, scene: &Scene, settings: &ReferenceSettings, what: &str) -> Result<Image> {
-        let bar = Bar::new(what);
+        let mut bar = Bar::new(what);
         let image = match &self.tiles {
             None => reference::render(scene, settings, &bar),
             Some(t) => reference::render_tiles(scene, settings, t, &bar).map(|i| strip(&i, t)),
@@ -386,7 +386,7 @@ fn render(job: &Job, scene: &Scene, region: &Region, dir: &Path, compositor: &mu
     let (t, cpu) = (Instant::now(), cpu_seconds());
     let (image, splats, own_cpu) = match job {
         Job::Splat(settings) => {
-            let (image, _, drawn) = compositing::render(compositor, scene, settings)?;
+            let (image, _, drawn) = compositing::render(compositor, scene, settings, &NoProgress)?;
             let splats = drawn.splats;
             (image, Some(splats), true)
         }
@@ -1020,7 +1020,7 @@ pub(super) fn orbit(
         let s = orbit_frame(scene, f, frames);
         let region = Region::for_scene(&s, opts.reference_tiles);
         let reference = region.reference(&s, &ReferenceSettings::default(), "reference frame")?;
-        let (image, _, _) = compositing::render(compositor, &s, &settings)?;
+        let (image, _, _) = compositing::render(compositor, &s, &settings, &NoProgress)?;
         let a = region.cut(&image);
         let err = metrics::rel_l2(&a, &reference).unwrap_or(f64::NAN);
         let change =

@@ -55,12 +55,15 @@
 mod buffer;
 mod frame;
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use glam::{IVec2, Mat3, Vec3};
 use rayon::prelude::*;
 
 use crate::error::ModelError;
 use crate::kernel::tent3_line_integral;
 use crate::lit::{LitScene, cell_coords};
+use crate::progress::{NoProgress, Progress};
 use crate::scene::{Light, Scene, Volume, volume::cell_centre};
 use crate::shading::is_lit;
 use buffer::Plane;
@@ -168,6 +171,14 @@ struct Pass<'a> {
     sources: &'a [Source],
     frame: LightFrame,
     slab: f32,
+    report: &'a Report<'a>,
+}
+
+/// Where a pass reports the voxels it has done.
+struct Report<'a> {
+    progress: &'a dyn Progress,
+    done: &'a AtomicU64,
+    total: u64,
 }
 
 /// The volumes a pass visits (lit, or absorbing and so casting shadows, and not empty), or
@@ -271,6 +282,16 @@ pub fn texels_at_volumes(scene: &Scene, settings: &LightPassSettings) -> Result<
 /// Runs the light pass for every light and stores the transmittances in `lit` (made by
 /// [`LitScene::new`] for the same scene).
 pub fn run(scene: &Scene, settings: &LightPassSettings, lit: &mut LitScene) -> Result<(), ModelError> {
+    run_reporting(scene, settings, lit, &NoProgress)
+}
+
+/// [`run`], telling `progress` the voxels done (summed over the lights) after every slab.
+pub fn run_reporting(
+    scene: &Scene,
+    settings: &LightPassSettings,
+    lit: &mut LitScene,
+    progress: &dyn Progress,
+) -> Result<(), ModelError> {
     settings.validate()?;
     if lit.light_count() != scene.lights.len() {
         return Err(ModelError::new(
@@ -288,8 +309,12 @@ pub fn run(scene: &Scene, settings: &LightPassSettings, lit: &mut LitScene) -> R
         return Ok(());
     }
     let slab = min_cell(&sources, &active) * settings.slab_cells;
-    for (l, frame) in frames(scene, settings, &sources, &active).into_iter().enumerate() {
-        let pass = Pass { scene, lit, sources: &sources, frame, slab };
+    let frames = frames(scene, settings, &sources, &active);
+    let voxels: u64 = active.iter().map(|&i| lit.occupancy(scene.volumes[i].grid).len() as u64).sum();
+    let done = AtomicU64::new(0);
+    let report = Report { progress, done: &done, total: voxels * frames.len() as u64 };
+    for (l, frame) in frames.into_iter().enumerate() {
+        let pass = Pass { scene, lit, sources: &sources, frame, slab, report: &report };
         let results = match settings.mode {
             LightPassMode::Slabs => pass.global(&active),
             LightPassMode::PaperBoxes => pass.per_box(&active),
@@ -414,6 +439,8 @@ impl Pass<'_> {
             for p in planes.iter_mut() {
                 p.end_slab();
             }
+            let r = self.report;
+            r.progress.advance(r.done.fetch_add(slab.len() as u64, Ordering::Relaxed) + slab.len() as u64, r.total);
             start = end;
         }
         out

@@ -200,3 +200,60 @@ fn the_temperature_material_of_the_docs_table_parses() {
     let file = parse(&text, Path::new("scene.ron")).unwrap_or_else(|e| panic!("{kind}: {e}"));
     assert!(matches!(file.materials[0].kind, kasumi_core::scene::MaterialKind::Temperature { .. }));
 }
+
+/// The build's error for `text` within `limit` bytes.
+fn over_limit(text: &str, limit: u64) -> String {
+    let file = parse(text, Path::new("scene.ron")).unwrap();
+    match file.build_within(Path::new("scene.ron"), Some(limit)) {
+        Ok(_) => panic!("expected a memory refusal for {text}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn scenes_over_the_memory_limit_are_refused_before_their_grids_are_built() {
+    // Three 256 MiB boxes in 600 MiB: the third is refused from its dims alone, before the
+    // check of its density (which would fail) and before a byte of it is allocated.
+    let text = "(version: 1, film: (width: 8, height: 6), \
+         camera: (position: (0, 0, 5), target: (0, 0, 0), up: (0, 1, 0), projection: Perspective(fov_y_deg: 40)), \
+         grids: [(name: \"a\", source: Constant(dims: (4, 4, 4), density: 1)), \
+                 (name: \"b\", source: Constant(dims: (400, 400, 400), density: 1)), \
+                 (name: \"c\", source: Constant(dims: (400, 400, 400), density: -1))])";
+    let e = over_limit(text, 300 << 20);
+    assert!(e.contains("scene.ron: grids[2] \"c\":"), "{e}");
+    assert!(e.contains("at least 488.3 MiB, above the memory limit of 300.0 MiB"), "{e}");
+    assert!(e.contains("--memory-limit"), "{e}");
+    // Within the limit the same file fails on what is wrong with it.
+    let file = parse(text, Path::new("scene.ron")).unwrap();
+    let e = file.build_within(Path::new("scene.ron"), Some(1 << 30)).map(|_| ()).unwrap_err().to_string();
+    assert!(e.contains("density") && e.contains("-1"), "{e}");
+}
+
+#[test]
+fn grids_read_from_files_and_generators_count_towards_the_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let vol =
+        VolGrid { dims: UVec3::splat(32), channels: 1, bbox: (Vec3::ZERO, Vec3::ONE), data: vec![0.5; 32 * 32 * 32] };
+    std::fs::write(dir.path().join("g.vol"), vol.to_bytes()).unwrap();
+    let scene = dir.path().join("scene.ron");
+    let text = minimal("").replace("Constant(dims: (2, 2, 2), density: 1.0)", "Vol(path: \"g.vol\")");
+    let file = parse(&text, &scene).unwrap();
+    // 32³ × 4 B = 128 KiB.
+    let e = file.build_within(&scene, Some(100 << 10)).map(|_| ()).unwrap_err().to_string();
+    assert!(e.contains("grids[0] \"g\": the scene's grids and volumes need at least 128.0 KiB"), "{e}");
+    assert!(file.build_within(&scene, Some(200 << 10)).is_ok());
+
+    let cloud = minimal("generators: [Cloud(particles: 50, templates: 2, template_resolution: 16)]");
+    let e = over_limit(&cloud, 4 << 10);
+    assert!(e.contains("scene.ron: generators[0]: the scene's grids and volumes need at least"), "{e}");
+}
+
+#[test]
+fn generator_sizes_and_positions_beyond_f32_precision_are_refused_by_name() {
+    let e = err(&minimal("generators: [Cloud(particles: 10, size: (1e12, 1, 1))]"));
+    assert!(e.contains("generators[0].Cloud.size.x: 1000000000000 must be in [1e-6, 1e6] world units"), "{e}");
+    let e = err(&minimal("generators: [Explosion(particles: 10, centre: (0, 3e9, 0))]"));
+    assert!(e.contains("generators[0].Explosion.centre:") && e.contains("within ±1e6 world units"), "{e}");
+    let e = err(&minimal("generators: [Lightning(segments: 10, ground_y: -1e30)]"));
+    assert!(e.contains("generators[0].Lightning.ground_y:") && e.contains("≥ −1e6"), "{e}");
+}
