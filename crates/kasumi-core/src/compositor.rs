@@ -3,8 +3,9 @@
 //!
 //! The image is cut into square tiles. Splats are binned per tile *in stream order* (the
 //! stream is split into chunks binned in parallel; a tile then walks the chunks in order), and
-//! each row of tiles is composited by one task. Every pixel evaluates each splat exactly with
-//! [`splat_fragment`] at its centre — the projected tent³ kernel from the eye, including the
+//! each row of tiles is composited by one task. Every pixel evaluates each splat exactly as
+//! [`crate::splat::splat_fragment`] does at its centre (set up once per splat and tile,
+//! [`SplatRaster`]) — the projected tent³ kernel from the eye, including the
 //! sub-pixel dilation that keeps small splats' mass — and blends in fp32:
 //!
 //! - [`Compositing::Physical`]: premultiplied over, `C ← c + (1 − α)·C` and `A ← α + (1 − α)·A`
@@ -15,13 +16,13 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use glam::{Vec2, Vec4};
+use glam::{Vec2, Vec3, Vec4};
 use rayon::prelude::*;
 
 use crate::image::Image;
 use crate::progress::{NoProgress, Progress};
 use crate::scene::View;
-use crate::splat::{Compositing, SplatStream, splat_fragment, splat_pixel_bounds};
+use crate::splat::{Compositing, SplatRaster, SplatStream, splat_pixel_bounds};
 
 /// Default tile edge in pixels.
 pub const DEFAULT_TILE: u32 = 16;
@@ -103,13 +104,16 @@ impl CpuCompositor {
                 let x0 = i as u32 * ts;
                 let x1 = (x0 + ts).min(w);
                 for s in bins.iter().flat_map(|b| &b[j * tx + i]) {
-                    let splat = &stream.splats[*s as usize];
-                    let basis = &stream.bases[splat.basis as usize];
                     let Some([bx0, by0, bx1, by1]) = bounds[*s as usize] else { continue };
+                    let splat = &stream.splats[*s as usize];
+                    let raster = SplatRaster::new(view, &stream.bases[splat.basis as usize], splat);
                     for y in by0.max(y0)..by1.min(y0 + rows_here) {
                         for x in bx0.max(x0)..bx1.min(x1) {
-                            let (rgb, a) =
-                                splat_fragment(view, basis, splat, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+                            let (rgb, a) = raster.fragment(Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+                            if a == 0.0 && rgb == Vec3::ZERO {
+                                // Blending nothing changes nothing (a clamped pixel stays clamped).
+                                continue;
+                            }
                             let dst = &mut rows[((y - y0) * w + x) as usize];
                             let blended = rgb.extend(a) + (1.0 - a) * *dst;
                             *dst = match mode {

@@ -15,62 +15,60 @@ use glam::Vec3;
 /// unit world direction).
 #[must_use]
 pub fn tent3_line_integral(p: Vec3, q: Vec3, t_min: f32) -> f32 {
+    // The support along the line, [lo, hi]: where every factor is positive. An axis the line
+    // runs parallel to contributes a constant factor, and is then left out of `f` by zeroing
+    // its `p` and `q` (a factor of 1).
+    let (mut p, mut q) = (p.to_array(), q.to_array());
     let mut lo = t_min;
     let mut hi = f32::INFINITY;
     let mut constant = 1.0;
-    let mut pts = [0.0f32; 5];
-    let mut n = 0;
-    let mut varying = [false; 3];
+    let mut kinks = [f32::INFINITY; 3];
     for i in 0..3 {
-        let (pi, qi) = (p[i], q[i]);
-        if qi.abs() < 1e-12 {
-            let w = 1.0 - pi.abs();
+        if q[i].abs() < 1e-12 {
+            let w = 1.0 - p[i].abs();
             if w <= 0.0 {
                 return 0.0;
             }
             constant *= w;
+            (p[i], q[i]) = (0.0, 0.0);
             continue;
         }
-        varying[i] = true;
-        let inv = 1.0 / qi;
-        let (a, b) = ((-1.0 - pi) * inv, (1.0 - pi) * inv);
+        let inv = 1.0 / q[i];
+        let (a, b) = ((-1.0 - p[i]) * inv, (1.0 - p[i]) * inv);
         lo = lo.max(a.min(b));
         hi = hi.min(a.max(b));
-        pts[2 + n] = -pi * inv;
-        n += 1;
+        kinks[i] = -p[i] * inv;
     }
     if lo.is_nan() || hi.is_nan() || lo >= hi || hi == f32::INFINITY {
         return 0.0;
     }
-    pts[0] = lo;
-    pts[1] = hi;
-    let mut m = 2;
-    for k in 2..2 + n {
-        if pts[k] > lo && pts[k] < hi {
-            pts[m] = pts[k];
-            m += 1;
-        }
-    }
-    let pts = &mut pts[..m];
-    pts.sort_unstable_by(f32::total_cmp);
     let f = |t: f32| {
-        let mut v = constant;
-        for i in 0..3 {
-            if varying[i] {
-                v *= (1.0 - (p[i] + q[i] * t).abs()).max(0.0);
-            }
-        }
-        v
+        (1.0 - (p[0] + q[0] * t).abs()).max(0.0)
+            * (1.0 - (p[1] + q[1] * t).abs()).max(0.0)
+            * (1.0 - (p[2] + q[2] * t).abs()).max(0.0)
     };
-    let mut sum = 0.0;
-    let mut fa = f(pts[0]);
-    for w in pts.windows(2) {
-        let (a, b) = (w[0], w[1]);
-        let fb = f(b);
-        sum += (b - a) / 6.0 * (fa + 4.0 * f(0.5 * (a + b)) + fb);
-        fa = fb;
+    // The kinks in order (a three-element sorting network); Simpson's rule on each piece of
+    // [lo, hi] between them, exact for the cubic there.
+    let [mut k0, mut k1, mut k2] = kinks;
+    if k0 > k1 {
+        (k0, k1) = (k1, k0);
     }
-    sum
+    if k1 > k2 {
+        (k1, k2) = (k2, k1);
+    }
+    if k0 > k1 {
+        (k0, k1) = (k1, k0);
+    }
+    let (mut a, mut fa) = (lo, f(lo));
+    let mut sum = 0.0;
+    for b in [k0, k1, k2, hi] {
+        if b > a && b <= hi {
+            let fb = f(b);
+            sum += (b - a) * (fa + 4.0 * f(0.5 * (a + b)) + fb);
+            (a, fa) = (b, fb);
+        }
+    }
+    constant * sum / 6.0
 }
 
 #[cfg(test)]
@@ -109,6 +107,34 @@ mod tests {
                 assert!((exact - b).abs() < 1e-4, "p={p} q={q} t_min={t_min}: {exact} vs {b}");
             }
         }
+    }
+
+    #[test]
+    fn matches_brute_force_on_random_lines() {
+        // Lines through and past the support, some parallel to an axis or a face.
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut unit = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut crossing = 0;
+        for k in 0..300 {
+            // Every other line starts near the axis and runs along it, so most cross.
+            let (spread, tilt) = if k % 2 == 0 { (4.0, 2.0) } else { (1.6, 0.2) };
+            let p = Vec3::new((unit() - 0.5) * spread, (unit() - 0.5) * spread, unit() - 3.5);
+            let mut q = Vec3::new((unit() - 0.5) * tilt, (unit() - 0.5) * tilt, 0.3 + 0.7 * unit());
+            if k % 5 == 0 {
+                q[k % 3] = 0.0;
+            }
+            let t_min = [-100.0, 0.0, 2.5][k % 3];
+            let exact = f64::from(tent3_line_integral(p, q, t_min));
+            let b = brute(p, q, t_min);
+            assert!((exact - b).abs() < 1e-4, "p={p} q={q} t_min={t_min}: {exact} vs {b}");
+            crossing += usize::from(b > 1e-3);
+        }
+        assert!(crossing > 60, "only {crossing} of the lines cross the support");
     }
 
     #[test]

@@ -98,30 +98,99 @@ pub struct SplatStream {
 /// alpha (`rgb`, `α`), before blending.
 #[must_use]
 pub fn splat_fragment(view: &View, basis: &CellBasis, splat: &Splat, pixel: Vec2) -> (Vec3, f32) {
-    let centre = Vec3::from(splat.centre);
-    let (pixel, area) = dilate(view, basis, centre, pixel);
-    let ray = view.ray(pixel);
-    let m = basis.to_kernel_mat();
-    let f = tent3_line_integral(m * (ray.origin - centre), m * ray.dir, 0.0) * area;
-    let colour = Vec3::from(splat.colour);
-    if splat.sigma > 0.0 {
-        let a = 1.0 - (-splat.sigma * f).exp();
-        (a * colour, a)
-    } else {
-        (f * colour, 0.0)
+    SplatRaster::new(view, basis, splat).fragment(pixel)
+}
+
+/// One splat set up for its pixels: [`splat_fragment`] with everything that does not depend on
+/// the pixel computed once, so that a pixel costs a few multiply-adds and one line integral.
+///
+/// The pixel's ray in kernel coordinates is affine in the image-plane coordinates `(sx, sy)`
+/// (and those in the pixel position, dilation included): for a perspective camera the origin
+/// is fixed and the direction `f + sx·r + sy·u` varies, for an orthographic one the reverse.
+/// The perspective direction is left unnormalised: the line integral along `D` is the one
+/// along `D/|D|` divided by `|D|`, and `|D|² = 1 + sx² + sy²` (the camera's axes are
+/// orthonormal), so one square root replaces a normalisation and a matrix product.
+#[derive(Clone, Copy, Debug)]
+pub struct SplatRaster {
+    /// `sx = sx_px · x + sx_0` and `sy = sy_px · y + sy_0` for the pixel position `(x, y)`.
+    sx: [f32; 2],
+    sy: [f32; 2],
+    /// Kernel-space origin at `(sx, sy) = 0` and its change per unit of `sx` and `sy`.
+    origin: [Vec3; 3],
+    /// Kernel-space direction at `(sx, sy) = 0` and its change per unit of `sx` and `sy`.
+    dir: [Vec3; 3],
+    perspective: bool,
+    /// The dilation's amplitude factor.
+    area: f32,
+    sigma: f32,
+    colour: Vec3,
+}
+
+impl SplatRaster {
+    /// Sets up `splat` (of cell basis `basis`) for `view`.
+    #[must_use]
+    pub fn new(view: &View, basis: &CellBasis, splat: &Splat) -> Self {
+        let centre = Vec3::from(splat.centre);
+        let (c, s) = dilation(view, basis, centre);
+        // `View::ray`: sx = (2x/w − 1)·hx and sy = (1 − 2y/h)·hy at the dilated position
+        // c + (p − c)·s.
+        let hx = view.half_extent * view.aspect();
+        let hy = view.half_extent;
+        let (kx, ky) = (2.0 * hx / view.width as f32, -2.0 * hy / view.height as f32);
+        let sx = [kx * s, kx * (1.0 - s) * c.x - hx];
+        let sy = [ky * s, ky * (1.0 - s) * c.y + hy];
+        let m = basis.to_kernel_mat();
+        let (r, u, f) = (m * view.right, m * view.up, m * view.forward);
+        let o = m * (view.position - centre);
+        let (origin, dir) = if view.orthographic {
+            ([o, r, u], [f, Vec3::ZERO, Vec3::ZERO])
+        } else {
+            ([o, Vec3::ZERO, Vec3::ZERO], [f, r, u])
+        };
+        Self {
+            sx,
+            sy,
+            origin,
+            dir,
+            perspective: !view.orthographic,
+            area: s * s,
+            sigma: splat.sigma,
+            colour: Vec3::from(splat.colour),
+        }
+    }
+
+    /// What the splat contributes to the pixel whose centre is `pixel`: premultiplied colour
+    /// and alpha, before blending.
+    #[inline]
+    #[must_use]
+    pub fn fragment(&self, pixel: Vec2) -> (Vec3, f32) {
+        let sx = self.sx[0] * pixel.x + self.sx[1];
+        let sy = self.sy[0] * pixel.y + self.sy[1];
+        let o = self.origin[0] + sx * self.origin[1] + sy * self.origin[2];
+        let d = self.dir[0] + sx * self.dir[1] + sy * self.dir[2];
+        let length = if self.perspective { (1.0 + sx * sx + sy * sy).sqrt() } else { 1.0 };
+        let f = tent3_line_integral(o, d, 0.0) * length * self.area;
+        if f <= 0.0 {
+            // Outside the support (most of a small splat's bounding rectangle).
+            return (Vec3::ZERO, 0.0);
+        }
+        if self.sigma > 0.0 {
+            let a = 1.0 - (-self.sigma * f).exp();
+            (a * self.colour, a)
+        } else {
+            (f * self.colour, 0.0)
+        }
     }
 }
 
-/// The pixel position at which to evaluate the (possibly dilated) kernel, and the amplitude
-/// factor that keeps its image-plane integral.
-fn dilate(view: &View, basis: &CellBasis, centre: Vec3, pixel: Vec2) -> (Vec2, f32) {
-    let Some((c, z)) = view.project(centre) else { return (pixel, 1.0) };
+/// The pixel position of the splat's centre and the dilation's scale `s ≤ 1`: the kernel is
+/// evaluated at `c + (p − c)·s` for pixel `p` and its amplitude multiplied by `s²`, which keeps
+/// its image-plane integral. `s = 1` (no dilation) for cells at least [`MIN_FOOTPRINT_PX`]
+/// wide on screen and for centres behind a perspective camera.
+fn dilation(view: &View, basis: &CellBasis, centre: Vec3) -> (Vec2, f32) {
+    let Some((c, z)) = view.project(centre) else { return (Vec2::ZERO, 1.0) };
     let px = basis.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
-    if px >= MIN_FOOTPRINT_PX {
-        return (pixel, 1.0);
-    }
-    let s = px / MIN_FOOTPRINT_PX;
-    (c + (pixel - c) * s, s * s)
+    if px >= MIN_FOOTPRINT_PX { (c, 1.0) } else { (c, px / MIN_FOOTPRINT_PX) }
 }
 
 /// Conservative pixel rectangle `[x0, x1) × [y0, y1)` a splat can touch (after dilation),
