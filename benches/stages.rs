@@ -78,7 +78,9 @@ fn group<'a>(c: &'a mut Criterion, name: &str) -> BenchmarkGroup<'a, WallTime> {
 fn stages(c: &mut Criterion) {
     let scene = scene();
     let settings = LightPassSettings::default();
+    // Each stage's input is made here, so that any one group can run alone (a filter).
     let mut lit = LitScene::new(&scene);
+    light_pass::run(&scene, &settings, &mut lit).expect("lights");
     let voxels: u64 = scene.volumes.iter().map(|v| lit.occupancy(v.grid).len() as u64).sum();
 
     let mut g = group(c, "light_pass");
@@ -89,6 +91,7 @@ fn stages(c: &mut Criterion) {
     let view = scene.view();
     let mut pass = ViewPass::new();
     let mut stream = SplatStream::default();
+    pass.run(&scene, &lit, &view, &mut stream);
     let mut g = group(c, "view_pass");
     g.throughput(Throughput::Elements(voxels));
     g.bench_function("cloud_300", |b| b.iter(|| pass.run(&scene, &lit, &view, &mut stream)));

@@ -21,20 +21,22 @@ pub enum Backend {
 }
 
 /// The compositor `--backend` asks for: the CPU one (tiles of `tile` pixels), the GPU one (an
-/// error without an adapter), or without the flag the GPU one when an adapter exists and else
-/// the CPU one, saying why on stderr (the image is the same).
+/// error without an adapter), or without the flag [`Compositor::auto_tiled`]: the GPU one on a
+/// hardware adapter, the faster of the two for each stream on a software rasteriser
+/// (lavapipe), and the CPU one without an adapter, saying why on stderr (the image is the
+/// same).
 pub fn compositor(backend: Option<Backend>, tile: u32) -> Result<Compositor> {
     match backend {
         Some(Backend::Cpu) => Ok(Compositor::Cpu(CpuCompositor::new(tile))),
         Some(Backend::Gpu) => Compositor::gpu()
             .context("no GPU adapter for --backend gpu; use --backend cpu (same image, CPU compositor)"),
-        None => match Compositor::gpu() {
-            Ok(c) => Ok(c),
-            Err(e) => {
+        None => {
+            let (c, why) = Compositor::auto_tiled(tile);
+            if let Some(e) = why {
                 eprintln!("kasumi: warning: {e}; compositing on the CPU instead (same image)");
-                Ok(Compositor::Cpu(CpuCompositor::new(tile)))
             }
-        },
+            Ok(c)
+        }
     }
 }
 

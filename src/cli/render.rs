@@ -539,15 +539,16 @@ fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> 
     let context = || format!("{}: the splat render failed", args.scene.display());
     let t = Instant::now();
     let mut compositor = compositing::compositor(args.backend, settings.tile)?;
-    stats.backend = compositor.kind().name().into();
-    stats.adapter = compositor.adapter();
-    if compositor.kind() == CompositorKind::Gpu {
+    if compositor.gpu_renderer().is_some() {
         stats.stage_seconds.insert("gpu_setup".into(), t.elapsed().as_secs_f64());
     }
     let mut bar = Bar::new("splat");
     let rendered = compositing::render(&mut compositor, scene, &settings, &bar);
     bar.finish();
     let (image, times, drawn) = rendered.with_context(context)?;
+    // Known once the stream is drawn: on a software rasteriser the faster compositor drew it.
+    stats.backend = compositor.kind().name().into();
+    stats.adapter = compositor.adapter();
     stats.splat = Some(drawn);
     stats.stage_seconds.insert("light_pass".into(), times.light_pass);
     stats.stage_seconds.insert("view_pass".into(), times.view_pass);

@@ -80,14 +80,22 @@ impl CpuCompositor {
         let chunks = stream.splats.len().div_ceil(BIN_CHUNK);
         self.bins.resize_with(chunks, Vec::new);
         let bounds = &self.bounds;
+        // Pixel → tile index: a shift for the usual power-of-two tiles rather than an integer
+        // division per splat corner.
+        let shift = ts.is_power_of_two().then(|| ts.trailing_zeros());
+        let tile_of = |p: u32| match shift {
+            Some(s) => p >> s,
+            None => p / ts,
+        };
         self.bins.par_iter_mut().enumerate().for_each(|(c, bins)| {
             bins.resize_with(tx * ty, Vec::new);
             bins.iter_mut().for_each(Vec::clear);
             let start = c * BIN_CHUNK;
             for (k, b) in bounds[start..(start + BIN_CHUNK).min(bounds.len())].iter().enumerate() {
+                // Bounds are never empty: `x1 > x0`, `y1 > y0`.
                 let Some([x0, y0, x1, y1]) = *b else { continue };
-                for j in y0 / ts..y1.div_ceil(ts) {
-                    for i in x0 / ts..x1.div_ceil(ts) {
+                for j in tile_of(y0)..=tile_of(y1 - 1) {
+                    for i in tile_of(x0)..=tile_of(x1 - 1) {
                         bins[j as usize * tx + i as usize].push((start + k) as u32);
                     }
                 }

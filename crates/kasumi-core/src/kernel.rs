@@ -9,66 +9,93 @@
 //! breakpoints and Simpson's rule is exact on every piece. `∫∫ F dA` over the image plane is
 //! the cell volume in every direction, so splats conserve mass at any view angle.
 
-use glam::Vec3;
+use glam::{BVec3A, Vec3, Vec3A};
 
 /// `∫_{t_min}^{∞} K(p + q·t) dt`, in the units of `t` (world length when `q` is the image of a
 /// unit world direction).
+#[inline]
 #[must_use]
 pub fn tent3_line_integral(p: Vec3, q: Vec3, t_min: f32) -> f32 {
-    // The support along the line, [lo, hi]: where every factor is positive. An axis the line
-    // runs parallel to contributes a constant factor, and is then left out of `f` by zeroing
-    // its `p` and `q` (a factor of 1).
-    let (mut p, mut q) = (p.to_array(), q.to_array());
-    let mut lo = t_min;
-    let mut hi = f32::INFINITY;
-    let mut constant = 1.0;
-    let mut kinks = [f32::INFINITY; 3];
-    for i in 0..3 {
-        if q[i].abs() < 1e-12 {
-            let w = 1.0 - p[i].abs();
-            if w <= 0.0 {
+    ParallelLines::new(q).integral(p, t_min)
+}
+
+/// Lines of one direction `q` through the kernel, with what depends on `q` alone (its
+/// reciprocals) computed once: a light pass integrates a directional light's parallel texel
+/// rays through every cell of a volume, and an orthographic view its pixels' rays. The three
+/// axes are evaluated together in SIMD lanes.
+#[derive(Clone, Copy, Debug)]
+pub struct ParallelLines {
+    /// `q`, with the axes the lines run parallel to zeroed (their factor is then constant).
+    q: Vec3A,
+    /// `1/q_i` (0 on parallel axes).
+    inv: Vec3A,
+    parallel: BVec3A,
+}
+
+impl ParallelLines {
+    /// Lines along `q` (kernel coordinates).
+    #[inline]
+    #[must_use]
+    pub fn new(q: Vec3) -> Self {
+        let q = Vec3A::from(q);
+        let parallel = q.abs().cmplt(Vec3A::splat(1e-12));
+        Self {
+            q: Vec3A::select(parallel, Vec3A::ZERO, q),
+            inv: Vec3A::select(parallel, Vec3A::ZERO, q.recip()),
+            parallel,
+        }
+    }
+
+    /// [`tent3_line_integral`]`(p, q, t_min)` for this direction `q`.
+    #[inline]
+    #[must_use]
+    pub fn integral(&self, p: Vec3, t_min: f32) -> f32 {
+        let p = Vec3A::from(p);
+        // A parallel axis contributes the constant factor `1 − |p_i|` and is then left out of
+        // `f` by zeroing its `p` (with `q_i = 0`, a factor of 1).
+        let mut constant = 1.0;
+        if self.parallel.any() {
+            let w = Vec3A::select(self.parallel, Vec3A::ONE - p.abs(), Vec3A::ONE);
+            if w.min_element() <= 0.0 {
                 return 0.0;
             }
-            constant *= w;
-            (p[i], q[i]) = (0.0, 0.0);
-            continue;
+            constant = w.element_product();
         }
-        let inv = 1.0 / q[i];
-        let (a, b) = ((-1.0 - p[i]) * inv, (1.0 - p[i]) * inv);
-        lo = lo.max(a.min(b));
-        hi = hi.min(a.max(b));
-        kinks[i] = -p[i] * inv;
-    }
-    if lo.is_nan() || hi.is_nan() || lo >= hi || hi == f32::INFINITY {
-        return 0.0;
-    }
-    let f = |t: f32| {
-        (1.0 - (p[0] + q[0] * t).abs()).max(0.0)
-            * (1.0 - (p[1] + q[1] * t).abs()).max(0.0)
-            * (1.0 - (p[2] + q[2] * t).abs()).max(0.0)
-    };
-    // The kinks in order (a three-element sorting network); Simpson's rule on each piece of
-    // [lo, hi] between them, exact for the cubic there.
-    let [mut k0, mut k1, mut k2] = kinks;
-    if k0 > k1 {
-        (k0, k1) = (k1, k0);
-    }
-    if k1 > k2 {
-        (k1, k2) = (k2, k1);
-    }
-    if k0 > k1 {
-        (k0, k1) = (k1, k0);
-    }
-    let (mut a, mut fa) = (lo, f(lo));
-    let mut sum = 0.0;
-    for b in [k0, k1, k2, hi] {
-        if b > a && b <= hi {
-            let fb = f(b);
-            sum += (b - a) * (fa + 4.0 * f(0.5 * (a + b)) + fb);
-            (a, fa) = (b, fb);
+        let p = Vec3A::select(self.parallel, Vec3A::ZERO, p);
+        // The support along the line, [lo, hi]: where every factor is positive.
+        let a = (Vec3A::NEG_ONE - p) * self.inv;
+        let b = (Vec3A::ONE - p) * self.inv;
+        let lo = Vec3A::select(self.parallel, Vec3A::NEG_INFINITY, a.min(b)).max_element().max(t_min);
+        let hi = Vec3A::select(self.parallel, Vec3A::INFINITY, a.max(b)).min_element();
+        if lo.is_nan() || hi.is_nan() || lo >= hi || hi == f32::INFINITY {
+            return 0.0;
         }
+        let q = self.q;
+        let f = |t: f32| (Vec3A::ONE - (p + q * t).abs()).max(Vec3A::ZERO).element_product();
+        // The kinks in order (a three-element sorting network); Simpson's rule on each piece of
+        // [lo, hi] between them, exact for the cubic there.
+        let kinks = Vec3A::select(self.parallel, Vec3A::INFINITY, -p * self.inv);
+        let (mut k0, mut k1, mut k2) = (kinks.x, kinks.y, kinks.z);
+        if k0 > k1 {
+            (k0, k1) = (k1, k0);
+        }
+        if k1 > k2 {
+            (k1, k2) = (k2, k1);
+        }
+        if k0 > k1 {
+            (k0, k1) = (k1, k0);
+        }
+        let (mut a, mut fa) = (lo, f(lo));
+        let mut sum = 0.0;
+        for b in [k0, k1, k2, hi] {
+            if b > a && b <= hi {
+                let fb = f(b);
+                sum += (b - a) * (fa + 4.0 * f(0.5 * (a + b)) + fb);
+                (a, fa) = (b, fb);
+            }
+        }
+        constant * sum / 6.0
     }
-    constant * sum / 6.0
 }
 
 #[cfg(test)]

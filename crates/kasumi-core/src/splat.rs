@@ -233,9 +233,11 @@ pub(crate) fn box_pixel_bounds(view: &View, centre: Vec3, half: Vec3) -> Option<
         px_lo = px_lo.min(c - r);
         px_hi = px_hi.max(c + r);
     }
-    // Truncation of clamped values (floor for x0, at least ceil + 1 for x1): no libm call.
-    let (x0, y0) = (px_lo.x.clamp(0.0, w) as u32, px_lo.y.clamp(0.0, h) as u32);
-    let (x1, y1) = ((px_hi.x + 2.0).clamp(0.0, w) as u32, (px_hi.y + 2.0).clamp(0.0, h) as u32);
+    // Pixel `x` is drawn when its centre `x + 0.5` can lie in `[lo, hi]`: from
+    // `floor(lo − 0.5)` to `floor(hi + 0.5)`, each half a pixel wider than needed for rounding.
+    // Truncation of clamped values is that floor without a libm call.
+    let (x0, y0) = ((px_lo.x - 0.5).clamp(0.0, w) as u32, (px_lo.y - 0.5).clamp(0.0, h) as u32);
+    let (x1, y1) = ((px_hi.x + 1.5).clamp(0.0, w) as u32, (px_hi.y + 1.5).clamp(0.0, h) as u32);
     (x0 < x1 && y0 < y1).then_some([x0, y0, x1, y1])
 }
 

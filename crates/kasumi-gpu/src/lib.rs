@@ -55,7 +55,7 @@ pub mod headless;
 pub mod passes;
 pub mod renderer;
 
-pub use compositor::{Compositor, CompositorKind};
+pub use compositor::{Compositor, CompositorKind, faster_for};
 pub use context::{ADAPTER_ENV, AdapterRequest, GpuContext};
 pub use error::GpuError;
 pub use headless::{DEFAULT_MAX_TILE, HeadlessRenderer};

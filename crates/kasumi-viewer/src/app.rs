@@ -222,7 +222,7 @@ impl ViewerApp {
         let readout = panels::Readout {
             draw_path: self.draw_path.describe(),
             compositor: self.stages.compositor().describe(),
-            gpu: matches!(self.stages.compositor(), Compositor::Gpu(_)),
+            gpu: self.stages.compositor().gpu_renderer().is_some(),
             times: self.stages.times(),
             frame_interval: median(&self.frame_times),
             mode: self.mode_label(),

@@ -61,13 +61,13 @@ use glam::{IVec2, Mat3, Vec3};
 use rayon::prelude::*;
 
 use crate::error::ModelError;
-use crate::kernel::tent3_line_integral;
+use crate::kernel::{ParallelLines, tent3_line_integral};
 use crate::lit::{LitScene, cell_coords};
 use crate::progress::{NoProgress, Progress};
 use crate::scene::{Light, Scene, Volume, volume::cell_centre};
 use crate::shading::is_lit;
 use buffer::Plane;
-use frame::LightFrame;
+use frame::{LightFrame, Projection};
 
 /// How voxels are ordered along the light.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -459,13 +459,33 @@ impl Pass<'_> {
         let x = self.centre(it.volume as usize, it.rank as usize);
         for (fi, (face, plane)) in self.frame.faces.iter().zip(planes).enumerate() {
             let Some(r) = face.footprint(x, s.cell).and_then(|r| plane.clip(r)) else { continue };
-            for ty in r[1]..r[3] {
-                for tx in r[0]..r[2] {
-                    let t = IVec2::new(tx, ty);
-                    let (o, dir, t_min) = face.texel_ray(t, x);
-                    let f = tent3_line_integral(s.to_kernel * (o - x), s.to_kernel * dir, t_min);
-                    if f > 0.0 {
-                        out.push((fi as u8, t, sigma * f));
+            let mut push = |t: IVec2, f: f32| {
+                if f > 0.0 {
+                    out.push((fi as u8, t, sigma * f));
+                }
+            };
+            match face.projection {
+                Projection::Orthographic => {
+                    // Parallel texel rays: one direction, and an origin that moves by a fixed
+                    // kernel-space step per texel (as `Face::texel_ray`).
+                    let lines = ParallelLines::new(s.to_kernel * face.w);
+                    let (o, _, t_min) = face.texel_ray(IVec2::new(r[0], r[1]), x);
+                    let start = s.to_kernel * (o - x);
+                    let (du, dv) = (s.to_kernel * (face.texel * face.u), s.to_kernel * (face.texel * face.v));
+                    for ty in r[1]..r[3] {
+                        let row = start + (ty - r[1]) as f32 * dv;
+                        for tx in r[0]..r[2] {
+                            push(IVec2::new(tx, ty), lines.integral(row + (tx - r[0]) as f32 * du, t_min));
+                        }
+                    }
+                }
+                Projection::Perspective { .. } => {
+                    for ty in r[1]..r[3] {
+                        for tx in r[0]..r[2] {
+                            let t = IVec2::new(tx, ty);
+                            let (o, dir, t_min) = face.texel_ray(t, x);
+                            push(t, tent3_line_integral(s.to_kernel * (o - x), s.to_kernel * dir, t_min));
+                        }
                     }
                 }
             }
