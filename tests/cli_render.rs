@@ -154,3 +154,34 @@ fn the_gpu_backend_matches_the_cpu_compositor() {
     let rel = kasumi::core::metrics::rel_l2(&a, &r).unwrap();
     assert!(rel < 0.01, "GPU vs CPU compositor relL2 {rel}");
 }
+
+#[test]
+fn splat_renders_predict_their_error_and_warn_above_the_goal() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "");
+    let (exr, stats) = (dir.path().join("s.exr"), dir.path().join("s.json"));
+    let render = || kasumi(&["render", s(&scene), "-o", s(&exr), "--backend", "cpu", "--stats", s(&stats)]);
+    // Four cells across a box of optical depth 1: a quarter of an optical depth per cell, where
+    // the splat method is several % off (the test above measures 7%).
+    let out = render();
+    assert!(out.status.success(), "{}", out.stderr);
+    assert!(
+        out.stderr.contains("warning: ") && out.stderr.contains("box.ron: the splat method is predicted"),
+        "{}",
+        out.stderr
+    );
+    assert!(out.stderr.contains("optical depth per cell 0.250"), "{}", out.stderr);
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    let predicted = json["predicted_rel_l2"].as_f64().unwrap();
+    assert!(predicted > 0.03, "{json}");
+    assert_eq!(json["predicted_terms"][0]["what"], "optical depth per cell", "{json}");
+
+    // Fifty times thinner: within the goal, no warning, and the prediction is still recorded.
+    let text = std::fs::read_to_string(&scene).unwrap().replace("gamma: 0.5", "gamma: 0.01");
+    std::fs::write(&scene, text).unwrap();
+    let out = render();
+    assert!(out.status.success(), "{}", out.stderr);
+    assert!(!out.stderr.contains("predicted"), "{}", out.stderr);
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert!(json["predicted_rel_l2"].as_f64().unwrap() < 0.03, "{json}");
+}

@@ -1,9 +1,10 @@
 //! `kasumi render SCENE -o OUT`: renders a scene file to PNG or EXR, headless.
 //!
 //! - `--method splat` (default): the paper's method made to converge (light pass → lit volumes
-//!   → view sort → compositor), composited with wgpu when an adapter with `FLOAT32_BLENDABLE`
-//!   exists (e.g. lavapipe; `KASUMI_ADAPTER` picks one by name), else on the CPU with a warning;
-//!   `--backend cpu|gpu` forces one (`gpu` fails without an adapter). `--paper-mode` switches to the paper's per-box light pass and clamped
+//!   → view sort → compositor), composited with wgpu on a hardware adapter with
+//!   `FLOAT32_BLENDABLE` (`KASUMI_ADAPTER` picks one by name), on the faster of lavapipe and
+//!   the CPU compositor for the stream on a software rasteriser, else on the CPU with a
+//!   warning; `--backend cpu|gpu` forces one (`gpu` fails without an adapter). `--paper-mode` switches to the paper's per-box light pass and clamped
 //!   straight-alpha blending (outside the accuracy goals).
 //! - `--method reference`: the CPU reference ray marcher, with a progress bar.
 //!
@@ -30,6 +31,7 @@ use kasumi_core::lod::LightLevels;
 use kasumi_core::merge::MergeSettings;
 use kasumi_core::occlusion::OcclusionSettings;
 use kasumi_core::pipeline::{self, Quality, SplatSettings};
+use kasumi_core::predict;
 use kasumi_core::reference::{self, ReferenceSettings};
 use kasumi_core::scene::View;
 use kasumi_gpu::CompositorKind;
@@ -56,7 +58,8 @@ pub struct Args {
     /// Rendering method.
     #[arg(long, value_enum, default_value_t = Method::Splat)]
     pub method: Method,
-    /// Where the splat method composites (default: wgpu when an adapter exists, else the CPU).
+    /// Where the splat method composites (default: wgpu on a hardware adapter, the faster of
+    /// lavapipe and the CPU for the stream on a software one, else the CPU).
     #[arg(long, value_enum)]
     pub backend: Option<Backend>,
     /// The paper's look: per-box light pass and clamped straight-alpha blending (splat only).
@@ -201,6 +204,9 @@ fn run(args: Args) -> Result<()> {
     stats.height = scene.film.height;
 
     check_cost(&scene, &args)?;
+    if args.method == Method::Splat && !args.paper_mode {
+        warn_if_inaccurate(&scene, &args, &mut stats);
+    }
     let image = match args.method {
         Method::Reference => render_reference(&scene, &args, &mut stats)?,
         Method::Splat => render_splat(&scene, &args, &mut stats)?,
@@ -502,6 +508,36 @@ fn check_cost(scene: &Scene, args: &Args) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The splat method's accuracy goal: above this predicted relL2 the user is told why.
+const WARN_ABOVE_REL_L2: f64 = 0.03;
+
+/// Predicts the splat method's error from the scene alone ([`predict::predict`]), records it in
+/// the stats and says on stderr which regimes break it when it is above
+/// [`WARN_ABOVE_REL_L2`].
+fn warn_if_inaccurate(scene: &Scene, args: &Args, stats: &mut Stats) {
+    let p = predict::predict(scene);
+    if p.rel_l2 > WARN_ABOVE_REL_L2 {
+        let terms: Vec<String> = p
+            .terms
+            .iter()
+            .map(|t| format!("{} {} (alone {:.1}%)", t.what, number(t.value), 100.0 * t.rel_l2))
+            .collect();
+        eprintln!(
+            "kasumi: warning: {}: the splat method is predicted {:.1}% relL2 from the converged reference here (goal 3%): {}; `--method reference` renders the model without that error (docs/ACCURACY.md has the stability maps)",
+            args.scene.display(),
+            100.0 * p.rel_l2,
+            terms.join(", ")
+        );
+    }
+    stats.predicted_rel_l2 = Some(p.rel_l2);
+    stats.predicted_terms = p.terms;
+}
+
+/// `0.52`, `12.3` or `3.1e-5`: a quantity as the warning shows it.
+fn number(x: f64) -> String {
+    if x != 0.0 && !(1e-3..1e4).contains(&x.abs()) { format!("{x:.2e}") } else { format!("{x:.3}") }
 }
 
 fn render_reference(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> {

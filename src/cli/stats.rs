@@ -9,6 +9,7 @@ use anyhow::{Context, Result};
 use kasumi_core::Scene;
 use kasumi_core::io::image_io::write_atomic;
 use kasumi_core::pipeline::StreamStats;
+use kasumi_core::predict::Term;
 use serde::Serialize;
 
 /// One render's statistics, written as JSON.
@@ -48,6 +49,11 @@ pub struct Stats {
     /// What the splat stages drew (levels per instance, shadow texel, splats; `null` for the
     /// reference).
     pub splat: Option<StreamStats>,
+    /// The splat method's relL2 against the converged reference predicted from the scene
+    /// alone (`kasumi_core::predict`; `null` for the reference).
+    pub predicted_rel_l2: Option<f64>,
+    /// The failure regimes behind that prediction, largest first.
+    pub predicted_terms: Vec<Term>,
 }
 
 impl Stats {
