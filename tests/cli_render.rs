@@ -166,7 +166,7 @@ fn splat_renders_predict_their_error_and_warn_above_the_goal() {
     let out = render();
     assert!(out.status.success(), "{}", out.stderr);
     assert!(
-        out.stderr.contains("warning: ") && out.stderr.contains("box.ron: the splat method is predicted"),
+        out.stderr.contains("warning: ") && out.stderr.contains("box.ron: the splat method may be up to"),
         "{}",
         out.stderr
     );
@@ -181,7 +181,7 @@ fn splat_renders_predict_their_error_and_warn_above_the_goal() {
     std::fs::write(&scene, text).unwrap();
     let out = render();
     assert!(out.status.success(), "{}", out.stderr);
-    assert!(!out.stderr.contains("predicted"), "{}", out.stderr);
+    assert!(!out.stderr.contains("may be up to"), "{}", out.stderr);
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
     assert!(json["predicted_rel_l2"].as_f64().unwrap() < 0.03, "{json}");
 }

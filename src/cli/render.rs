@@ -525,7 +525,7 @@ fn warn_if_inaccurate(scene: &Scene, args: &Args, stats: &mut Stats) {
             .map(|t| format!("{} {} (alone {:.1}%)", t.what, number(t.value), 100.0 * t.rel_l2))
             .collect();
         eprintln!(
-            "kasumi: warning: {}: the splat method is predicted {:.1}% relL2 from the converged reference here (goal 3%): {}; `--method reference` renders the model without that error (docs/ACCURACY.md has the stability maps)",
+            "kasumi: warning: {}: the splat method may be up to {:.1}% relL2 from the converged reference here (goal 3%; predicted from the scene, conservatively): {}; `--method reference` renders the model without that error (docs/ACCURACY.md has the stability maps)",
             args.scene.display(),
             100.0 * p.rel_l2,
             terms.join(", ")
