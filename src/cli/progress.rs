@@ -80,7 +80,9 @@ impl Lines {
             while let Err(RecvTimeoutError::Timeout) = stopped.recv_timeout(beat) {
                 let mut s = shared.lock().unwrap_or_else(PoisonError::into_inner);
                 let now = Instant::now();
-                if now.duration_since(s.last) >= beat {
+                // A stage whose units are all done is ending: the next stage's lines follow.
+                let ending = s.total > 0 && s.done >= s.total;
+                if now.duration_since(s.last) >= beat && !ending {
                     s.print(now);
                 }
             }

@@ -28,7 +28,7 @@
 use std::sync::Arc;
 
 use glam::{UVec3, Vec3};
-use kasumi_core::scene::{AttenuationCurve, Grid, Material, MaterialKind, Phase, Transform, Volume};
+use kasumi_core::scene::{AttenuationCurve, Grid, Material, MaterialKind, Phase, Transform, Volume, check_coordinate};
 use kasumi_core::{ModelError, Scene};
 use serde::{Deserialize, Serialize};
 
@@ -110,7 +110,7 @@ impl Params {
     /// Checks every field; the error names it (`cloud.particles`) and the valid range.
     pub fn validate(&self) -> Result<(), ModelError> {
         noise::count("cloud.particles", self.particles, 1, 10_000_000)?;
-        noise::position("cloud.base_centre", self.base_centre)?;
+        check_coordinate("cloud.base_centre", self.base_centre)?;
         for (axis, v) in ["x", "y", "z"].iter().zip(self.size.to_array()) {
             noise::length(&format!("cloud.size.{axis}"), v)?;
         }

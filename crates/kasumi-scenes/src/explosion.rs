@@ -28,7 +28,7 @@
 use std::sync::Arc;
 
 use glam::{UVec3, Vec3};
-use kasumi_core::scene::{Grid, Material, MaterialKind, TemperatureMap, Transform, Volume};
+use kasumi_core::scene::{Grid, Material, MaterialKind, TemperatureMap, Transform, Volume, check_coordinate};
 use kasumi_core::{ModelError, Scene};
 use serde::{Deserialize, Serialize};
 
@@ -185,7 +185,7 @@ impl Params {
     /// Checks every field; the error names it (`explosion.time`) and the valid range.
     pub fn validate(&self) -> Result<(), ModelError> {
         noise::count("explosion.particles", self.particles, 1, 10_000_000)?;
-        noise::position("explosion.centre", self.centre)?;
+        check_coordinate("explosion.centre", self.centre)?;
         noise::within("explosion.time", self.time, 0.0, 600.0)?;
         noise::within("explosion.burn_time", self.burn_time, 0.0, 600.0)?;
         noise::length("explosion.source_radius", self.source_radius)?;

@@ -26,7 +26,7 @@ use std::collections::VecDeque;
 use std::sync::Arc;
 
 use glam::{Quat, UVec3, Vec3};
-use kasumi_core::scene::{Grid, Light, MAX_COORDINATE, Material, MaterialKind, Transform, Volume};
+use kasumi_core::scene::{Grid, Light, MAX_COORDINATE, Material, MaterialKind, Transform, Volume, check_coordinate};
 use kasumi_core::{ModelError, Scene};
 use serde::{Deserialize, Serialize};
 
@@ -122,7 +122,7 @@ impl Params {
     /// Checks every field; the error names it (`lightning.segments`) and the valid range.
     pub fn validate(&self) -> Result<(), ModelError> {
         noise::count("lightning.segments", self.segments, 1, 1_000_000)?;
-        noise::position("lightning.start", self.start)?;
+        check_coordinate("lightning.start", self.start)?;
         if !(self.ground_y >= -MAX_COORDINATE && self.ground_y < self.start.y) {
             return Err(ModelError::new(
                 "lightning.ground_y",

@@ -15,7 +15,7 @@
 
 use glam::{Quat, Vec3};
 use kasumi_core::ModelError;
-use kasumi_core::scene::{MAX_COORDINATE, MAX_SIZE, MIN_SIZE};
+use kasumi_core::scene::{MAX_SIZE, MIN_SIZE};
 
 /// SplitMix64: a small, fast, seeded pseudorandom stream.
 #[derive(Clone, Debug)]
@@ -222,19 +222,6 @@ pub(crate) fn non_negative_rgb(path: &str, v: Vec3) -> Result<(), ModelError> {
         Ok(())
     } else {
         Err(ModelError::new(path, format!("{v} must be finite with every component ≥ 0")))
-    }
-}
-
-/// `Ok` when every coordinate of the position `v` is within ±[`MAX_COORDINATE`] (the bound
-/// the scene's volumes and camera keep for f32 precision); otherwise an error naming `path`.
-pub(crate) fn position(path: &str, v: Vec3) -> Result<(), ModelError> {
-    if v.is_finite() && v.abs().max_element() <= MAX_COORDINATE {
-        Ok(())
-    } else {
-        Err(ModelError::new(
-            path,
-            format!("{v} must be finite and within ±{MAX_COORDINATE:e} world units on every axis (f32 precision)"),
-        ))
     }
 }
 

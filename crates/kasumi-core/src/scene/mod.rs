@@ -55,8 +55,9 @@ fn vec_text(v: Vec3) -> String {
     format!("({}, {}, {})", number_text(v.x), number_text(v.y), number_text(v.z))
 }
 
-/// Checks that every coordinate of `v` is finite and within ±[`MAX_COORDINATE`].
-pub(crate) fn check_coordinate(path: &str, v: Vec3) -> Result<(), ModelError> {
+/// Checks that every coordinate of the position `v` is finite and within ±[`MAX_COORDINATE`];
+/// the error names `path` (procedural generators check their positions with it too).
+pub fn check_coordinate(path: &str, v: Vec3) -> Result<(), ModelError> {
     if v.is_finite() && v.abs().max_element() <= MAX_COORDINATE {
         Ok(())
     } else {
