@@ -365,7 +365,11 @@ impl Pass<'_> {
                 })
             })
             .collect();
-        items.par_sort_by(|a, b| a.depth.total_cmp(&b.depth));
+        // Ties in the order generated: unstable, but every key is distinct, so the result is
+        // the stable sort's without its scene-sized merge buffer.
+        items.par_sort_unstable_by(|a, b| {
+            a.depth.total_cmp(&b.depth).then(a.volume.cmp(&b.volume)).then(a.rank.cmp(&b.rank))
+        });
         items
     }
 
