@@ -30,7 +30,7 @@
 //! let (image, times) = render_splat(&scene, &SplatSettings::default())?;
 //! println!("{}×{} in {:.2} s", image.width(), image.height(), times.total());
 //! let out = std::env::temp_dir().join("kasumi-doc-small-cloud.png");
-//! write_image(&out, &image, ToneMap { background: scene.background, exposure: scene.film.exposure })?;
+//! write_image(&out, &image, ToneMap::of(&scene))?;
 //! # std::fs::remove_file(out)?;
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```

@@ -50,6 +50,20 @@ fn reference_renders_a_vol_scene_to_exr_and_png_with_stats() {
     assert!((shown.get(0, 0).truncate() - bg).abs().max_element() < 0.005, "background in the PNG");
     let over = centre.truncate() + (1.0 - centre.w) * bg;
     assert!((shown.get(12, 8).truncate() - over.min(glam::Vec3::ONE)).abs().max_element() < 0.01);
+
+    // `--view agx --exposure 2` is the core's AgX of the EXR's radiance over the background,
+    // four times as bright: every byte of the PNG.
+    let agx = dir.path().join("agx.png");
+    let out =
+        kasumi(&["render", s(&scene), "-o", s(&agx), "--method", "reference", "--view", "agx", "--exposure", "2"]);
+    assert!(out.status.success(), "{}", out.stderr);
+    let tone = kasumi::core::ToneMap { background: bg, exposure: 2.0, view: kasumi::core::ViewTransform::Agx };
+    let bytes = image::open(&agx).unwrap().to_rgb8().into_raw();
+    assert_eq!(bytes, img.to_display8(tone), "AgX PNG");
+    let standard = image::open(&png).unwrap().to_rgb8().into_raw();
+    assert_ne!(bytes, standard, "the view transform changes the PNG");
+    let out = kasumi(&["render", s(&scene), "-o", s(&agx), "--view", "filmic"]);
+    assert!(!out.status.success() && out.stderr.contains("use one of standard, agx"), "{}", out.stderr);
 }
 
 #[test]

@@ -53,7 +53,7 @@ fn cloud_scene(camera: Camera, width: u32, height: u32) -> Result<Scene, kasumi_
         ambient: Vec3::new(0.15, 0.2, 0.3),
         background: Vec3::ZERO,
         camera,
-        film: Film { width, height, exposure: 0.0 },
+        film: Film { width, height, exposure: 0.0, view: Default::default() },
     })
 }
 
@@ -126,7 +126,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // The target holds premultiplied radiance: the cloud over the slab, alpha 1 − T elsewhere.
     let image = kasumi_gpu::headless::read_back(&device, &queue, &colour, format)?;
     let sky = Vec3::new(0.35, 0.5, 0.8);
-    image::save_buffer(&out, &image.to_srgb8(sky, 0.0), width, height, image::ColorType::Rgb8)?;
+    image::save_buffer(
+        &out,
+        &image.to_display8(kasumi_core::ToneMap { background: sky, ..Default::default() }),
+        width,
+        height,
+        image::ColorType::Rgb8,
+    )?;
     println!("wrote {out}");
     Ok(())
 }

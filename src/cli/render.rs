@@ -24,7 +24,6 @@ use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use glam::{Vec2, Vec3};
 use kasumi_core::Image;
-use kasumi_core::Scene;
 use kasumi_core::io::image_io::{self, ImageFormat, ToneMap};
 use kasumi_core::light_pass::LightPassSettings;
 use kasumi_core::lod::LightLevels;
@@ -34,6 +33,7 @@ use kasumi_core::pipeline::{self, Quality, SplatSettings};
 use kasumi_core::predict;
 use kasumi_core::reference::{self, ReferenceSettings};
 use kasumi_core::scene::View;
+use kasumi_core::{Scene, ViewTransform};
 use kasumi_gpu::CompositorKind;
 use kasumi_scenes::file::{self, SceneFile, bytes_text};
 
@@ -55,6 +55,14 @@ pub struct Args {
     /// Image size WxH, overriding the scene's film (e.g. 800x600).
     #[arg(long, value_parser = parse_size)]
     pub size: Option<[u32; 2]>,
+    /// Exposure in stops for PNG output, overriding the scene's film (radiance × 2^STOPS before
+    /// the view transform; EXR output is never exposed).
+    #[arg(long, value_parser = parse_exposure, value_name = "STOPS", allow_hyphen_values = true)]
+    pub exposure: Option<f32>,
+    /// View transform for PNG output, overriding the scene's film: `standard` (clamp, sRGB) or
+    /// `agx` (highlights desaturate to white instead of clipping; docs/scene-format.md).
+    #[arg(long, value_parser = parse_view, value_name = "standard|agx")]
+    pub view: Option<ViewTransform>,
     /// Rendering method.
     #[arg(long, value_enum, default_value_t = Method::Splat)]
     pub method: Method,
@@ -132,6 +140,22 @@ pub fn parse_size(s: &str) -> Result<[u32; 2], String> {
     Ok([side(w)?, side(h)?])
 }
 
+/// Parses `--exposure`: finite stops within the scene file's range.
+fn parse_exposure(s: &str) -> Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(v) if v.is_finite() && v.abs() <= 64.0 => Ok(v),
+        _ => Err(format!("{s:?} must be a number of stops in -64..=64, e.g. -1.5")),
+    }
+}
+
+/// Parses `--view` by the names the scene file uses.
+fn parse_view(s: &str) -> Result<ViewTransform, String> {
+    ViewTransform::ALL.iter().find(|(_, n)| n.eq_ignore_ascii_case(s.trim())).map(|(v, _)| *v).ok_or_else(|| {
+        let names: Vec<_> = ViewTransform::ALL.iter().map(|(_, n)| *n).collect();
+        format!("{s:?} is not a view transform; use one of {}", names.join(", "))
+    })
+}
+
 /// Scenes above this many level-0 voxels get a note that `--merge` exists (the viewer merges
 /// them on its own: `kasumi_viewer::state::MERGE_ABOVE_VOXELS`).
 const LARGE_SCENE_VOXELS: usize = 20_000_000;
@@ -198,6 +222,12 @@ fn run(args: Args) -> Result<()> {
         scene.film.width = w;
         scene.film.height = h;
     }
+    if let Some(stops) = args.exposure {
+        scene.film.exposure = stops;
+    }
+    if let Some(view) = args.view {
+        scene.film.view = view;
+    }
     stats.stage_seconds.insert("load".into(), t.elapsed().as_secs_f64());
     stats.describe_scene(&scene);
     stats.width = scene.film.width;
@@ -213,7 +243,7 @@ fn run(args: Args) -> Result<()> {
     };
 
     let t = Instant::now();
-    let tone = ToneMap { background: scene.background, exposure: scene.film.exposure };
+    let tone = ToneMap::of(&scene);
     image_io::write_image(&args.output, &image, tone)?;
     stats.stage_seconds.insert("write".into(), t.elapsed().as_secs_f64());
     stats.total_seconds = start.elapsed().as_secs_f64();

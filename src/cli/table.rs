@@ -288,7 +288,7 @@ fn run(args: Args) -> Result<()> {
             let (row, splat) = measure(row_name, &scene, &args, &settings, &splat_settings, &mut compositor)
                 .with_context(|| format!("{name} at {w}×{h}"))?;
             if let (0, Some(dir)) = (k, &args.previews) {
-                let tone = ToneMap { background: scene.background, exposure: scene.film.exposure };
+                let tone = ToneMap::of(&scene);
                 image_io::write_png(&dir.join(format!("{name}.png")), &splat, tone)?;
             }
             eprintln!("{}", markdown_row(&row));

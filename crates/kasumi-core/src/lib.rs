@@ -55,7 +55,7 @@
 //! println!("splat in {:.3} s, {:.2}% from the reference", times.total(), 100.0 * error);
 //!
 //! let out = std::env::temp_dir().join("kasumi-doc-hg-medium.png");
-//! write_image(&out, &splat, ToneMap { background: scene.background, exposure: scene.film.exposure })?;
+//! write_image(&out, &splat, ToneMap::of(&scene))?;
 //! # std::fs::remove_file(out)?;
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
@@ -99,7 +99,7 @@ mod shading;
 
 pub use compositor::CpuCompositor;
 pub use error::ModelError;
-pub use image::{Image, tone_map};
+pub use image::{Image, ToneMap, ViewTransform, tone_map};
 pub use merge::{MergeSettings, MergeStats, merge_instances};
 pub use occlusion::OcclusionSettings;
 pub use pipeline::{Quality, SplatSettings, StreamReport, render_splat, splat_stream};

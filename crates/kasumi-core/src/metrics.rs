@@ -70,6 +70,13 @@ impl Default for FlipSettings {
     }
 }
 
+impl FlipSettings {
+    /// The tone map FLIP sees: always the standard view, so errors compare across scenes.
+    fn tone(&self) -> crate::ToneMap {
+        crate::ToneMap { background: self.background, exposure: self.exposure, view: crate::ViewTransform::Standard }
+    }
+}
+
 /// The three numbers `kasumi compare` prints.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Comparison {
@@ -158,8 +165,7 @@ pub fn psnr(a: &Image, r: &Image) -> Result<f64, MetricsError> {
 pub fn flip_mean(a: &Image, r: &Image, settings: &FlipSettings) -> Result<f64, MetricsError> {
     check_sizes(a, r)?;
     let (w, h) = (r.width(), r.height());
-    let to_flip =
-        |img: &Image| nv_flip::FlipImageRgb8::with_data(w, h, &img.to_srgb8(settings.background, settings.exposure));
+    let to_flip = |img: &Image| nv_flip::FlipImageRgb8::with_data(w, h, &img.to_display8(settings.tone()));
     let map = nv_flip::flip(to_flip(r), to_flip(a), settings.pixels_per_degree);
     let errors = map.to_vec();
     Ok(errors.iter().map(|&e| e as f64).sum::<f64>() / errors.len() as f64)

@@ -332,7 +332,7 @@ fn empty_scene(camera: Camera, width: u32, height: u32) -> Scene {
         ambient: Vec3::ZERO,
         background: Vec3::ZERO,
         camera,
-        film: Film { width, height, exposure: 0.0 },
+        film: Film { width, height, exposure: 0.0, view: crate::ViewTransform::Standard },
     }
 }
 

@@ -61,7 +61,7 @@ pub const DEFAULT_SCENE_NAME: &str = "<embedded assets/default.ron>";
 pub struct SceneFile {
     /// Format version; this build reads [`VERSION`].
     pub version: u32,
-    /// Image size and PNG exposure.
+    /// Image size, and the exposure and view transform of PNG output.
     pub film: Film,
     /// The camera.
     pub camera: Camera,

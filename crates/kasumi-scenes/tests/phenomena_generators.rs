@@ -22,7 +22,7 @@ fn empty_scene() -> Scene {
             up: Vec3::Y,
             projection: Projection::Perspective { fov_y_deg: 40.0 },
         },
-        film: Film { width: 64, height: 48, exposure: 0.0 },
+        film: Film { width: 64, height: 48, exposure: 0.0, view: Default::default() },
     }
 }
 

@@ -13,7 +13,7 @@
 use std::fmt::Display;
 use std::path::{Path, PathBuf};
 
-use glam::{Vec3, Vec4};
+use glam::Vec4;
 use kasumi_core::Image;
 use kasumi_core::metrics::{FlipSettings, flip_mean, rel_l2};
 use kasumi_gpu::{AdapterRequest, GpuContext};
@@ -65,7 +65,7 @@ pub fn output_dir() -> PathBuf {
 
 /// Writes `image` as an 8-bit sRGB PNG over black at `exposure` stops.
 pub fn write_png(path: &Path, image: &Image, exposure: f32) -> Result<(), image::ImageError> {
-    let bytes = image.to_srgb8(Vec3::ZERO, exposure);
+    let bytes = image.to_display8(kasumi_core::ToneMap { exposure, ..Default::default() });
     image::save_buffer(path, &bytes, image.width(), image.height(), image::ColorType::Rgb8)
 }
 

@@ -11,7 +11,7 @@
 //! read-back. Otherwise — and for the reference method's images — an [`Image`] is composited
 //! (the CPU compositor, or kasumi-gpu's headless one), tone-mapped on the CPU and shown as a
 //! texture. Both tone maps are PNG output's (`kasumi_core::tone_map`: over the background,
-//! `2^exposure`, clamped, sRGB), one texel per physical pixel, so the view region of a
+//! `2^exposure`, the film's view transform), one texel per physical pixel, so the view region of a
 //! screenshot *is* the rendered image.
 
 use std::collections::VecDeque;
@@ -102,6 +102,8 @@ pub struct ViewerApp {
     texture_stale: bool,
     /// The method the texture was last made for.
     shown_method: Method,
+    /// The tone map of the uploaded texture: a new exposure or view re-uploads it.
+    shown_tone: ToneMap,
     /// Size of the 3D view in physical pixels.
     view_size: [u32; 2],
     /// Last error of an edit, a load or a save, shown in the panel.
@@ -179,6 +181,7 @@ impl ViewerApp {
             frame_mode: (FrameMode::Refined, [0, 0]),
             texture_stale: false,
             shown_method: Method::Splat,
+            shown_tone: ToneMap::default(),
             view_size: [0, 0],
             message,
             reference: None,
@@ -283,7 +286,7 @@ impl ViewerApp {
             }
             Action::SaveImage(path) => {
                 let s = &self.state.scene;
-                let tone = ToneMap { background: s.background, exposure: s.film.exposure };
+                let tone = ToneMap::of(s);
                 self.message = Some(match self.shown_image() {
                     Ok(image) => match image_io::write_image(&path, image, tone) {
                         Ok(()) => format!("saved {}", path.display()),
@@ -435,7 +438,7 @@ impl ViewerApp {
     /// Uploads the shown image as the view texture, tone-mapped like PNG output (the CPU path
     /// and the reference method).
     fn upload(&mut self, ctx: &egui::Context) {
-        let (background, exposure) = (self.state.scene.background, self.state.scene.film.exposure);
+        let tone = ToneMap::of(&self.state.scene);
         let image = match self.shown_image() {
             Ok(image) => image,
             Err(e) => {
@@ -447,7 +450,7 @@ impl ViewerApp {
         if w == 0 || h == 0 {
             return;
         }
-        let rgb = image.to_srgb8(background, exposure);
+        let rgb = image.to_display8(tone);
         let colour = ColorImage::from_rgb([w, h], &rgb);
         match &mut self.texture {
             Some(t) => t.set(colour, TextureOptions::NEAREST),
@@ -495,6 +498,7 @@ impl ViewerApp {
                 let tone = Tone {
                     background: s.background,
                     exposure: s.film.exposure,
+                    view: s.film.view,
                     origin: [(rect.min.x * ppp).round(), (rect.min.y * ppp).round()],
                     view_size: [px.x, px.y],
                 };
@@ -592,6 +596,11 @@ impl eframe::App for ViewerApp {
         let ctx = ui.ctx().clone();
         if self.shown_method != self.state.method {
             self.shown_method = self.state.method;
+            self.texture_stale = true;
+        }
+        let tone = ToneMap::of(&self.state.scene);
+        if self.shown_tone != tone {
+            self.shown_tone = tone;
             self.texture_stale = true;
         }
         egui::Panel::right("controls").default_size(330.0).show(ui, |ui| self.controls(ui));

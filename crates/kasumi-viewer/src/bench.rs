@@ -173,6 +173,7 @@ fn frame(
             let tone = Tone {
                 background: s.background,
                 exposure: s.film.exposure,
+                view: s.film.view,
                 origin: [0.0, 0.0],
                 view_size: [size[0] as f32, size[1] as f32],
             };
@@ -183,7 +184,7 @@ fn frame(
         }
         None => {
             // The texture the window would upload.
-            let rgb = stages.composite()?.to_srgb8(s.background, s.film.exposure);
+            let rgb = stages.composite()?.to_display8(kasumi_core::ToneMap::of(s));
             std::hint::black_box(rgb);
         }
     }

@@ -13,8 +13,8 @@
 //!    fullscreen triangle.
 //! 2. **Tone map** ([`GpuView::paint`], from the callback's `paint`): `shaders/tonemap.wgsl`
 //!    draws one triangle over the callback's viewport, composites over the background, scales
-//!    by `2^exposure`, clamps and sRGB-encodes — `kasumi_core::tone_map`, the PNG
-//!    output's tone map. eframe picks a non-sRGB surface (`Rgba8Unorm`/`Bgra8Unorm`, egui
+//!    by `2^exposure` and applies the film's view transform (standard sRGB or AgX) —
+//!    `kasumi_core::tone_map`, the PNG output's tone map. eframe picks a non-sRGB surface (`Rgba8Unorm`/`Bgra8Unorm`, egui
 //!    blends in gamma space), so the shader encodes itself; on an sRGB target it writes linear
 //!    values and lets the hardware encode.
 //!
@@ -30,6 +30,7 @@ use bytemuck::{Pod, Zeroable};
 use eframe::egui_wgpu;
 use eframe::wgpu;
 use glam::Vec3;
+use kasumi_core::ViewTransform;
 use kasumi_core::scene::View;
 use kasumi_core::splat::{Compositing, SplatStream};
 use kasumi_gpu::{GpuError, ShaderPipeline, SplatRenderer, TargetDesc, colour_pass};
@@ -46,7 +47,8 @@ struct ToneUniform {
     origin: [f32; 2],
     view_size: [f32; 2],
     encode: u32,
-    pad: [u32; 3],
+    view: u32,
+    pad: [u32; 2],
 }
 
 /// How the accumulation is shown, and where.
@@ -56,6 +58,8 @@ pub struct Tone {
     pub background: Vec3,
     /// Exposure in stops.
     pub exposure: f32,
+    /// The view transform.
+    pub view: ViewTransform,
     /// Top-left pixel of the view in the framebuffer.
     pub origin: [f32; 2],
     /// Size of the view in framebuffer pixels.
@@ -230,7 +234,11 @@ impl GpuView {
             origin: tone.origin,
             view_size: tone.view_size,
             encode: u32::from(!self.output_format.is_srgb()),
-            pad: [0; 3],
+            view: match tone.view {
+                ViewTransform::Standard => 0,
+                ViewTransform::Agx => 1,
+            },
+            pad: [0; 2],
         };
         queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&uniform));
     }

@@ -217,6 +217,12 @@ fn camera(state: &mut ViewerState, ui: &mut Ui) {
     ui.horizontal(|ui| {
         ui.label("exposure (stops)");
         ui.add(DragValue::new(&mut state.scene.film.exposure).speed(0.05).range(-20.0..=20.0));
+        let film = &mut state.scene.film;
+        egui::ComboBox::from_id_salt("view transform").selected_text(film.view.name()).show_ui(ui, |ui| {
+            for (view, name) in kasumi_core::ViewTransform::ALL {
+                ui.selectable_value(&mut film.view, view, name);
+            }
+        });
     });
 }
 

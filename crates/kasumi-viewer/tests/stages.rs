@@ -11,7 +11,7 @@ use kasumi_core::lod::{LightLevels, Lod, LodSettings};
 use kasumi_core::metrics::rel_l2;
 use kasumi_core::pipeline::{SplatSettings, render_splat};
 use kasumi_core::splat::Compositing;
-use kasumi_core::test_scenes;
+use kasumi_core::{ToneMap, ViewTransform, test_scenes};
 use kasumi_gpu::{AdapterRequest, GpuContext, HeadlessRenderer};
 use kasumi_viewer::bench::BenchCompositor;
 use kasumi_viewer::gpu_view::{GpuView, Tone};
@@ -251,34 +251,39 @@ fn gpu_view_matches_the_cpu_tone_map() {
             let (v, stream) = stages.stream().expect("a stream");
             view.upload(device, queue, v, stream, compositing).expect("uploads");
             assert_eq!(view.internal_size(), internal);
-            let tone = Tone {
-                background: s.scene.background,
-                exposure: s.scene.film.exposure,
-                origin: [0.0, 0.0],
-                view_size: [w as f32, h as f32],
-            };
-            view.render_offscreen(device, queue, &target.view, &tone).expect("renders");
-            let gpu = target.read(device, queue);
-            let cpu = stages.composite().unwrap().to_srgb8(s.scene.background, s.scene.film.exposure);
-            let mut worst = 0;
-            let mut differ = 0;
-            for y in 0..h {
-                for x in 0..w {
-                    // The internal texel under this pixel's centre (nearest upscaling).
-                    let (ix, iy) = (x * internal[0] / w, y * internal[1] / h);
-                    for c in 0..3 {
-                        let g = gpu[((y * w + x) * 4 + c) as usize];
-                        let r = cpu[((iy * internal[0] + ix) * 3 + c) as usize];
-                        let d = g.abs_diff(r);
-                        worst = worst.max(d);
-                        differ += usize::from(d > 1);
+            for (transform, _) in ViewTransform::ALL {
+                let tone = Tone {
+                    background: s.scene.background,
+                    exposure: s.scene.film.exposure,
+                    view: transform,
+                    origin: [0.0, 0.0],
+                    view_size: [w as f32, h as f32],
+                };
+                view.render_offscreen(device, queue, &target.view, &tone).expect("renders");
+                let gpu = target.read(device, queue);
+                let cpu_tone = ToneMap { view: transform, ..ToneMap::of(&s.scene) };
+                let cpu = stages.composite().unwrap().to_display8(cpu_tone);
+                let mut worst = 0;
+                let mut differ = 0;
+                for y in 0..h {
+                    for x in 0..w {
+                        // The internal texel under this pixel's centre (nearest upscaling).
+                        let (ix, iy) = (x * internal[0] / w, y * internal[1] / h);
+                        for c in 0..3 {
+                            let g = gpu[((y * w + x) * 4 + c) as usize];
+                            let r = cpu[((iy * internal[0] + ix) * 3 + c) as usize];
+                            let d = g.abs_diff(r);
+                            worst = worst.max(d);
+                            differ += usize::from(d > 1);
+                        }
                     }
                 }
+                let bound = 2;
+                let case = format!("{format:?} {compositing:?} {internal:?} {}", transform.name());
+                println!("{case}: worst {worst}, {differ} channels off by > 1");
+                assert!(worst <= bound, "{case}: worst channel difference {worst}");
+                assert!(differ * 100 < (w * h * 3) as usize, "{case}: {differ} channels differ by more than 1");
             }
-            let bound = 2;
-            println!("{format:?} {compositing:?} {internal:?}: worst {worst}, {differ} channels off by > 1");
-            assert!(worst <= bound, "{format:?} {compositing:?} {internal:?}: worst channel difference {worst}");
-            assert!(differ * 100 < (w * h * 3) as usize, "{differ} channels differ by more than 1");
         }
     }
 }

@@ -483,13 +483,9 @@ fn measure(
     let file = label.replace([',', '=', ' ', '/'], "_");
     let thumbnail = format!("points/{method}-{file}.png");
     let error_map = format!("points/{method}-{file}-error.png");
-    let tone = ToneMap { background: scene.background, exposure: scene.film.exposure };
+    let tone = ToneMap::of(scene);
     image_io::write_png(&dir.join(&thumbnail), &thumbnail_of(&r.image), tone)?;
-    image_io::write_png(
-        &dir.join(&error_map),
-        &error_image(&a, reference),
-        ToneMap { background: Vec3::ZERO, exposure: 0.0 },
-    )?;
+    image_io::write_png(&dir.join(&error_map), &error_image(&a, reference), ToneMap::default())?;
     Ok(Point {
         scene: name.to_owned(),
         method: method.to_owned(),
@@ -904,7 +900,7 @@ pub(super) fn stability(
     };
     chart.write(&dir.join("chart"))?;
     if let Some((_, a, r, e)) = &worst {
-        let tone = ToneMap { background: scene.background, exposure: scene.film.exposure };
+        let tone = ToneMap::of(scene);
         image_io::write_png(&dir.join("worst.png"), &side_by_side(&[a, r, &tonemapped_as_linear(e, tone)]), tone)?;
     }
     let mut report = String::new();

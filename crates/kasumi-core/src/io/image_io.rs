@@ -3,11 +3,12 @@
 //! - **EXR** (`.exr`): what the renderers computed, untouched: premultiplied linear radiance
 //!   *without* the background, 32-bit float RGBA, `alpha = 1 − T` (T the transmittance of the
 //!   whole ray), row 0 at the top. [`read_image`] reads it back exactly.
-//! - **PNG** (`.png`): 8-bit sRGB RGB of the image composited over the scene's background at the
-//!   film's exposure, through the one documented tone map ([`crate::image::tone_map`]:
-//!   `c · 2^exposure`, clamped to `[0, 1]`, sRGB transfer function, rounded). Reading a PNG back
-//!   inverts the sRGB encode and gives an opaque image (`alpha = 1`) whose radiance *includes*
-//!   the background and is clamped: good for comparing screenshots, not for accuracy numbers.
+//! - **PNG** (`.png`): 8-bit RGB of the image composited over the scene's background at the
+//!   film's exposure, through the film's view transform ([`crate::image::tone_map`]: the
+//!   standard clamp and sRGB transfer function, or AgX). Reading a PNG back inverts the sRGB
+//!   encode and gives an opaque image (`alpha = 1`) whose radiance *includes* the background
+//!   and is clamped: good for comparing screenshots of the standard view, not for accuracy
+//!   numbers.
 //!
 //! Every file is written atomically: the bytes go to a temporary file in the same folder
 //! (`.NAME.PID-N.tmp`), which is renamed over the destination only once complete. A failed
@@ -77,14 +78,7 @@ impl ImageFormat {
     }
 }
 
-/// How 8-bit output composites and exposes the image (the scene's background and film exposure).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct ToneMap {
-    /// Linear RGB radiance behind the image.
-    pub background: Vec3,
-    /// Stops: radiance × `2^exposure` before the sRGB encode.
-    pub exposure: f32,
-}
+pub use crate::image::ToneMap;
 
 /// Writes `image` to `path` as PNG or EXR by its extension, atomically.
 pub fn write_image(path: &Path, image: &Image, tone: ToneMap) -> Result<(), ImageIoError> {
@@ -94,10 +88,10 @@ pub fn write_image(path: &Path, image: &Image, tone: ToneMap) -> Result<(), Imag
     }
 }
 
-/// Writes the tone-mapped 8-bit sRGB image over `tone.background` as a PNG, atomically.
+/// Writes the tone-mapped 8-bit image over `tone.background` as a PNG, atomically.
 pub fn write_png(path: &Path, image: &Image, tone: ToneMap) -> Result<(), ImageIoError> {
     use ::image::ImageEncoder;
-    let rgb = image.to_srgb8(tone.background, tone.exposure);
+    let rgb = image.to_display8(tone);
     write_atomic(path, |w| {
         ::image::codecs::png::PngEncoder::new(w)
             .write_image(&rgb, image.width(), image.height(), ::image::ExtendedColorType::Rgb8)
@@ -261,7 +255,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("a.png");
         let img = Image::from_pixels(2, 1, vec![Vec4::new(0.0, 0.0, 0.0, 0.0), Vec4::new(0.2, 0.0, 0.0, 1.0)]).unwrap();
-        let tone = ToneMap { background: Vec3::new(0.0, 0.0, 0.5), exposure: 1.0 };
+        let tone = ToneMap { background: Vec3::new(0.0, 0.0, 0.5), exposure: 1.0, ..ToneMap::default() };
         write_image(&p, &img, tone).unwrap();
         let back = read_image(&p).unwrap();
         // Pixel 0: the background × 2 = 1.0 in blue; pixel 1: 0.4 in red, no background.

@@ -83,7 +83,7 @@ pub(crate) fn check_size(path: &str, v: Vec3) -> Result<(), ModelError> {
     }
 }
 
-/// Image size and the exposure used when writing 8-bit images.
+/// Image size, and the exposure and view transform of 8-bit images.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Film {
@@ -91,9 +91,12 @@ pub struct Film {
     pub width: u32,
     /// Height in pixels.
     pub height: u32,
-    /// Exposure in stops for PNG output: radiance × 2^exposure before the sRGB encode.
+    /// Exposure in stops for 8-bit output: radiance × 2^exposure before the view transform.
     #[serde(default)]
     pub exposure: f32,
+    /// How 8-bit output encodes radiance: `standard` (clamp, sRGB) or `agx`.
+    #[serde(default, skip_serializing_if = "crate::image::ViewTransform::is_standard")]
+    pub view: crate::image::ViewTransform,
 }
 
 /// A complete scene.

@@ -42,7 +42,7 @@ pub fn read_png(path: &Path) -> Image {
 
 /// `image` through the viewer's (and PNG output's) tone map, back as an opaque linear image.
 pub fn tone_mapped(image: &Image, background: glam::Vec3, exposure: f32) -> Image {
-    let rgb = image.to_srgb8(background, exposure);
+    let rgb = image.to_display8(kasumi_core::ToneMap { background, exposure, ..Default::default() });
     let pixels = rgb
         .chunks_exact(3)
         .map(|c| Vec4::new(srgb8_to_linear(c[0]), srgb8_to_linear(c[1]), srgb8_to_linear(c[2]), 1.0))
