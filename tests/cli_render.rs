@@ -199,3 +199,48 @@ fn splat_renders_predict_their_error_and_warn_above_the_goal() {
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
     assert!(json["predicted_rel_l2"].as_f64().unwrap() < 0.03, "{json}");
 }
+
+/// `--frames 1..3` renders three frames to `{frame:04}` files; a keyed irradiance of 1, 2, 3
+/// scales the single-scattered radiance (no ambient) by exactly that, and a keyed camera
+/// moves the box across the film.
+#[test]
+fn a_sequence_renders_each_frame_as_its_keys_say() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(
+        dir.path(),
+        r#"animation: (frames: (1, 3), tracks: {
+            "lights[0].irradiance": [(1, (1.0, 1.0, 1.0)), (3, (3.0, 3.0, 3.0))],
+            "camera.position": [(1, (0.0, 0.0, 5.0)), (2, (0.0, 0.0, 5.0)), (3, (1.0, 0.0, 5.0))],
+            "camera.target": [(1, (0.0, 0.0, 0.0)), (2, (0.0, 0.0, 0.0)), (3, (1.0, 0.0, 0.0))],
+        }),"#,
+    );
+    let out = dir.path().join("out/f_{frame:04}.exr");
+    std::fs::create_dir(dir.path().join("out")).unwrap();
+    let stats = dir.path().join("out/s_{frame}.json");
+    let o = kasumi(&["render", s(&scene), "-o", s(&out), "--frames", "1..3", "--backend", "cpu", "--stats", s(&stats)]);
+    assert!(o.status.success(), "{}", o.stderr);
+    let frame = |f: u32| read_image(&dir.path().join(format!("out/f_{f:04}.exr"))).unwrap();
+    let (a, b, c) = (frame(1), frame(2), frame(3));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/s_2.json")).unwrap()).unwrap();
+    assert_eq!(json["frame"], 2);
+    // Frames 1 and 2 share the camera: radiance doubles, opacity stays.
+    let centre = (a.get(12, 8), b.get(12, 8));
+    assert!(centre.0.x > 0.0 && (centre.1.x / centre.0.x - 2.0).abs() < 1e-4, "{centre:?}");
+    assert!((centre.1.w - centre.0.w).abs() < 1e-6);
+    // Frame 3 looks one unit to the right: the box moves 4 pixels left (the orthographic film
+    // is 4 units over 16 pixels).
+    let left = |img: &kasumi::core::Image| (0..24).find(|&x| img.get(x, 8).w > 0.01).unwrap();
+    assert_eq!(left(&a) - left(&c), 4);
+
+    // One output for several frames is refused before anything renders.
+    let one = dir.path().join("one.exr");
+    let o = kasumi(&["render", s(&scene), "-o", s(&one), "--frames", "1..2"]);
+    assert!(!o.status.success() && o.stderr.contains("put {frame:04} in its name"), "{}", o.stderr);
+    let o = kasumi(&["render", s(&scene), "-o", s(&out), "--frames", "3..4"]);
+    assert!(!o.status.success() && o.stderr.contains("frame 4 is outside the scene's frames 1..=3"), "{}", o.stderr);
+    assert!(!one.exists() && !dir.path().join("out/f_0004.exr").exists());
+    std::fs::remove_file(dir.path().join("out/f_0003.exr")).unwrap();
+    let o = kasumi(&["render", s(&scene), "-o", s(&out), "--frames", "3..4"]);
+    assert!(!o.status.success() && !dir.path().join("out/f_0003.exr").exists(), "nothing renders: {}", o.stderr);
+}

@@ -8,7 +8,7 @@ use std::path::{Component, Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use anyhow::{Result, bail};
-use kasumi_scenes::file::{GridSource, SceneFile};
+use kasumi_scenes::file::SceneFile;
 
 /// A path with what it is to the command (`-o`, `--stats`, `scene file`), for messages.
 pub type Named<'a> = (&'a str, &'a Path);
@@ -48,10 +48,7 @@ pub fn check_outputs(inputs: &[Named], outputs: &[Named]) -> Result<()> {
 /// [`check_outputs`] (through [`named`]).
 pub fn scene_inputs(scene: &Path, file: &SceneFile) -> Vec<(&'static str, PathBuf)> {
     let base = scene.parent().unwrap_or(Path::new(""));
-    let grids = file.grids.iter().filter_map(|g| match &g.source {
-        GridSource::Vol { path, .. } | GridSource::Vdb { path, .. } => Some(("grid file", base.join(path))),
-        _ => None,
-    });
+    let grids = file.grids.iter().filter_map(|g| Some(("grid file", base.join(g.source.path()?))));
     std::iter::once(("scene file", scene.to_owned())).chain(grids).collect()
 }
 
@@ -61,10 +58,7 @@ pub fn scene_inputs(scene: &Path, file: &SceneFile) -> Vec<(&'static str, PathBu
 pub fn grids_outside_the_scene_folder(file: &SceneFile) -> Vec<(&str, &Path)> {
     file.grids
         .iter()
-        .filter_map(|g| match &g.source {
-            GridSource::Vol { path, .. } | GridSource::Vdb { path, .. } => Some((g.name.as_str(), path.as_path())),
-            _ => None,
-        })
+        .filter_map(|g| Some((g.name.as_str(), g.source.path()?)))
         .filter(|(_, path)| path.has_root() || leaves_its_folder(path))
         .collect()
 }

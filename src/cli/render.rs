@@ -17,7 +17,8 @@
 //! ([`work_estimate`], [`memory_needed`]): a render estimated above [`MAX_SECONDS`] is refused
 //! unless `--force`, one above `--memory-limit` (default 80% of the machine's memory) always.
 
-use std::path::PathBuf;
+use std::ops::RangeInclusive;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -35,7 +36,7 @@ use kasumi_core::reference::{self, ReferenceSettings};
 use kasumi_core::scene::View;
 use kasumi_core::{Scene, ViewTransform};
 use kasumi_gpu::CompositorKind;
-use kasumi_scenes::file::{self, SceneFile, bytes_text};
+use kasumi_scenes::file::{self, SceneFile, SceneFileError, animation, bytes_text};
 
 use super::compositing::{self, Backend};
 use super::paths;
@@ -63,6 +64,11 @@ pub struct Args {
     /// `agx` (highlights desaturate to white instead of clipping; docs/scene-format.md).
     #[arg(long, value_parser = parse_view, value_name = "standard|agx")]
     pub view: Option<ViewTransform>,
+    /// Frames of an animated scene to render, `A..B` (inclusive) or `N` (default: its first
+    /// frame); each is rendered on its own, so a farm can split the range across processes.
+    /// `-o` and `--stats` take `{frame}` or `{frame:04}` in their names (docs/scene-format.md).
+    #[arg(long, value_parser = parse_frames, value_name = "A..B|N")]
+    pub frames: Option<RangeInclusive<u32>>,
     /// Rendering method.
     #[arg(long, value_enum, default_value_t = Method::Splat)]
     pub method: Method,
@@ -148,6 +154,19 @@ fn parse_exposure(s: &str) -> Result<f32, String> {
     }
 }
 
+/// Parses `--frames`: `A..B` with `A ≤ B` (inclusive, like the scene's `animation.frames`) or `N`.
+fn parse_frames(s: &str) -> Result<RangeInclusive<u32>, String> {
+    let number = |v: &str| v.trim().parse::<u32>().map_err(|_| format!("{v:?} in {s:?} is not a frame number"));
+    let (a, b) = match s.split_once("..") {
+        Some((a, b)) => (number(a)?, number(b.trim_start_matches('='))?),
+        None => (number(s)?, number(s)?),
+    };
+    if a > b {
+        return Err(format!("{s:?}: the first frame must not come after the last, e.g. 1..120"));
+    }
+    Ok(a..=b)
+}
+
 /// Parses `--view` by the names the scene file uses.
 fn parse_view(s: &str) -> Result<ViewTransform, String> {
     ViewTransform::ALL.iter().find(|(_, n)| n.eq_ignore_ascii_case(s.trim())).map(|(v, _)| *v).ok_or_else(|| {
@@ -199,17 +218,28 @@ pub fn parse_quality(s: &str) -> Result<Quality, String> {
 fn run(args: Args) -> Result<()> {
     let start = Instant::now();
     check_args(&args)?;
-    let mut stats = Stats {
-        scene: args.scene.display().to_string(),
-        method: args.method.name().into(),
-        backend: CompositorKind::Cpu.name().into(),
-        paper_mode: args.paper_mode,
-        ..Stats::default()
-    };
-
-    let t = Instant::now();
     let scene_file = file::read(&args.scene)?;
-    check_outputs(&args, &scene_file)?;
+    let read_seconds = start.elapsed().as_secs_f64();
+    let frames = args.frames.clone().unwrap_or_else(|| {
+        let first = *scene_file.frames().start();
+        first..=first
+    });
+    // Both ends, so a range past the scene's frames or a bad track fails before any frame renders.
+    for f in [frames.start(), frames.end()] {
+        scene_file.at_frame(*f).map_err(|error| SceneFileError::Model { path: args.scene.clone(), error })?;
+    }
+    if frames.start() != frames.end() {
+        for (flag, path) in std::iter::once(("-o", &args.output)).chain(args.stats.iter().map(|p| ("--stats", p))) {
+            if !animation::has_frame(&path.to_string_lossy()) {
+                bail!(
+                    "{flag} {}: {} frames would all write this one file; put {{frame:04}} in its name, e.g. out/frame_{{frame:04}}.{}",
+                    path.display(),
+                    frames.end() - frames.start() + 1,
+                    path.extension().and_then(|e| e.to_str()).unwrap_or("exr")
+                );
+            }
+        }
+    }
     for (name, path) in paths::grids_outside_the_scene_folder(&scene_file) {
         eprintln!(
             "kasumi: note: {}: grid {name:?} reads {}, outside the scene's folder: copying the folder does not take it along",
@@ -217,7 +247,38 @@ fn run(args: Args) -> Result<()> {
             path.display()
         );
     }
-    let mut scene = scene_file.build_within(&args.scene, memory_limit(&args).0)?;
+    let first = *frames.start();
+    for frame in frames {
+        let start = if frame == first { start } else { Instant::now() };
+        render_frame(&args, &scene_file, frame, start, read_seconds)?;
+    }
+    Ok(())
+}
+
+/// Renders one frame of the scene file to `-o` with `{frame}` replaced; `start` is when its
+/// work began, `read_seconds` the time reading the file took.
+fn render_frame(args: &Args, scene_file: &SceneFile, frame: u32, start: Instant, read_seconds: f64) -> Result<()> {
+    let framed_path = |p: &Path| -> Result<PathBuf> {
+        Ok(animation::with_frame(&p.to_string_lossy(), frame)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
+            .into())
+    };
+    let output = framed_path(&args.output)?;
+    let stats_path = args.stats.as_deref().map(framed_path).transpose()?;
+    let mut stats = Stats {
+        scene: args.scene.display().to_string(),
+        frame: scene_file.animation.is_some().then_some(frame),
+        method: args.method.name().into(),
+        backend: CompositorKind::Cpu.name().into(),
+        paper_mode: args.paper_mode,
+        ..Stats::default()
+    };
+
+    let t = Instant::now();
+    let model = |error| SceneFileError::Model { path: args.scene.clone(), error };
+    let frame_file = scene_file.at_frame(frame).map_err(model)?;
+    check_outputs(&args.scene, &frame_file, &output, stats_path.as_deref())?;
+    let mut scene = frame_file.build_within(&args.scene, memory_limit(args).0)?;
     if let Some([w, h]) = args.size {
         scene.film.width = w;
         scene.film.height = h;
@@ -228,32 +289,32 @@ fn run(args: Args) -> Result<()> {
     if let Some(view) = args.view {
         scene.film.view = view;
     }
-    stats.stage_seconds.insert("load".into(), t.elapsed().as_secs_f64());
+    stats.stage_seconds.insert("load".into(), read_seconds + t.elapsed().as_secs_f64());
     stats.describe_scene(&scene);
     stats.width = scene.film.width;
     stats.height = scene.film.height;
 
-    check_cost(&scene, &args)?;
+    check_cost(&scene, args)?;
     if args.method == Method::Splat && !args.paper_mode {
-        warn_if_inaccurate(&scene, &args, &mut stats);
+        warn_if_inaccurate(&scene, args, &mut stats);
     }
     let image = match args.method {
-        Method::Reference => render_reference(&scene, &args, &mut stats)?,
-        Method::Splat => render_splat(&scene, &args, &mut stats)?,
+        Method::Reference => render_reference(&scene, args, &mut stats)?,
+        Method::Splat => render_splat(&scene, args, &mut stats)?,
     };
 
     let t = Instant::now();
     let tone = ToneMap::of(&scene);
-    image_io::write_image(&args.output, &image, tone)?;
+    image_io::write_image(&output, &image, tone)?;
     stats.stage_seconds.insert("write".into(), t.elapsed().as_secs_f64());
     stats.total_seconds = start.elapsed().as_secs_f64();
     stats.peak_memory_bytes = peak_memory_bytes();
-    if let Some(path) = &args.stats {
+    if let Some(path) = &stats_path {
         stats.write(path)?;
     }
     eprintln!(
         "kasumi: wrote {} ({}×{}, {} on {}, {} volumes, {:.2} s)",
-        args.output.display(),
+        output.display(),
         stats.width,
         stats.height,
         stats.method,
@@ -287,10 +348,9 @@ fn check_args(args: &Args) -> Result<()> {
 
 /// Refuses outputs that cannot be written or would overwrite the scene, a grid it reads or
 /// each other, once the scene file (which names the grids) is read and before it is built.
-fn check_outputs(args: &Args, scene_file: &SceneFile) -> Result<()> {
-    let inputs = paths::scene_inputs(&args.scene, scene_file);
-    let outputs: Vec<_> =
-        std::iter::once(("-o", args.output.as_path())).chain(args.stats.as_deref().map(|p| ("--stats", p))).collect();
+fn check_outputs(scene: &Path, scene_file: &SceneFile, output: &Path, stats: Option<&Path>) -> Result<()> {
+    let inputs = paths::scene_inputs(scene, scene_file);
+    let outputs: Vec<_> = std::iter::once(("-o", output)).chain(stats.map(|p| ("--stats", p))).collect();
     paths::check_outputs(&paths::named(&inputs), &outputs)
 }
 

@@ -17,6 +17,9 @@ use serde::Serialize;
 pub struct Stats {
     /// The scene file (or the embedded default's name).
     pub scene: String,
+    /// The frame of an animated scene; absent for a still.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frame: Option<u32>,
     /// Wall-clock seconds from the start of the command to the written image.
     pub total_seconds: f64,
     /// Wall-clock seconds per stage (`load`, `light_pass`, `view_pass`, `composite`,

@@ -86,6 +86,9 @@ pub struct SceneFile {
     /// Procedural generators, run in order after the explicit volumes.
     #[serde(default)]
     pub generators: Vec<Generator>,
+    /// Frames and keyed fields, for a sequence ([`animation`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub animation: Option<Animation>,
 }
 
 /// A named grid.
@@ -483,10 +486,16 @@ impl SceneFile {
     /// its `dims` and checked before it is filled, a file's grid is counted as it is read, and
     /// a generator is counted when it is done. Each of those is bounded (512³ cells a grid,
     /// 10 M particles a generator), so no build passes the limit by more than one of them.
+    ///
+    /// A sequence builds its first frame; [`SceneFile::at_frame`] picks another.
     pub fn build_within(&self, origin: &Path, memory_limit: Option<u64>) -> Result<Scene, SceneFileError> {
         let model = |error: ModelError| SceneFileError::Model { path: origin.to_owned(), error };
         if self.version != VERSION {
             return Err(SceneFileError::Version { path: origin.to_owned(), found: self.version });
+        }
+        let framed = |g: &GridEntry| g.source.path().and_then(Path::to_str).is_some_and(animation::has_frame);
+        if self.animation.is_some() || self.grids.iter().any(framed) {
+            return self.at_frame(*self.frames().start()).map_err(model)?.build_within(origin, memory_limit);
         }
         let base = origin.parent().unwrap_or(Path::new(""));
         let grid_names = unique_names("grids", self.grids.iter().map(|g| g.name.as_str())).map_err(model)?;
@@ -776,6 +785,23 @@ fn brick_transform(parent: &Transform, box_dims: UVec3, offset: UVec3, dims: UVe
 }
 
 impl GridSource {
+    /// The file the grid reads, if it reads one.
+    #[must_use]
+    pub fn path(&self) -> Option<&Path> {
+        match self {
+            Self::Vol { path, .. } | Self::Vdb { path, .. } => Some(path),
+            _ => None,
+        }
+    }
+
+    /// The file the grid reads, mutable.
+    pub fn path_mut(&mut self) -> Option<&mut PathBuf> {
+        match self {
+            Self::Vol { path, .. } | Self::Vdb { path, .. } => Some(path),
+            _ => None,
+        }
+    }
+
     /// Bytes the grid will take, where that is known before building it: the procedural
     /// shapes' `dims` (one density value a cell). Files are counted once read.
     fn bytes_before_build(&self) -> Option<u64> {
@@ -937,3 +963,6 @@ fn bricks(b: vdb::Bricks) -> Result<BrickSet<Arc<Grid>>, ModelError> {
 
 #[cfg(test)]
 mod tests;
+
+pub mod animation;
+pub use animation::Animation;

@@ -27,12 +27,12 @@ use kasumi_scenes::SceneFile;
 
 use crate::camera_control::{ORBIT_RADIANS_PER_PIXEL, ZOOM_PER_SCROLL_POINT};
 use crate::gpu_view::{GpuView, Tone, ViewCallback};
-use crate::panels;
 use crate::reference_job::{ReferenceJob, ReferencePass};
 use crate::scene_io;
 use crate::stages::{Compositor, SplatStages};
 use crate::state::{FrameMode, Method, ViewerState};
 use crate::study_chart::Study;
+use crate::{ViewerError, panels};
 use kasumi_core::compositor::CpuCompositor;
 
 /// Frames kept for the frame-time readout.
@@ -104,6 +104,8 @@ pub struct ViewerApp {
     shown_method: Method,
     /// The tone map of the uploaded texture: a new exposure or view re-uploads it.
     shown_tone: ToneMap,
+    /// The frames of an animated scene, `None` for a still.
+    sequence: Option<panels::Sequence>,
     /// Size of the 3D view in physical pixels.
     view_size: [u32; 2],
     /// Last error of an edit, a load or a save, shown in the panel.
@@ -173,6 +175,7 @@ impl ViewerApp {
         }
         Self {
             state,
+            sequence: panels::Sequence::of(&file),
             file,
             stages: SplatStages::new(compositor),
             draw_path,
@@ -210,10 +213,30 @@ impl ViewerApp {
             self.message = error;
         }
         self.state = state;
+        self.sequence = panels::Sequence::of(&file);
         self.file = file;
         self.stages.reset();
         self.gpu_ready = false;
         self.reference = None;
+    }
+
+    /// Builds and shows frame `frame` of the sequence; the pipeline starts afresh (the
+    /// volumes changed).
+    fn show_frame(&mut self, frame: u32) {
+        let Some(sequence) = self.sequence.as_mut() else { return };
+        let shown = scene_io::frame(&self.file, self.state.path.as_deref(), frame)
+            .and_then(|scene| self.state.show_frame(scene).map_err(ViewerError::Model));
+        match shown {
+            Ok(()) => {
+                sequence.frame = frame;
+                self.stages.reset();
+                self.reference = None;
+            }
+            Err(e) => {
+                sequence.playing = false;
+                self.message = Some(format!("frame {frame}: {e}"));
+            }
+        }
     }
 
     /// Draws the control panel and carries out what it asks.
@@ -244,6 +267,7 @@ impl ViewerApp {
         });
         let panel = panels::Panel {
             state: &mut self.state,
+            sequence: self.sequence.as_mut(),
             paths: &mut self.paths,
             message: self.message.as_deref(),
             reference,
@@ -306,6 +330,7 @@ impl ViewerApp {
                 self.texture_stale = true;
             }
             Action::Redraw => self.texture_stale = true,
+            Action::ShowFrame(frame) => self.show_frame(frame),
         }
     }
 
@@ -629,6 +654,14 @@ impl eframe::App for ViewerApp {
             }
         });
         self.screenshot(&ctx, rect, changed);
+        // Playing: the next frame once this one is refined and shown.
+        if let Some(next) = self.sequence.as_ref().filter(|s| s.playing).map(panels::Sequence::next)
+            && !changed
+            && self.frame_mode.0 == FrameMode::Refined
+        {
+            self.show_frame(next);
+            ctx.request_repaint();
+        }
     }
 }
 

@@ -60,6 +60,31 @@ pub(crate) enum Action {
     TryGpu,
     /// Upload the shown image again (a display toggle changed).
     Redraw,
+    /// Show this frame of the scene's sequence.
+    ShowFrame(u32),
+}
+
+/// The frames of an animated scene and the one shown.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub(crate) struct Sequence {
+    pub frames: std::ops::RangeInclusive<u32>,
+    pub frame: u32,
+    /// Advance a frame whenever the current one is refined.
+    pub playing: bool,
+}
+
+impl Sequence {
+    /// The sequence of `file`, at its first frame; `None` for a still.
+    pub fn of(file: &kasumi_scenes::SceneFile) -> Option<Self> {
+        file.animation.as_ref()?;
+        let frames = file.frames();
+        Some(Self { frame: *frames.start(), frames, playing: false })
+    }
+
+    /// The frame after the shown one, back to the first after the last.
+    pub fn next(&self) -> u32 {
+        if self.frame >= *self.frames.end() { *self.frames.start() } else { self.frame + 1 }
+    }
 }
 
 /// The reference comparison as the method section shows it.
@@ -105,6 +130,7 @@ pub(crate) struct Readout<'a> {
 /// The panel's view of the app: what it edits and what it shows.
 pub(crate) struct Panel<'a> {
     pub state: &'a mut ViewerState,
+    pub sequence: Option<&'a mut Sequence>,
     pub paths: &'a mut Paths,
     /// The last error of an edit, a load or a save.
     pub message: Option<&'a str>,
@@ -114,7 +140,7 @@ pub(crate) struct Panel<'a> {
 
 /// Draws the whole panel and returns what the app should do.
 pub(crate) fn show(panel: Panel<'_>, ui: &mut Ui) -> Vec<Action> {
-    let Panel { state, paths, message, mut reference, readout } = panel;
+    let Panel { state, sequence, paths, message, mut reference, readout } = panel;
     let mut actions = Vec::new();
     egui::ScrollArea::vertical().show(ui, |ui| {
         ui.heading("kasumi");
@@ -123,6 +149,11 @@ pub(crate) fn show(panel: Panel<'_>, ui: &mut Ui) -> Vec<Action> {
             ui.colored_label(ui.visuals().warn_fg_color, m);
         }
         egui::CollapsingHeader::new("File").default_open(false).show(ui, |ui| file(paths, ui, &mut actions));
+        if let Some(sequence) = sequence {
+            egui::CollapsingHeader::new("Sequence")
+                .default_open(true)
+                .show(ui, |ui| frames(sequence, ui, &mut actions));
+        }
         egui::CollapsingHeader::new("Camera").default_open(true).show(ui, |ui| camera(state, ui));
         egui::CollapsingHeader::new("Lights").default_open(true).show(ui, |ui| lights(state, ui));
         egui::CollapsingHeader::new("Material").default_open(false).show(ui, |ui| material(state, ui));
@@ -160,6 +191,18 @@ fn colour_strength(ui: &mut Ui, label: &str, v: &mut Vec3, max: f32) {
             let colour = Vec3::from(colour);
             let m = colour.max_element();
             *v = if m > 0.0 { colour / m * s } else { Vec3::ZERO };
+        }
+    });
+}
+
+fn frames(sequence: &mut Sequence, ui: &mut Ui, actions: &mut Vec<Action>) {
+    ui.horizontal(|ui| {
+        let mut frame = sequence.frame;
+        if ui.add(egui::Slider::new(&mut frame, sequence.frames.clone()).text("frame")).changed() {
+            actions.push(Action::ShowFrame(frame));
+        }
+        if ui.button(if sequence.playing { "Pause" } else { "Play" }).clicked() {
+            sequence.playing = !sequence.playing;
         }
     });
 }

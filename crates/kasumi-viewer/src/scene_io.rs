@@ -40,6 +40,15 @@ pub fn load(path: Option<&Path>) -> Result<LoadedScene, ViewerError> {
     Ok(LoadedScene { file, scene, path: path.map(Path::to_owned) })
 }
 
+/// Frame `frame` of `file` (read from `path`; `None` for the embedded default), built.
+pub fn frame(file: &SceneFile, path: Option<&Path>, frame: u32) -> Result<Scene, ViewerError> {
+    let origin = path.map_or_else(|| PathBuf::from(file::DEFAULT_SCENE_NAME), Path::to_owned);
+    let framed = file
+        .at_frame(frame)
+        .map_err(|error| ViewerError::Scene(SceneFileError::Model { path: origin.clone(), error }))?;
+    framed.build_within(&origin, file::default_memory_limit()).map_err(ViewerError::Scene)
+}
+
 /// Writes `edited` (built from `file`) back into a copy of `file`, seen at `size`. Returns the
 /// file and the names of material edits that could not be kept.
 pub fn edited_file(file: &SceneFile, edited: &Scene, size: [u32; 2]) -> (SceneFile, Vec<String>) {

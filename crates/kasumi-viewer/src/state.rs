@@ -121,6 +121,15 @@ impl ViewerState {
         })
     }
 
+    /// Shows another frame of the scene's sequence: its scene, seen from the camera the frame
+    /// keys. Edits of the shown frame are not carried to the next.
+    pub fn show_frame(&mut self, scene: Scene) -> Result<(), ModelError> {
+        scene.validate()?;
+        self.orbit = Orbit::from_camera(&scene.camera);
+        self.scene = scene;
+        Ok(())
+    }
+
     /// The settings and internal size of a frame in `mode` for a view of `size` pixels.
     #[must_use]
     pub fn frame_settings(&self, mode: FrameMode, size: [u32; 2]) -> (SplatSettings, [u32; 2]) {

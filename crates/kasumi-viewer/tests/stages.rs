@@ -554,3 +554,42 @@ fn the_default_scene_is_the_papers_cloud_and_opens_merged() {
     let s = ViewerState::new(loaded.scene, None).expect("valid");
     assert_eq!(s.settings.merge.map(|m| m.cells), Some(kasumi_viewer::state::MERGE_CELLS));
 }
+
+/// A sequence's frames, as the viewer's Sequence panel shows them: each built from the file,
+/// seen from the camera it keys, and drawn by the same stages after a reset.
+#[test]
+fn the_viewer_shows_each_frame_of_a_sequence() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("seq.ron");
+    std::fs::write(
+        &path,
+        r#"(version: 1, film: (width: 32, height: 24),
+            camera: (position: (0, 0, 5), target: (0, 0, 0), up: (0, 1, 0), projection: Orthographic(height: 4)),
+            lights: [Directional(direction: (0, -1, 0), irradiance: (2, 2, 2))],
+            materials: [(name: "m", gamma: 1.0, kind: Phase(albedo: (0.8, 0.8, 0.8), phase: Isotropic))],
+            grids: [(name: "g", source: Constant(dims: (4, 4, 4), density: 1.0))],
+            volumes: [(grid: "g", material: "m", transform: (size: (1, 1, 1)))],
+            animation: (frames: (1, 2), tracks: {
+                "camera.position": [(1, (0.0, 0.0, 5.0)), (2, (1.0, 0.0, 5.0))],
+                "camera.target": [(1, (0.0, 0.0, 0.0)), (2, (1.0, 0.0, 0.0))],
+            }))"#,
+    )
+    .unwrap();
+    let loaded = scene_io::load(Some(&path)).unwrap();
+    let mut s = ViewerState::new(loaded.scene.clone(), loaded.path.clone()).unwrap();
+    let mut stages = cpu_stages();
+    let settings = SplatSettings::default();
+    stages.update(&s.scene_for_size(32, 24), [32, 24], &settings, false).unwrap();
+    let first = stages.composite().unwrap().clone();
+    s.show_frame(scene_io::frame(&loaded.file, loaded.path.as_deref(), 2).unwrap()).unwrap();
+    assert_eq!(s.scene.camera.position, Vec3::new(1.0, 0.0, 5.0));
+    assert!((s.orbit.position() - s.scene.camera.position).length() < 1e-4, "the orbit follows");
+    stages.reset();
+    stages.update(&s.scene_for_size(32, 24), [32, 24], &settings, false).unwrap();
+    let second = stages.composite().unwrap();
+    // One unit to the right at 6 pixels a unit: the box's left edge moves 6 pixels left.
+    let left = |img: &kasumi_core::Image| (0..32).find(|&x| img.get(x, 12).w > 0.01).unwrap();
+    assert_eq!(left(&first) - left(second), 6);
+    let e = scene_io::frame(&loaded.file, loaded.path.as_deref(), 3).unwrap_err().to_string();
+    assert!(e.contains("seq.ron") && e.contains("outside the scene's frames 1..=2"), "{e}");
+}

@@ -257,3 +257,124 @@ fn generator_sizes_and_positions_beyond_f32_precision_are_refused_by_name() {
     let e = err(&minimal("generators: [Lightning(segments: 10, ground_y: -1e30)]"));
     assert!(e.contains("generators[0].Lightning.ground_y:") && e.contains("≥ −1e6"), "{e}");
 }
+
+/// Every shipped still means the same after the round trip through JSON that frames take, and
+/// the shipped sequence's frames are its keys.
+#[test]
+fn every_asset_is_its_own_frame() {
+    for entry in std::fs::read_dir(assets()).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "ron") {
+            let file = read(&path).unwrap();
+            if file.animation.is_none() {
+                assert_eq!(file.at_frame(1).unwrap(), file, "{}", path.display());
+            }
+        }
+    }
+    let sequence = read(&assets().join("explosion-sequence.ron")).unwrap();
+    assert_eq!(sequence.frames(), 1..=48);
+    let still = read(&assets().join("explosion.ron")).unwrap();
+    let time = |f: &SceneFile| match &f.generators[0] {
+        Generator::Explosion(p) => p.time,
+        _ => panic!("an explosion"),
+    };
+    assert_eq!((time(&sequence.at_frame(1).unwrap()), time(&sequence.at_frame(48).unwrap())), (0.4, 2.4));
+    let middle = sequence.at_frame(24).unwrap();
+    assert_eq!(middle.camera.position, Vec3::new(15.0, 6.0, 26.0));
+    assert!((time(&middle) - (0.4 + 2.0 * 23.0 / 47.0)).abs() < 1e-6);
+    assert_eq!(time(&still), 1.6);
+}
+
+fn animated(tracks: &str, frames: &str) -> SceneFile {
+    let text = minimal(&format!(
+        "volumes: [(grid: \"g\", material: \"m\", transform: (size: (1, 1, 1)))], \
+         lights: [Directional(direction: (1, 0, 0), irradiance: (1, 1, 1))], \
+         generators: [Explosion(seed: 3, particles: 10)], \
+         animation: (frames: {frames}, tracks: {{ {tracks} }})"
+    ));
+    parse(&text, Path::new("a.ron")).unwrap()
+}
+
+#[test]
+fn tracks_interpolate_numbers_and_hold_everything_else() {
+    let file = animated(
+        "\"camera.position\": [(1, (0.0, 0.0, 5.0)), (5, (4.0, 0.0, 1.0))], \
+         \"lights[0].irradiance\": [(3, (2.0, 2.0, 2.0))], \
+         \"generators[0].time\": [(1, 0.0), (5, 2.0)], \
+         \"generators[0].seed\": [(1, 1), (5, 9)], \
+         \"camera.projection.fov_y_deg\": [(1, 40.0), (2, 20.0)], \
+         \"materials[0].name\": [(1, \"m\"), (4, \"n\")], \
+         \"volumes[0].material\": [(1, \"m\"), (4, \"n\")], \
+         \"volumes[0].transform.rotation.Euler\": [(1, (0.0, 0.0, 0.0)), (5, (0.0, 80.0, 0.0))]",
+        "(1, 5)",
+    );
+    assert_eq!(file.frames(), 1..=5);
+    let at = |f| file.at_frame(f).unwrap();
+    assert_eq!(at(1).camera.position, Vec3::new(0.0, 0.0, 5.0));
+    assert_eq!(at(2).camera.position, Vec3::new(1.0, 0.0, 4.0));
+    assert_eq!(at(5).camera.position, Vec3::new(4.0, 0.0, 1.0));
+    let Light::Directional { irradiance, .. } = at(1).lights[0] else { panic!() };
+    assert_eq!(irradiance, Vec3::splat(2.0), "one key holds everywhere");
+    let Generator::Explosion(p) = &at(4).generators[0] else { panic!() };
+    assert_eq!((p.time, p.seed), (1.5, 7), "integers round");
+    let kasumi_core::scene::Projection::Perspective { fov_y_deg } = at(3).camera.projection else { panic!() };
+    assert_eq!(fov_y_deg, 20.0, "after the last key it holds");
+    assert_eq!((at(3).materials[0].name.as_str(), at(4).materials[0].name.as_str()), ("m", "n"), "names step");
+    assert!(at(3).animation.is_none());
+    assert_eq!(at(2).volumes[0].transform.rotation, Rotation::Euler(Vec3::new(0.0, 20.0, 0.0)));
+    // Frames build to different scenes; the file itself builds its first frame.
+    let built = file.build(Path::new("a.ron")).unwrap();
+    assert_eq!(built.camera.position, Vec3::new(0.0, 0.0, 5.0));
+    assert_ne!(at(5).build(Path::new("a.ron")).unwrap().volumes, built.volumes, "the explosion's time moved");
+}
+
+#[test]
+fn bad_tracks_and_frames_are_refused_by_name() {
+    let case = |tracks: &str, frames: &str, frame: u32| match animated(tracks, frames).at_frame(frame) {
+        Ok(_) => panic!("expected an error for {tracks} at {frame}"),
+        Err(e) => e.to_string(),
+    };
+    let e = case("\"camera.positon\": [(1, (0.0, 0.0, 1.0))]", "(1, 3)", 1);
+    assert!(e.contains("animation.tracks[\"camera.positon\"]") && e.contains("positon"), "{e}");
+    let e = case("\"lights[3].direction\": [(1, (0.0, 0.0, 1.0))]", "(1, 3)", 1);
+    assert!(e.contains("index 3 is past the end of a list of 1"), "{e}");
+    let e = case("\"camera.position\": [(1, 2.0)]", "(1, 3)", 1);
+    assert!(e.contains("camera.position") && e.contains("the field's own type"), "{e}");
+    let e = case("\"camera.position\": [(3, (0.0, 0.0, 1.0)), (2, (0.0, 0.0, 2.0))]", "(1, 3)", 1);
+    assert!(e.contains("out of order"), "{e}");
+    let e = case("\"camera.position\": []", "(1, 3)", 1);
+    assert!(e.contains("no keys"), "{e}");
+    let e = case("", "(1, 3)", 4);
+    assert!(e.contains("frame 4 is outside the scene's frames 1..=3"), "{e}");
+    let e = case("", "(5, 1)", 5);
+    assert!(e.contains("first ≤ last"), "{e}");
+    let plain = parse(&minimal(""), Path::new("a.ron")).unwrap();
+    let e = plain.at_frame(2).unwrap_err().to_string();
+    assert!(e.contains("add `animation: (frames: (1, 2))`"), "{e}");
+}
+
+#[test]
+fn grid_paths_take_the_frame_number() {
+    assert_eq!(animation::with_frame("smoke_{frame:04}.vdb", 7).unwrap(), "smoke_0007.vdb");
+    assert_eq!(animation::with_frame("{frame}/{frame:02}.vol", 123).unwrap(), "123/123.vol");
+    assert_eq!(animation::with_frame("plain.vol", 3).unwrap(), "plain.vol");
+    for bad in ["x{frame", "x{frame:4}", "x{frames}", "x{frame:0}"] {
+        let e = animation::with_frame(bad, 1).unwrap_err();
+        assert!(e.contains(bad), "{e}");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    for f in 1..=2 {
+        let vol =
+            VolGrid { dims: UVec3::new(2, 2, 2), channels: 1, bbox: (Vec3::ZERO, Vec3::ONE), data: vec![f as f32; 8] };
+        std::fs::write(dir.path().join(format!("d_{f:03}.vol")), vol.to_bytes()).unwrap();
+    }
+    let text =
+        minimal("volumes: [(grid: \"g\", material: \"m\", transform: (size: (1, 1, 1)))], animation: (frames: (1, 2))")
+            .replace("source: Constant(dims: (2, 2, 2), density: 1.0)", "source: Vol(path: \"d_{frame:03}.vol\")");
+    let scene_path = dir.path().join("seq.ron");
+    let file = parse(&text, &scene_path).unwrap();
+    let density = |f: u32| file.at_frame(f).unwrap().build(&scene_path).unwrap().grids[0].density()[0];
+    assert_eq!((density(1), density(2)), (1.0, 2.0));
+    let e = file.at_frame(3).unwrap_err().to_string();
+    assert!(e.contains("outside"), "{e}");
+}
