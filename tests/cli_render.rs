@@ -244,3 +244,77 @@ fn a_sequence_renders_each_frame_as_its_keys_say() {
     let o = kasumi(&["render", s(&scene), "-o", s(&out), "--frames", "3..4"]);
     assert!(!o.status.success() && !dir.path().join("out/f_0003.exr").exists(), "nothing renders: {}", o.stderr);
 }
+
+/// `--layers all`: per light, ambient and emission layers that add up to the image within
+/// 1e-5, the image itself unchanged, `depth.Z` where the opacity reaches 5%, and the metadata.
+#[test]
+fn exr_layers_add_up_to_the_image() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("layers.ron");
+    std::fs::write(
+        &scene,
+        r#"(version: 1, film: (width: 32, height: 24),
+            camera: (position: (0, 0, 5), target: (0, 0, 0), up: (0, 1, 0), projection: Perspective(fov_y_deg: 40)),
+            ambient: (0.1, 0.2, 0.3),
+            lights: [
+                Directional(direction: (0, -1, 0), irradiance: (2, 2, 2)),
+                Point(position: (1.5, 0.5, 1.5), intensity: (3, 1, 0.5)),
+            ],
+            materials: [
+                (name: "cloud", gamma: 2.0, kind: Phase(albedo: (0.8, 0.8, 0.8), phase: HenyeyGreenstein(g: 0.5)), emission: (0.3, 0.1, 0.0)),
+                (name: "glow", gamma: 1.0, kind: Emissive, emission: (1.0, 0.5, 0.2)),
+            ],
+            grids: [(name: "ball", source: Sphere(dims: (8, 8, 8), radius: 0.45, falloff: 0.1, density: 1.0))],
+            volumes: [
+                (grid: "ball", material: "cloud", transform: (size: (2, 2, 2), centre: (0, 0, 0))),
+                (grid: "ball", material: "glow", transform: (size: (1, 1, 1), centre: (0.8, 0.6, 1.2))),
+            ])"#,
+    )
+    .unwrap();
+    let (plain, layered) = (dir.path().join("plain.exr"), dir.path().join("layered.exr"));
+    for (out, extra) in [(&plain, None), (&layered, Some("all"))] {
+        let mut args = vec!["render", s(&scene), "-o", s(out), "--backend", "cpu"];
+        args.extend(extra.iter().flat_map(|l| ["--layers", *l]));
+        let o = kasumi(&args);
+        assert!(o.status.success(), "{}", o.stderr);
+    }
+    let image = read_image(&layered).unwrap();
+    assert_eq!(image, read_image(&plain).unwrap(), "the layers leave the image as it was");
+    let (layers, attributes) = kasumi::core::io::image_io::read_exr_layers(&layered).unwrap();
+    let names: Vec<&str> = layers.iter().map(|l| l.name.as_str()).collect();
+    assert_eq!(names, ["", "ambient", "depth", "emission", "light0", "light1"]);
+    let channel = |layer: &str, c: &str| {
+        let l = layers.iter().find(|l| l.name == layer).unwrap();
+        l.channels.iter().find(|(n, _)| *n == c).unwrap().1.clone()
+    };
+    for (c, name) in ["R", "G", "B"].iter().enumerate() {
+        let sum: Vec<f32> = (0..image.pixels().len())
+            .map(|p| ["light0", "light1", "ambient", "emission"].iter().map(|l| channel(l, name)[p]).sum())
+            .collect();
+        for (p, px) in image.pixels().iter().enumerate() {
+            assert!((sum[p] - px[c]).abs() <= 1e-5, "{name} at {p}: layers {} vs image {}", sum[p], px[c]);
+        }
+        // Every part is there: each layer carries radiance somewhere.
+        for l in ["light0", "light1", "ambient", "emission"] {
+            assert!(channel(l, name).iter().any(|v| *v > 1e-4), "{l}.{name} is empty");
+        }
+    }
+    // Depth: the first 5% of opacity lies on the near half of the ball (view depth 5 at its
+    // centre, radius 0.9), and nowhere off it.
+    let depth = channel("depth", "Z");
+    let centre = depth[12 * 32 + 16];
+    assert!((4.0..=5.0).contains(&centre), "depth at the centre {centre}");
+    assert!(depth[0].is_infinite(), "no opacity at the corner");
+    for (p, z) in depth.iter().enumerate() {
+        assert_eq!(z.is_finite(), image.pixels()[p].w >= 0.05, "pixel {p}: depth {z}, alpha {}", image.pixels()[p].w);
+    }
+    let attr = |k: &str| attributes.iter().find(|(key, _)| key == k).map(|(_, v)| v.clone());
+    assert_eq!(attr("scene").as_deref(), Some(s(&scene)));
+    assert_eq!(attr("lights").as_deref(), Some("2"));
+    assert!(attr("settings").is_some_and(|v| v.contains("SplatSettings")));
+
+    let o = kasumi(&["render", s(&scene), "-o", s(&dir.path().join("l.png")), "--layers", "all"]);
+    assert!(!o.status.success() && o.stderr.contains("give -o a .exr name"), "{}", o.stderr);
+    let o = kasumi(&["render", s(&scene), "-o", s(&layered), "--layers", "shadows"]);
+    assert!(!o.status.success() && o.stderr.contains("is not a layer"), "{}", o.stderr);
+}

@@ -69,6 +69,11 @@ pub struct Args {
     /// `-o` and `--stats` take `{frame}` or `{frame:04}` in their names (docs/scene-format.md).
     #[arg(long, value_parser = parse_frames, value_name = "A..B|N")]
     pub frames: Option<RangeInclusive<u32>>,
+    /// Splat, EXR output: add layers to the EXR, a comma-separated list of `lights` (one RGB
+    /// layer `light0`, `light1`, … per light), `ambient`, `emission`, `depth` (`depth.Z`, the
+    /// view depth where opacity first reaches 5%), or `all`. The RGB layers add up to the image.
+    #[arg(long, value_parser = parse_layers, value_name = "LIST")]
+    pub layers: Option<LayerSet>,
     /// Rendering method.
     #[arg(long, value_enum, default_value_t = Method::Splat)]
     pub method: Method,
@@ -165,6 +170,34 @@ fn parse_frames(s: &str) -> Result<RangeInclusive<u32>, String> {
         return Err(format!("{s:?}: the first frame must not come after the last, e.g. 1..120"));
     }
     Ok(a..=b)
+}
+
+/// Which layers `--layers` adds to the EXR.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LayerSet {
+    lights: bool,
+    ambient: bool,
+    emission: bool,
+    depth: bool,
+}
+
+/// The opacity at which `depth.Z` is taken.
+const DEPTH_OPACITY: f32 = 0.05;
+
+/// Parses `--layers`: names from `lights`, `ambient`, `emission`, `depth`, `all`.
+fn parse_layers(s: &str) -> Result<LayerSet, String> {
+    let mut set = LayerSet::default();
+    for name in s.split(',').map(str::trim) {
+        match name {
+            "lights" => set.lights = true,
+            "ambient" => set.ambient = true,
+            "emission" => set.emission = true,
+            "depth" => set.depth = true,
+            "all" => set = LayerSet { lights: true, ambient: true, emission: true, depth: true },
+            _ => return Err(format!("{name:?} is not a layer; use lights, ambient, emission, depth or all")),
+        }
+    }
+    Ok(set)
 }
 
 /// Parses `--view` by the names the scene file uses.
@@ -298,14 +331,20 @@ fn render_frame(args: &Args, scene_file: &SceneFile, frame: u32, start: Instant,
     if args.method == Method::Splat && !args.paper_mode {
         warn_if_inaccurate(&scene, args, &mut stats);
     }
-    let image = match args.method {
-        Method::Reference => render_reference(&scene, args, &mut stats)?,
+    let (image, layers) = match args.method {
+        Method::Reference => (render_reference(&scene, args, &mut stats)?, None),
         Method::Splat => render_splat(&scene, args, &mut stats)?,
     };
 
     let t = Instant::now();
-    let tone = ToneMap::of(&scene);
-    image_io::write_image(&output, &image, tone)?;
+    match layers {
+        Some(layers) => {
+            let metadata = exr_metadata(args, &scene, frame);
+            let metadata: Vec<(&str, String)> = metadata.iter().map(|(k, v)| (*k, v.clone())).collect();
+            image_io::write_exr_layers(&output, &image, &layers, &metadata)?;
+        }
+        None => image_io::write_image(&output, &image, ToneMap::of(&scene))?,
+    }
     stats.stage_seconds.insert("write".into(), t.elapsed().as_secs_f64());
     stats.total_seconds = start.elapsed().as_secs_f64();
     stats.peak_memory_bytes = peak_memory_bytes();
@@ -339,6 +378,16 @@ fn check_args(args: &Args) -> Result<()> {
     }
     if args.method == Method::Reference && (args.occlusion.is_some() || args.merge.is_some()) {
         bail!("--occlusion and --merge change the splat method only: use them with --method splat");
+    }
+    if args.layers.is_some() {
+        if ImageFormat::from_path(&args.output)? != ImageFormat::Exr {
+            bail!("--layers writes EXR layers: give -o a .exr name");
+        }
+        if args.method == Method::Reference || args.paper_mode {
+            bail!(
+                "--layers splits the physical splat render into parts that add up: drop --method reference and --paper-mode"
+            );
+        }
     }
     if args.method == Method::Splat && (args.spp.is_some() || args.step.is_some()) {
         bail!("--spp and --step set the reference renderer's quality: use them with --method reference");
@@ -641,7 +690,21 @@ fn render_reference(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Ima
     image.with_context(|| format!("{}: the reference render failed", args.scene.display()))
 }
 
-fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> {
+/// The text attributes of a layered EXR: what was rendered and how.
+fn exr_metadata(args: &Args, scene: &Scene, frame: u32) -> Vec<(&'static str, String)> {
+    let settings = splat_settings(args);
+    vec![
+        ("scene", args.scene.display().to_string()),
+        ("frame", frame.to_string()),
+        ("method", args.method.name().into()),
+        ("settings", format!("{settings:?}")),
+        ("lights", scene.lights.len().to_string()),
+        ("layers", "the RGB layers (light0.., ambient, emission) add up to R, G, B; depth.Z is the view depth where opacity first reaches 5% (+inf where it never does)".into()),
+    ]
+}
+
+/// The splat image and, with `--layers`, its EXR layers.
+fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<(Image, Option<Vec<image_io::ExrLayer>>)> {
     let settings = splat_settings(args);
     if let Some(q) = args.quality {
         let p = q.point();
@@ -669,9 +732,12 @@ fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> 
         stats.stage_seconds.insert("gpu_setup".into(), t.elapsed().as_secs_f64());
     }
     let mut bar = Bar::new("splat");
-    let rendered = compositing::render(&mut compositor, scene, &settings, &bar);
+    let rendered = match args.layers {
+        Some(set) => render_layers(&mut compositor, scene, &settings, set, &bar).map(|(i, l, t, d)| (i, Some(l), t, d)),
+        None => compositing::render(&mut compositor, scene, &settings, &bar).map(|(i, t, d)| (i, None, t, d)),
+    };
     bar.finish();
-    let (image, times, drawn) = rendered.with_context(context)?;
+    let (image, layers, times, drawn) = rendered.with_context(context)?;
     // Known once the stream is drawn: on a software rasteriser the faster compositor drew it.
     stats.backend = compositor.kind().name().into();
     stats.adapter = compositor.adapter();
@@ -679,7 +745,51 @@ fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Image> 
     stats.stage_seconds.insert("light_pass".into(), times.light_pass);
     stats.stage_seconds.insert("view_pass".into(), times.view_pass);
     stats.stage_seconds.insert("composite".into(), times.composite);
-    Ok(image)
+    Ok((image, layers))
+}
+
+/// The splat image and the layers of `set`: one stream per part of the source
+/// ([`pipeline::splat_stream_parts`]), each composited by the image's compositor, so the RGB
+/// layers add up to the image; `depth.Z` from the image's stream on the CPU.
+fn render_layers(
+    compositor: &mut kasumi_gpu::Compositor,
+    scene: &Scene,
+    settings: &SplatSettings,
+    set: LayerSet,
+    progress: &dyn kasumi_core::Progress,
+) -> Result<(Image, Vec<image_io::ExrLayer>, pipeline::StageTimes, pipeline::StreamStats)> {
+    use kasumi_core::view_pass::SourcePart;
+    let mut parts: Vec<(String, SourcePart)> = Vec::new();
+    if set.lights {
+        parts.extend((0..scene.lights.len()).map(|i| (format!("light{i}"), SourcePart::Light(i))));
+    }
+    if set.ambient {
+        parts.push(("ambient".into(), SourcePart::Ambient));
+    }
+    if set.emission {
+        parts.push(("emission".into(), SourcePart::Emission));
+    }
+    let kinds: Vec<SourcePart> = parts.iter().map(|(_, p)| *p).collect();
+    let mut layers = Vec::with_capacity(parts.len() + 1);
+    let mut composite_seconds = 0.0;
+    let report = pipeline::splat_stream_parts(scene, settings, &kinds, progress, |i, view, stream| {
+        let t = Instant::now();
+        let part = compositor.render_reporting(view, stream, settings.compositing, progress)?;
+        composite_seconds += t.elapsed().as_secs_f64();
+        layers.push(image_io::ExrLayer::rgb(parts[i].0.clone(), &part));
+        anyhow::Ok(())
+    })?;
+    let t = Instant::now();
+    let image = compositor.render_reporting(&report.view, &report.stream, settings.compositing, progress)?;
+    if set.depth {
+        progress.stage("depth");
+        let depth =
+            kasumi_core::CpuCompositor::new(settings.tile).opacity_depth(&report.view, &report.stream, DEPTH_OPACITY);
+        layers.push(image_io::ExrLayer { name: "depth".into(), channels: vec![("Z", depth)] });
+    }
+    let mut times = report.times;
+    times.composite = composite_seconds + t.elapsed().as_secs_f64();
+    Ok((image, layers, times, report.stats))
 }
 
 fn cpu_adapter() -> String {

@@ -53,25 +53,10 @@ impl CpuCompositor {
         Self { tile: tile.max(1), bounds: Vec::new(), bins: Vec::new() }
     }
 
-    /// Composites `stream` (back to front) for `view` into `image`, which is resized to the
-    /// view and overwritten: premultiplied radiance, `alpha = 1 − T`, no background.
-    pub fn composite(&mut self, view: &View, stream: &SplatStream, mode: Compositing, image: &mut Image) {
-        self.composite_reporting(view, stream, mode, image, &NoProgress);
-    }
-
-    /// [`CpuCompositor::composite`], telling `progress` the rows of tiles done.
-    pub fn composite_reporting(
-        &mut self,
-        view: &View,
-        stream: &SplatStream,
-        mode: Compositing,
-        image: &mut Image,
-        progress: &dyn Progress,
-    ) {
+    /// Bins the splats of `stream` by tile (in stream order), returning the tiles across, the
+    /// tiles down and the stream chunks binned.
+    fn bin(&mut self, view: &View, stream: &SplatStream) -> (usize, usize, usize) {
         let (w, h) = (view.width, view.height);
-        if image.width() != w || image.height() != h {
-            *image = Image::new(w, h);
-        }
         let ts = self.tile;
         let (tx, ty) = (w.div_ceil(ts) as usize, h.div_ceil(ts) as usize);
         self.bounds.clear();
@@ -101,6 +86,78 @@ impl CpuCompositor {
                 }
             }
         });
+        (tx, ty, chunks)
+    }
+
+    /// Per pixel (row-major), the view depth of the splat at which the opacity seen from the
+    /// eye first reaches `threshold` (walking `stream` front to back); `+∞` where it never
+    /// does. The depth of a splat is its centre's `(x − eye)·forward`; splats behind the eye
+    /// are not in a stream. A depth channel for compositing ("the first 5% of opacity").
+    #[must_use]
+    pub fn opacity_depth(&mut self, view: &View, stream: &SplatStream, threshold: f32) -> Vec<f32> {
+        let (w, h) = (view.width, view.height);
+        let mut depth = vec![f32::INFINITY; w as usize * h as usize];
+        let ts = self.tile;
+        let (tx, _, chunks) = self.bin(view, stream);
+        let (bounds, bins) = (&self.bounds, &self.bins[..chunks]);
+        let row_len = (w * ts) as usize;
+        depth.par_chunks_mut(row_len).enumerate().for_each(|(j, rows)| {
+            let y0 = j as u32 * ts;
+            let rows_here = (rows.len() / w as usize) as u32;
+            // Transmittance from the eye so far, per pixel of this row of tiles.
+            let mut t = vec![1.0f32; rows.len()];
+            for i in 0..tx {
+                let x0 = i as u32 * ts;
+                let x1 = (x0 + ts).min(w);
+                for s in bins.iter().rev().flat_map(|b| b[j * tx + i].iter().rev()) {
+                    let Some([bx0, by0, bx1, by1]) = bounds[*s as usize] else { continue };
+                    let splat = &stream.splats[*s as usize];
+                    if splat.sigma <= 0.0 {
+                        continue;
+                    }
+                    let z = (Vec3::from(splat.centre) - view.position).dot(view.forward);
+                    let raster = SplatRaster::new(view, &stream.bases[splat.basis as usize], splat);
+                    for y in by0.max(y0)..by1.min(y0 + rows_here) {
+                        for x in bx0.max(x0)..bx1.min(x1) {
+                            let p = ((y - y0) * w + x) as usize;
+                            if rows[p].is_finite() {
+                                continue;
+                            }
+                            let (_, a) = raster.fragment(Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+                            t[p] *= 1.0 - a;
+                            if 1.0 - t[p] >= threshold {
+                                rows[p] = z;
+                            }
+                        }
+                    }
+                }
+            }
+        });
+        depth
+    }
+
+    /// Composites `stream` (back to front) for `view` into `image`, which is resized to the
+    /// view and overwritten: premultiplied radiance, `alpha = 1 − T`, no background.
+    pub fn composite(&mut self, view: &View, stream: &SplatStream, mode: Compositing, image: &mut Image) {
+        self.composite_reporting(view, stream, mode, image, &NoProgress);
+    }
+
+    /// [`CpuCompositor::composite`], telling `progress` the rows of tiles done.
+    pub fn composite_reporting(
+        &mut self,
+        view: &View,
+        stream: &SplatStream,
+        mode: Compositing,
+        image: &mut Image,
+        progress: &dyn Progress,
+    ) {
+        let (w, h) = (view.width, view.height);
+        if image.width() != w || image.height() != h {
+            *image = Image::new(w, h);
+        }
+        let ts = self.tile;
+        let (tx, ty, chunks) = self.bin(view, stream);
+        let bounds = &self.bounds;
         let bins = &self.bins[..chunks];
         let row_len = (w * ts) as usize;
         let done = AtomicU64::new(0);

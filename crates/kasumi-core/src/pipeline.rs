@@ -332,7 +332,44 @@ pub fn splat_stream_reporting(
     let t = Instant::now();
     let mut stages = Stages::new();
     stages.update_reporting(scene, [scene.film.width, scene.film.height], settings, false, progress)?;
+    report_of(stages, t.elapsed().as_secs_f64())
+}
+
+/// [`splat_stream_reporting`] and, for each of `parts` in turn, the stream with only that
+/// part of the source shaded ([`Stages::part_stream`]), handed to `each` with its index: the
+/// same splats, order and opacities, so that composited with the same compositor the parts'
+/// images add up to the image. Each part costs one more view pass; one part's stream is in
+/// memory at a time besides the image's.
+pub fn splat_stream_parts<E: From<ModelError>>(
+    scene: &Scene,
+    settings: &SplatSettings,
+    parts: &[crate::view_pass::SourcePart],
+    progress: &dyn Progress,
+    mut each: impl FnMut(usize, &View, &SplatStream) -> Result<(), E>,
+) -> Result<StreamReport, E> {
+    scene.validate()?;
+    let t = Instant::now();
+    let mut stages = Stages::new();
+    stages.update_reporting(scene, [scene.film.width, scene.film.height], settings, false, progress)?;
     let total = t.elapsed().as_secs_f64();
+    let mut part_seconds = 0.0;
+    let mut stream = SplatStream::default();
+    for (i, &part) in parts.iter().enumerate() {
+        progress.stage("view pass");
+        let t = Instant::now();
+        stages.part_stream(scene, part, &mut stream);
+        part_seconds += t.elapsed().as_secs_f64();
+        let view =
+            stages.stream().map(|(v, _)| *v).ok_or_else(|| ModelError::new("scene", "the stages drew no view"))?;
+        each(i, &view, &stream)?;
+    }
+    let mut report = report_of(stages, total)?;
+    report.times.view_pass += part_seconds;
+    Ok(report)
+}
+
+/// What [`Stages`] drew and how long it took, `total` seconds in all; the stream is moved out.
+fn report_of(stages: Stages, total: f64) -> Result<StreamReport, ModelError> {
     let mut times = stages.times();
     times.light_pass = (total - times.view_pass).max(0.0);
     let stats = StreamStats {

@@ -54,7 +54,7 @@ use crate::pipeline::{SplatSettings, StageTimes};
 use crate::progress::{NoProgress, Progress};
 use crate::scene::{AttenuationCurve, Camera, Light, Material, Scene, View};
 use crate::splat::{Compositing, SplatStream};
-use crate::view_pass::ViewPass;
+use crate::view_pass::{SourcePart, ViewPass};
 
 /// What the light pass reads besides the light levels.
 #[derive(Clone, Debug, PartialEq)]
@@ -449,6 +449,22 @@ impl Stages {
             ran.view = true;
         }
         Ok(ran)
+    }
+
+    /// The latest stream with only `part` of the source shaded, into `out`: the same splats,
+    /// order and opacities as [`Self::stream`] (the view pass runs again on the latest
+    /// update's levels and light records; [`crate::view_pass::SourcePart`]), so composited
+    /// images of the parts add up to the image. `scene` is the latest update's. `false`
+    /// before the first update.
+    pub fn part_stream(&mut self, scene: &Scene, part: SourcePart, out: &mut SplatStream) -> bool {
+        let (Some(view), Some(light)) = (self.view.as_ref(), self.light.as_ref()) else { return false };
+        let scene = self.merged.as_ref().map_or(scene, |(_, merged)| merged);
+        let view_scene = self.view_scene.as_ref().map_or(scene, |l| &l.scene);
+        let light_scene = self.light_scene.as_ref().map_or(scene, |l| &l.scene);
+        self.view_pass.set_part(part);
+        self.view_pass.run_with_light(view_scene, light_scene, &light.lit, view, out);
+        self.view_pass.set_part(SourcePart::All);
+        true
     }
 
     /// The latest splat stream (back to front) and the view it was made for; `None` before the

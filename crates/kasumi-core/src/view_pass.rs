@@ -33,6 +33,12 @@
 //!
 //! **Occlusion culling** ([`ViewPass::set_occlusion`], [`crate::occlusion`]) walks the sorted
 //! voxels front to back and leaves out those behind layers already opaque from the eye.
+//!
+//! **Parts of the source** ([`ViewPass::set_part`]): `J` is linear in the emission, the
+//! ambient radiance and each light's `Li·Ti`, and compositing is linear in `J` for fixed
+//! opacities. A run that keeps only one [`SourcePart`] gives a stream whose splats, order and
+//! opacities are the full run's (the sort and occlusion culling read positions and `σ`, never
+//! `J`), so the images of the parts add up to the full image: what layered EXR output writes.
 
 use std::sync::Arc;
 
@@ -65,6 +71,23 @@ pub struct ViewPass {
     /// Occlusion culling, when on ([`Self::set_occlusion`]).
     occlusion: Option<OcclusionSettings>,
     culler: Occlusion,
+    /// Which part of `J` the splats carry ([`Self::set_part`]).
+    part: SourcePart,
+}
+
+/// A part of the source `J = Ie + albedo·(Amb + Σ Li·Ti·p)` (or its Phong form) that a view
+/// pass can shade alone ([`ViewPass::set_part`]); the parts add up to [`SourcePart::All`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SourcePart {
+    /// All of `J`: the image.
+    #[default]
+    All,
+    /// `Ie`, the emission.
+    Emission,
+    /// The ambient term.
+    Ambient,
+    /// Light `i`'s single scattering.
+    Light(usize),
 }
 
 /// Where a voxel's `Ti` comes from, relative to the grid the light pass ran on.
@@ -193,7 +216,8 @@ impl ViewPass {
         let offsets = &self.offsets;
         let bases = &out.bases;
         let lights = scene.lights.len();
-        let ctx = Shading { scene, light_scene, lit, view, occupancy: &occupancy, lookups: &self.lookups };
+        let ctx =
+            Shading { scene, light_scene, lit, view, occupancy: &occupancy, lookups: &self.lookups, part: self.part };
         self.unsorted.par_chunks_mut(BLOCK).zip(self.keys.par_chunks_mut(BLOCK)).enumerate().for_each_init(
             || (Vec::with_capacity(lights), vec![1.0; lights]),
             |(samples, ti), (b, (splats, keys))| {
@@ -232,6 +256,11 @@ impl ViewPass {
             let scratch = [&mut self.keys, &mut self.keys_tmp, &mut self.order_tmp];
             self.culler.cull(scene, view, &settings, out, scratch);
         }
+    }
+
+    /// Shades only `part` of the source in the next runs ([`SourcePart::All`] by default).
+    pub fn set_part(&mut self, part: SourcePart) {
+        self.part = part;
     }
 
     /// Turns occlusion culling ([`crate::occlusion`]) on or off for the next runs.
@@ -331,6 +360,7 @@ struct Shading<'a> {
     occupancy: &'a [Arc<Occupancy>],
     /// Per volume.
     lookups: &'a [Lookup],
+    part: SourcePart,
 }
 
 impl Shading<'_> {
@@ -365,7 +395,14 @@ impl Shading<'_> {
         } else {
             Vec3::ZERO
         };
-        let j = source(m, scene.ambient, ie, normal, omega_v, samples);
+        let j = match self.part {
+            SourcePart::All => source(m, scene.ambient, ie, normal, omega_v, samples),
+            SourcePart::Emission => source(m, Vec3::ZERO, ie, normal, omega_v, &[]),
+            SourcePart::Ambient => source(m, scene.ambient, Vec3::ZERO, normal, omega_v, &[]),
+            SourcePart::Light(l) => {
+                source(m, Vec3::ZERO, Vec3::ZERO, normal, omega_v, samples.get(l..=l).unwrap_or(&[]))
+            }
+        };
         let (sigma, colour) = if m.absorbs() { (m.gamma * rho, j) } else { (0.0, m.gamma * rho * j) };
         Splat { centre: x.to_array(), basis: vi as u32, sigma, colour: colour.to_array() }
     }

@@ -101,14 +101,146 @@ pub fn write_png(path: &Path, image: &Image, tone: ToneMap) -> Result<(), ImageI
 
 /// Writes the premultiplied linear RGBA as a 32-bit float EXR, atomically.
 pub fn write_exr(path: &Path, image: &Image) -> Result<(), ImageIoError> {
-    use exr::prelude::{SpecificChannels, Vec2, WritableImage};
+    write_exr_layers(path, image, &[], &[])
+}
+
+/// A layer of a layered EXR besides the image: channels `NAME.C` for each channel `C`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExrLayer {
+    /// The layer's name, the channels' prefix.
+    pub name: String,
+    /// Channel names (`R`, `G`, `B`, `Z`, …) and their values, row-major.
+    pub channels: Vec<(&'static str, Vec<f32>)>,
+}
+
+impl ExrLayer {
+    /// The RGB of `image` as layer `name` (its alpha is the image's, so it is left out).
+    #[must_use]
+    pub fn rgb(name: impl Into<String>, image: &Image) -> Self {
+        let channel = |c: usize| image.pixels().iter().map(|p| p[c]).collect();
+        Self { name: name.into(), channels: vec![("R", channel(0)), ("G", channel(1)), ("B", channel(2))] }
+    }
+}
+
+/// The chromaticities of kasumi's linear RGB: the Rec. 709 / sRGB primaries and D65 white.
+const REC709: exr::meta::attribute::Chromaticities = exr::meta::attribute::Chromaticities {
+    red: exr::math::Vec2(0.64, 0.33),
+    green: exr::math::Vec2(0.30, 0.60),
+    blue: exr::math::Vec2(0.15, 0.06),
+    white: exr::math::Vec2(0.3127, 0.3290),
+};
+
+/// Writes the image as a 32-bit float EXR with `layers` as further channels of the same part
+/// (`light0.R`, `depth.Z`: the channel-name layers every compositor reads), the Rec. 709
+/// chromaticities, `software` naming this kasumi, and each `(key, value)` of `metadata` as a
+/// text attribute `kasumi:key` (characters outside Latin-1 become `?`). Atomically.
+pub fn write_exr_layers(
+    path: &Path,
+    image: &Image,
+    layers: &[ExrLayer],
+    metadata: &[(&str, String)],
+) -> Result<(), ImageIoError> {
+    use exr::prelude::{AnyChannel, AnyChannels, Encoding, FlatSamples, Layer, LayerAttributes, Text, WritableImage};
     let (w, h) = (image.width() as usize, image.height() as usize);
-    let channels = SpecificChannels::rgba(|Vec2(x, y): Vec2<usize>| {
-        let p = image.pixels()[y * w + x];
-        (p.x, p.y, p.z, p.w)
-    });
-    let exr_image = exr::prelude::Image::from_channels((w, h), channels);
+    let text = |s: &str| {
+        let latin1: String = s.chars().map(|c| if u32::from(c) < 256 { c } else { '?' }).collect();
+        Text::new_or_none(latin1).unwrap_or_default()
+    };
+    let mut channels: Vec<AnyChannel<FlatSamples>> = ["R", "G", "B", "A"]
+        .iter()
+        .enumerate()
+        .map(|(c, name)| AnyChannel::new(*name, FlatSamples::F32(image.pixels().iter().map(|p| p[c]).collect())))
+        .collect();
+    for layer in layers {
+        for (name, values) in &layer.channels {
+            if values.len() != w * h {
+                return Err(ImageIoError::Format {
+                    path: path.to_owned(),
+                    reason: format!(
+                        "layer {} channel {name} has {} values for {w}×{h} pixels",
+                        layer.name,
+                        values.len()
+                    ),
+                });
+            }
+            channels.push(AnyChannel::new(text(&format!("{}.{name}", layer.name)), FlatSamples::F32(values.clone())));
+        }
+    }
+    let mut attributes = LayerAttributes {
+        software_name: Some(text(&format!("kasumi {}", env!("CARGO_PKG_VERSION")))),
+        ..LayerAttributes::default()
+    };
+    for (key, value) in metadata {
+        let value = exr::meta::attribute::AttributeValue::Text(text(value));
+        attributes.other.insert(text(&format!("kasumi:{key}")), value);
+    }
+    let mut exr_image = exr::prelude::Image::from_layer(Layer::new(
+        (w, h),
+        attributes,
+        Encoding::FAST_LOSSLESS,
+        AnyChannels::sort(channels.into()),
+    ));
+    exr_image.attributes.chromaticities = Some(REC709);
     write_atomic(path, |out| exr_image.write().to_buffered(out).map_err(|e| e.to_string()))
+}
+
+/// The layers and text attributes of an EXR that [`write_exr_layers`] wrote: per layer name
+/// (`""` for the image's own `R`, `G`, `B`, `A`) its channels, and the `kasumi:` attributes.
+pub type ExrContents = (Vec<ExrLayer>, Vec<(String, String)>);
+
+/// Reads every channel of an EXR grouped by layer (the prefix before the last `.`), and its
+/// `kasumi:` text attributes: for checking layered output.
+pub fn read_exr_layers(path: &Path) -> Result<ExrContents, ImageIoError> {
+    use exr::prelude::{FlatSamples, ReadChannels, ReadLayers};
+    let format_err = |reason: String| ImageIoError::Format { path: path.to_owned(), reason };
+    let image = exr::prelude::read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|e| match e {
+            exr::error::Error::Io(source) => ImageIoError::Io { path: path.to_owned(), source },
+            e => format_err(e.to_string()),
+        })?;
+    let mut layers: Vec<ExrLayer> = Vec::new();
+    for channel in &image.layer_data.channel_data.list {
+        let full = channel.name.to_string();
+        let (layer, name) =
+            full.rsplit_once('.').map_or((String::new(), full.clone()), |(l, n)| (l.to_owned(), n.to_owned()));
+        let values = match &channel.sample_data {
+            FlatSamples::F32(v) => v.clone(),
+            FlatSamples::F16(v) => v.iter().map(|x| x.to_f32()).collect(),
+            FlatSamples::U32(v) => v.iter().map(|&x| x as f32).collect(),
+        };
+        let name: &'static str = match name.as_str() {
+            "R" => "R",
+            "G" => "G",
+            "B" => "B",
+            "A" => "A",
+            "Z" => "Z",
+            other => return Err(format_err(format!("channel {other:?} is not one kasumi writes"))),
+        };
+        match layers.iter_mut().find(|l| l.name == layer) {
+            Some(l) => l.channels.push((name, values)),
+            None => layers.push(ExrLayer { name: layer, channels: vec![(name, values)] }),
+        }
+    }
+    let attributes = image
+        .layer_data
+        .attributes
+        .other
+        .iter()
+        .filter_map(|(k, v)| {
+            let key = k.to_string().strip_prefix("kasumi:")?.to_owned();
+            match v {
+                exr::meta::attribute::AttributeValue::Text(t) => Some((key, t.to_string())),
+                _ => None,
+            }
+        })
+        .collect();
+    Ok((layers, attributes))
 }
 
 /// Reads an EXR (exactly what [`write_exr`] wrote; a missing alpha channel reads as 1) or a PNG
@@ -248,6 +380,28 @@ mod tests {
         write_image(&p, &img, ToneMap::default()).unwrap();
         assert_eq!(read_image(&p).unwrap(), img);
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary file is left");
+    }
+
+    #[test]
+    fn exrs_carry_their_primaries_software_and_layers() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("l.exr");
+        let img = gradient(4, 3);
+        let depth = ExrLayer { name: "depth".into(), channels: vec![("Z", vec![2.0; 12])] };
+        write_exr_layers(&p, &img, &[ExrLayer::rgb("light0", &img), depth], &[("scene", "s.ron".into())]).unwrap();
+        assert_eq!(read_image(&p).unwrap(), img, "the image's own channels read as before");
+        let meta = exr::meta::MetaData::read_from_file(&p, false).unwrap();
+        let header = &meta.headers[0];
+        assert_eq!(header.shared_attributes.chromaticities, Some(REC709));
+        let software = header.own_attributes.software_name.as_ref().map(ToString::to_string).unwrap_or_default();
+        assert!(software.starts_with("kasumi "), "{software}");
+        let (layers, attributes) = read_exr_layers(&p).unwrap();
+        assert_eq!(layers.len(), 3);
+        assert_eq!(layers.iter().find(|l| l.name == "depth").unwrap().channels, vec![("Z", vec![2.0; 12])]);
+        assert_eq!(attributes, vec![("scene".to_string(), "s.ron".to_string())]);
+        let short = ExrLayer { name: "bad".into(), channels: vec![("Z", vec![0.0; 5])] };
+        let e = write_exr_layers(&p, &img, &[short], &[]).unwrap_err().to_string();
+        assert!(e.contains("bad") && e.contains("5 values"), "{e}");
     }
 
     #[test]
