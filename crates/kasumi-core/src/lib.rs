@@ -44,7 +44,6 @@
 //! image:
 //!
 //! ```
-//! use kasumi_core::io::image_io::{ToneMap, write_image};
 //! use kasumi_core::{NoProgress, ReferenceSettings, SplatSettings, metrics, reference, render_splat, test_scenes};
 //!
 //! let scene = test_scenes::hg_medium(48, 48);
@@ -54,9 +53,12 @@
 //! assert!(error < 0.1, "{error}");
 //! println!("splat in {:.3} s, {:.2}% from the reference", times.total(), 100.0 * error);
 //!
+//! # #[cfg(feature = "image-files")] {
+//! use kasumi_core::io::image_io::{ToneMap, write_image};
 //! let out = std::env::temp_dir().join("kasumi-doc-hg-medium.png");
 //! write_image(&out, &splat, ToneMap::of(&scene))?;
 //! # std::fs::remove_file(out)?;
+//! # }
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!

@@ -21,7 +21,9 @@
 //!
 //! Sums accumulate in f64, so the numbers do not depend on the image size through rounding.
 
-use glam::{Vec3, Vec4};
+#[cfg(feature = "flip")]
+use glam::Vec3;
+use glam::Vec4;
 use thiserror::Error;
 
 use crate::image::Image;
@@ -54,6 +56,7 @@ pub enum MetricsError {
 
 /// How FLIP sees the images: the tone map's background and exposure, and the viewing distance.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg(feature = "flip")]
 pub struct FlipSettings {
     /// Background composited under both images before tone mapping (linear RGB).
     pub background: Vec3,
@@ -63,6 +66,7 @@ pub struct FlipSettings {
     pub pixels_per_degree: f32,
 }
 
+#[cfg(feature = "flip")]
 impl Default for FlipSettings {
     /// Black background, exposure 0, 67 pixels per degree.
     fn default() -> Self {
@@ -70,6 +74,7 @@ impl Default for FlipSettings {
     }
 }
 
+#[cfg(feature = "flip")]
 impl FlipSettings {
     /// The tone map FLIP sees: always the standard view, so errors compare across scenes.
     fn tone(&self) -> crate::ToneMap {
@@ -79,6 +84,7 @@ impl FlipSettings {
 
 /// The three numbers `kasumi compare` prints.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[cfg(feature = "flip")]
 pub struct Comparison {
     /// [`rel_l2`].
     pub rel_l2: f64,
@@ -162,6 +168,7 @@ pub fn psnr(a: &Image, r: &Image) -> Result<f64, MetricsError> {
 }
 
 /// Mean FLIP error of `a` against `r` on the documented tone map, in `[0, 1]`.
+#[cfg(feature = "flip")]
 pub fn flip_mean(a: &Image, r: &Image, settings: &FlipSettings) -> Result<f64, MetricsError> {
     check_sizes(a, r)?;
     let (w, h) = (r.width(), r.height());
@@ -172,6 +179,7 @@ pub fn flip_mean(a: &Image, r: &Image, settings: &FlipSettings) -> Result<f64, M
 }
 
 /// relL2, PSNR and FLIP mean of `a` against `r`.
+#[cfg(feature = "flip")]
 pub fn compare(a: &Image, r: &Image, flip: &FlipSettings) -> Result<Comparison, MetricsError> {
     Ok(Comparison { rel_l2: rel_l2(a, r)?, psnr_db: psnr(a, r)?, flip_mean: flip_mean(a, r, flip)? })
 }
@@ -287,11 +295,14 @@ mod tests {
         let a = image(4, 3, |_, _| Vec4::ONE);
         let e = rel_l2(&a, &r).unwrap_err();
         assert_eq!(e.to_string(), "image sizes differ: 4×3 vs reference 4×4");
-        assert!(psnr(&a, &r).is_err() && flip_mean(&a, &r, &FlipSettings::default()).is_err());
+        assert!(psnr(&a, &r).is_err());
+        #[cfg(feature = "flip")]
+        assert!(flip_mean(&a, &r, &FlipSettings::default()).is_err());
         let black = image(4, 4, |_, _| Vec4::ZERO);
         assert_eq!(rel_l2(&r, &black), Err(MetricsError::BlackReference));
     }
 
+    #[cfg(feature = "flip")]
     #[test]
     fn flip_is_zero_for_equal_images_and_grows_with_the_difference() {
         let r = image(32, 32, |x, y| Vec4::new(x as f32 / 32.0, y as f32 / 32.0, 0.3, 1.0));

@@ -112,7 +112,7 @@ impl RawQuads {
             .collect();
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("raw quad"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("../../../shaders/raw_quad.wgsl").into()),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../shaders/raw_quad.wgsl").into()),
         });
         let pipeline = ShaderPipeline {
             label: "raw quad",

@@ -56,6 +56,8 @@ pub mod passes;
 pub mod renderer;
 
 pub use compositor::{Compositor, CompositorKind, faster_for};
+// The versions kasumi-gpu is built against, so an engine names the same types: a `wgpu::Device`
+// of another wgpu major version is a different type.
 pub use context::{ADAPTER_ENV, AdapterRequest, GpuContext};
 pub use error::GpuError;
 pub use headless::{DEFAULT_MAX_TILE, HeadlessRenderer};
@@ -63,3 +65,4 @@ pub use passes::{ShaderPipeline, colour_pass, render_target};
 pub use renderer::{
     EngineDepth, SPLAT_SHADER, SplatRenderer, TargetDesc, Tile, clip_from_world, splat_polygon, splat_quad_bounds,
 };
+pub use {glam, kasumi_core, wgpu};

@@ -34,7 +34,7 @@ use crate::error::{GpuError, checked};
 use crate::passes::{ShaderPipeline, colour_pass};
 
 /// The WGSL of the splat pipeline.
-pub const SPLAT_SHADER: &str = include_str!("../../../shaders/splat.wgsl");
+pub const SPLAT_SHADER: &str = include_str!("../shaders/splat.wgsl");
 
 const SPLAT_BYTES: u64 = size_of::<Splat>() as u64;
 const BASIS_BYTES: u64 = size_of::<CellBasis>() as u64;

@@ -50,7 +50,7 @@ pub const MAX_SCENE_BYTES: u64 = 64 << 20;
 pub const VERSION: u32 = 1;
 
 /// The embedded default scene (`assets/default.ron`): what `kasumi` shows without arguments.
-pub const DEFAULT_SCENE: &str = include_str!("../../../assets/default.ron");
+pub const DEFAULT_SCENE: &str = include_str!("../assets/default.ron");
 
 /// The name the embedded default scene has in messages.
 pub const DEFAULT_SCENE_NAME: &str = "<embedded assets/default.ron>";

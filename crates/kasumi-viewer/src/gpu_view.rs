@@ -36,7 +36,7 @@ use kasumi_core::splat::{Compositing, SplatStream};
 use kasumi_gpu::{GpuError, ShaderPipeline, SplatRenderer, TargetDesc, colour_pass};
 
 /// The WGSL of the tone-map pass.
-pub const TONEMAP_SHADER: &str = include_str!("../../../shaders/tonemap.wgsl");
+pub const TONEMAP_SHADER: &str = include_str!("../shaders/tonemap.wgsl");
 
 /// The tone-map uniform; layout matches `Tone` in `shaders/tonemap.wgsl`.
 #[repr(C)]

@@ -23,9 +23,11 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
+#[cfg(feature = "image-files")]
 use glam::{Vec3, Vec4};
 use thiserror::Error;
 
+#[cfg(feature = "image-files")]
 use crate::image::Image;
 
 /// An image file that could not be written or read.
@@ -81,6 +83,7 @@ impl ImageFormat {
 pub use crate::image::ToneMap;
 
 /// Writes `image` to `path` as PNG or EXR by its extension, atomically.
+#[cfg(feature = "image-files")]
 pub fn write_image(path: &Path, image: &Image, tone: ToneMap) -> Result<(), ImageIoError> {
     match ImageFormat::from_path(path)? {
         ImageFormat::Png => write_png(path, image, tone),
@@ -89,6 +92,7 @@ pub fn write_image(path: &Path, image: &Image, tone: ToneMap) -> Result<(), Imag
 }
 
 /// Writes the tone-mapped 8-bit image over `tone.background` as a PNG, atomically.
+#[cfg(feature = "image-files")]
 pub fn write_png(path: &Path, image: &Image, tone: ToneMap) -> Result<(), ImageIoError> {
     use ::image::ImageEncoder;
     let rgb = image.to_display8(tone);
@@ -100,11 +104,13 @@ pub fn write_png(path: &Path, image: &Image, tone: ToneMap) -> Result<(), ImageI
 }
 
 /// Writes the premultiplied linear RGBA as a 32-bit float EXR, atomically.
+#[cfg(feature = "image-files")]
 pub fn write_exr(path: &Path, image: &Image) -> Result<(), ImageIoError> {
     write_exr_layers(path, image, &[], &[])
 }
 
 /// A layer of a layered EXR besides the image: channels `NAME.C` for each channel `C`.
+#[cfg(feature = "image-files")]
 #[derive(Clone, Debug, PartialEq)]
 pub struct ExrLayer {
     /// The layer's name, the channels' prefix.
@@ -113,6 +119,7 @@ pub struct ExrLayer {
     pub channels: Vec<(&'static str, Vec<f32>)>,
 }
 
+#[cfg(feature = "image-files")]
 impl ExrLayer {
     /// The RGB of `image` as layer `name` (its alpha is the image's, so it is left out).
     #[must_use]
@@ -123,6 +130,7 @@ impl ExrLayer {
 }
 
 /// The chromaticities of kasumi's linear RGB: the Rec. 709 / sRGB primaries and D65 white.
+#[cfg(feature = "image-files")]
 const REC709: exr::meta::attribute::Chromaticities = exr::meta::attribute::Chromaticities {
     red: exr::math::Vec2(0.64, 0.33),
     green: exr::math::Vec2(0.30, 0.60),
@@ -134,6 +142,7 @@ const REC709: exr::meta::attribute::Chromaticities = exr::meta::attribute::Chrom
 /// (`light0.R`, `depth.Z`: the channel-name layers every compositor reads), the Rec. 709
 /// chromaticities, `software` naming this kasumi, and each `(key, value)` of `metadata` as a
 /// text attribute `kasumi:key` (characters outside Latin-1 become `?`). Atomically.
+#[cfg(feature = "image-files")]
 pub fn write_exr_layers(
     path: &Path,
     image: &Image,
@@ -186,10 +195,12 @@ pub fn write_exr_layers(
 
 /// The layers and text attributes of an EXR that [`write_exr_layers`] wrote: per layer name
 /// (`""` for the image's own `R`, `G`, `B`, `A`) its channels, and the `kasumi:` attributes.
+#[cfg(feature = "image-files")]
 pub type ExrContents = (Vec<ExrLayer>, Vec<(String, String)>);
 
 /// Reads every channel of an EXR grouped by layer (the prefix before the last `.`), and its
 /// `kasumi:` text attributes: for checking layered output.
+#[cfg(feature = "image-files")]
 pub fn read_exr_layers(path: &Path) -> Result<ExrContents, ImageIoError> {
     use exr::prelude::{FlatSamples, ReadChannels, ReadLayers};
     let format_err = |reason: String| ImageIoError::Format { path: path.to_owned(), reason };
@@ -245,6 +256,7 @@ pub fn read_exr_layers(path: &Path) -> Result<ExrContents, ImageIoError> {
 
 /// Reads an EXR (exactly what [`write_exr`] wrote; a missing alpha channel reads as 1) or a PNG
 /// (sRGB decoded to linear, opaque), by extension.
+#[cfg(feature = "image-files")]
 pub fn read_image(path: &Path) -> Result<Image, ImageIoError> {
     let format_err = |reason: String| ImageIoError::Format { path: path.to_owned(), reason };
     match ImageFormat::from_path(path)? {
@@ -365,6 +377,7 @@ mod tests {
 
     use super::*;
 
+    #[cfg(feature = "image-files")]
     fn gradient(w: u32, h: u32) -> Image {
         let px = (0..h)
             .flat_map(|y| (0..w).map(move |x| Vec4::new(x as f32 * 0.25, y as f32 * 3.0, 0.125, 0.5 + 0.1 * x as f32)))
@@ -372,6 +385,7 @@ mod tests {
         Image::from_pixels(w, h, px).unwrap()
     }
 
+    #[cfg(feature = "image-files")]
     #[test]
     fn exr_round_trips_exactly() {
         let dir = tempfile::tempdir().unwrap();
@@ -382,6 +396,7 @@ mod tests {
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary file is left");
     }
 
+    #[cfg(feature = "image-files")]
     #[test]
     fn exrs_carry_their_primaries_software_and_layers() {
         let dir = tempfile::tempdir().unwrap();
@@ -404,6 +419,7 @@ mod tests {
         assert!(e.contains("bad") && e.contains("5 values"), "{e}");
     }
 
+    #[cfg(feature = "image-files")]
     #[test]
     fn png_is_the_tone_map_over_the_background() {
         let dir = tempfile::tempdir().unwrap();
@@ -453,6 +469,7 @@ mod tests {
         assert_eq!(remove_registered(ours), 0, "a finished write is unregistered");
     }
 
+    #[cfg(feature = "image-files")]
     #[test]
     fn unknown_extensions_are_refused() {
         let e = write_image(Path::new("x.jpg"), &gradient(1, 1), ToneMap::default()).unwrap_err();
