@@ -35,12 +35,13 @@ use kasumi_core::io::input;
 use kasumi_core::io::vdb::{self, VdbError};
 use kasumi_core::io::vol::{VolError, VolGrid};
 use kasumi_core::procedural;
-use kasumi_core::scene::{Camera, Film, Grid, Light, Material, Transform, Volume};
+use kasumi_core::scene::{Camera, Film, Grid, Light, Material, MaterialKind, Phase, Transform, Volume};
 use kasumi_core::{ModelError, Scene};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::generator::Generator;
+use crate::sky::Sky;
 
 /// Largest scene file read (64 MiB): scene files are text that names its grids' files, so a
 /// larger one is not a scene file (or holds a `Raw` grid that belongs in a `.vol` file).
@@ -73,7 +74,7 @@ pub struct SceneFile {
     pub ambient: Vec3,
     /// Lights.
     #[serde(default)]
-    pub lights: Vec<Light>,
+    pub lights: Vec<LightEntry>,
     /// Materials, referred to by `name` from [`VolumeEntry::material`].
     #[serde(default)]
     pub materials: Vec<Material>,
@@ -89,6 +90,38 @@ pub struct SceneFile {
     /// Frames and keyed fields, for a sequence ([`animation`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub animation: Option<Animation>,
+}
+
+/// A light as a scene file writes it: the core's lights, or a sky that the build draws as
+/// many directional lights ([`crate::sky`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum LightEntry {
+    /// A parallel light: `direction` is the way its light travels (any non-zero length; the
+    /// build normalises it), `irradiance` its RGB irradiance on a surface facing it.
+    Directional {
+        /// Travel direction.
+        direction: Vec3,
+        /// Irradiance, linear RGB.
+        irradiance: Vec3,
+    },
+    /// A point light of RGB `intensity`; `Li = intensity / r²`.
+    Point {
+        /// World position.
+        position: Vec3,
+        /// Radiant intensity, linear RGB.
+        intensity: Vec3,
+    },
+    /// Light from the whole sphere of directions.
+    Sky(Sky),
+}
+
+impl From<Light> for LightEntry {
+    fn from(light: Light) -> Self {
+        match light {
+            Light::Directional { direction, irradiance } => Self::Directional { direction, irradiance },
+            Light::Point { position, intensity } => Self::Point { position, intensity },
+        }
+    }
 }
 
 /// A named grid.
@@ -568,7 +601,8 @@ impl SceneFile {
             grids,
             materials: self.materials.clone(),
             volumes,
-            lights: self.lights.iter().map(normalised).collect(),
+            // Set below, once the generators' materials tell a sky how many directions it needs.
+            lights: Vec::new(),
             ambient: self.ambient,
             background: self.background,
             camera: self.camera,
@@ -585,6 +619,10 @@ impl SceneFile {
             over(format!("generators[{i}]"), used)?;
             made_by.push(first..scene.volumes.len());
         }
+        // The file's lights come first, then those the generators made.
+        let generated = std::mem::take(&mut scene.lights);
+        scene.lights = self.core_lights(&scene.materials).map_err(model)?;
+        scene.lights.extend(generated);
         scene.validate().map_err(|e| model(self.in_file_terms(e, &from_entry, &made_by)))?;
         Ok(scene)
     }
@@ -649,14 +687,38 @@ impl SceneFile {
     }
 }
 
-/// Directional lights may be written with any non-zero direction: it is normalised here (a
-/// zero or non-finite one is left for [`Scene::validate`] to report).
-fn normalised(light: &Light) -> Light {
-    match *light {
-        Light::Directional { direction, irradiance } if direction.length() > 0.0 && direction.is_finite() => {
-            Light::Directional { direction: direction.normalize(), irradiance }
+impl SceneFile {
+    /// The file's lights as the core's, for a scene of `materials`: directional lights
+    /// normalised (a zero or non-finite direction is left for [`Scene::validate`] to report),
+    /// each sky as the directional lights its error budget asks for given the materials'
+    /// phase functions ([`Sky::directions_for`]).
+    pub fn core_lights(&self, materials: &[Material]) -> Result<Vec<Light>, ModelError> {
+        let phases: Vec<Phase> = materials
+            .iter()
+            .filter_map(|m| match m.kind {
+                MaterialKind::Phase { phase, .. } => Some(phase),
+                _ => None,
+            })
+            .collect();
+        let mut lights = Vec::with_capacity(self.lights.len());
+        for (i, entry) in self.lights.iter().enumerate() {
+            match *entry {
+                LightEntry::Directional { direction, irradiance } => {
+                    let unit = if direction.length() > 0.0 && direction.is_finite() {
+                        direction.normalize()
+                    } else {
+                        direction
+                    };
+                    lights.push(Light::Directional { direction: unit, irradiance });
+                }
+                LightEntry::Point { position, intensity } => lights.push(Light::Point { position, intensity }),
+                LightEntry::Sky(sky) => {
+                    sky.validate(&format!("lights[{i}]"))?;
+                    lights.extend(sky.lights(sky.directions_for(&phases)));
+                }
+            }
         }
-        l => l,
+        Ok(lights)
     }
 }
 

@@ -37,6 +37,7 @@ pub mod generator;
 pub mod lightning;
 pub mod mitsuba;
 pub mod noise;
+pub mod sky;
 
 pub use file::{SceneFile, SceneFileError};
 pub use generator::Generator;

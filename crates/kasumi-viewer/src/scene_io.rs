@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use kasumi_core::Scene;
 use kasumi_core::scene::{Material, MaterialKind, Phase};
 use kasumi_scenes::cloud;
-use kasumi_scenes::file::{self, SceneFile, SceneFileError};
+use kasumi_scenes::file::{self, LightEntry, SceneFile, SceneFileError};
 use kasumi_scenes::generator::Generator;
 
 use crate::ViewerError;
@@ -57,7 +57,12 @@ pub fn edited_file(file: &SceneFile, edited: &Scene, size: [u32; 2]) -> (SceneFi
     out.film = kasumi_core::scene::Film { width: size[0], height: size[1], ..edited.film };
     out.ambient = edited.ambient;
     out.background = edited.background;
-    out.lights.clone_from(&edited.lights);
+    // The file's own lights stay as written (a sky stays a sky, generators' lights stay the
+    // generators') unless an edit changed them; then the edited lights are written one by one.
+    let own = file.core_lights(&edited.materials).ok();
+    if own.as_ref().is_none_or(|own| !edited.lights.starts_with(own)) {
+        out.lights = edited.lights.iter().map(|l| LightEntry::from(*l)).collect();
+    }
     let own = out.materials.len().min(edited.materials.len());
     out.materials.clone_from_slice(&edited.materials[..own]);
     let mut lost = Vec::new();

@@ -593,3 +593,24 @@ fn the_viewer_shows_each_frame_of_a_sequence() {
     let e = scene_io::frame(&loaded.file, loaded.path.as_deref(), 3).unwrap_err().to_string();
     assert!(e.contains("seq.ron") && e.contains("outside the scene's frames 1..=2"), "{e}");
 }
+
+/// Saving keeps the file's own lights as written, so a sky stays one `Sky` entry, until a
+/// light is edited; then the edited directional lights are written one by one.
+#[test]
+fn saving_keeps_a_sky_unless_a_light_was_edited() {
+    let text = r#"(version: 1, film: (width: 16, height: 12),
+        camera: (position: (0, 0, 5), target: (0, 0, 0), up: (0, 1, 0), projection: Perspective(fov_y_deg: 40)),
+        lights: [Sky(zenith: (0.3, 0.5, 1.0), horizon: (1, 1, 1), directions: Some(16))],
+        materials: [(name: "m", gamma: 1.0, kind: Phase(albedo: (0.8, 0.8, 0.8), phase: Isotropic))],
+        grids: [(name: "g", source: Constant(dims: (2, 2, 2), density: 1.0))],
+        volumes: [(grid: "g", material: "m", transform: (size: (1, 1, 1)))])"#;
+    let file = kasumi_scenes::file::parse(text, std::path::Path::new("sky.ron")).unwrap();
+    let mut scene = file.build(std::path::Path::new("sky.ron")).unwrap();
+    assert_eq!(scene.lights.len(), 8, "the 8 directions above the black ground");
+    let (kept, _) = scene_io::edited_file(&file, &scene, [16, 12]);
+    assert_eq!(kept.lights, file.lights);
+    scene.lights.pop();
+    let (edited, _) = scene_io::edited_file(&file, &scene, [16, 12]);
+    assert_eq!(edited.lights.len(), 7);
+    assert!(matches!(edited.lights[0], kasumi_scenes::file::LightEntry::Directional { .. }));
+}

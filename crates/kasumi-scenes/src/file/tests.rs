@@ -198,7 +198,7 @@ fn the_temperature_material_of_the_docs_table_parses() {
     let kind = &docs[start..start + docs[start..].find('`').unwrap()];
     let text = minimal("").replace("kind: Phase(albedo: (0.5, 0.5, 0.5), phase: Isotropic)", &format!("kind: {kind}"));
     let file = parse(&text, Path::new("scene.ron")).unwrap_or_else(|e| panic!("{kind}: {e}"));
-    assert!(matches!(file.materials[0].kind, kasumi_core::scene::MaterialKind::Temperature { .. }));
+    assert!(matches!(file.materials[0].kind, MaterialKind::Temperature { .. }));
 }
 
 /// The build's error for `text` within `limit` bytes.
@@ -313,7 +313,7 @@ fn tracks_interpolate_numbers_and_hold_everything_else() {
     assert_eq!(at(1).camera.position, Vec3::new(0.0, 0.0, 5.0));
     assert_eq!(at(2).camera.position, Vec3::new(1.0, 0.0, 4.0));
     assert_eq!(at(5).camera.position, Vec3::new(4.0, 0.0, 1.0));
-    let Light::Directional { irradiance, .. } = at(1).lights[0] else { panic!() };
+    let LightEntry::Directional { irradiance, .. } = at(1).lights[0] else { panic!() };
     assert_eq!(irradiance, Vec3::splat(2.0), "one key holds everywhere");
     let Generator::Explosion(p) = &at(4).generators[0] else { panic!() };
     assert_eq!((p.time, p.seed), (1.5, 7), "integers round");
