@@ -687,19 +687,23 @@ impl SceneFile {
     }
 }
 
+/// Most lights a file may come to once its skies are drawn as directional lights.
+pub const MAX_LIGHTS: usize = 4096;
+
 impl SceneFile {
     /// The file's lights as the core's, for a scene of `materials`: directional lights
     /// normalised (a zero or non-finite direction is left for [`Scene::validate`] to report),
     /// each sky as the directional lights its error budget asks for given the materials'
     /// phase functions ([`Sky::directions_for`]).
     pub fn core_lights(&self, materials: &[Material]) -> Result<Vec<Light>, ModelError> {
-        let phases: Vec<Phase> = materials
-            .iter()
-            .filter_map(|m| match m.kind {
-                MaterialKind::Phase { phase, .. } => Some(phase),
-                _ => None,
-            })
-            .collect();
+        let mut phases: Vec<Phase> = Vec::new();
+        for m in materials {
+            if let MaterialKind::Phase { phase, .. } = m.kind
+                && !phases.contains(&phase)
+            {
+                phases.push(phase);
+            }
+        }
         let mut lights = Vec::with_capacity(self.lights.len());
         for (i, entry) in self.lights.iter().enumerate() {
             match *entry {
@@ -716,6 +720,15 @@ impl SceneFile {
                     sky.validate(&format!("lights[{i}]"))?;
                     lights.extend(sky.lights(sky.directions_for(&phases)));
                 }
+            }
+            if lights.len() > MAX_LIGHTS {
+                return Err(ModelError::new(
+                    format!("lights[{i}]"),
+                    format!(
+                        "the lights come to {} (skies count their directions), above {MAX_LIGHTS}: each is a light pass; use fewer or give skies fewer directions",
+                        lights.len()
+                    ),
+                ));
             }
         }
         Ok(lights)

@@ -378,3 +378,13 @@ fn grid_paths_take_the_frame_number() {
     let e = file.at_frame(3).unwrap_err().to_string();
     assert!(e.contains("outside"), "{e}");
 }
+
+#[test]
+fn skies_count_their_directions_towards_the_light_limit() {
+    let sky = "Sky(zenith: (1, 1, 1), horizon: (1, 1, 1), ground: (1, 1, 1), directions: Some(1024))";
+    let skies = [sky; 5].join(", ");
+    let e = err(&minimal(&format!("lights: [{skies}]")));
+    assert!(e.contains("lights[4]") && e.contains("5120") && e.contains("4096"), "{e}");
+    let file = parse(&minimal(&format!("lights: [{sky}]")), Path::new("s.ron")).unwrap();
+    assert_eq!(file.build(Path::new("s.ron")).unwrap().lights.len(), 1024);
+}
