@@ -94,7 +94,7 @@ pub struct SceneFile {
 
 /// A light as a scene file writes it: the core's lights, or a sky that the build draws as
 /// many directional lights ([`crate::sky`]).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum LightEntry {
     /// A parallel light: `direction` is the way its light travels (any non-zero length; the
     /// build normalises it), `irradiance` its RGB irradiance on a surface facing it.
@@ -621,7 +621,7 @@ impl SceneFile {
         }
         // The file's lights come first, then those the generators made.
         let generated = std::mem::take(&mut scene.lights);
-        scene.lights = self.core_lights(&scene.materials).map_err(model)?;
+        scene.lights = self.core_lights(&scene.materials, base).map_err(model)?;
         scene.lights.extend(generated);
         scene.validate().map_err(|e| model(self.in_file_terms(e, &from_entry, &made_by)))?;
         Ok(scene)
@@ -694,8 +694,9 @@ impl SceneFile {
     /// The file's lights as the core's, for a scene of `materials`: directional lights
     /// normalised (a zero or non-finite direction is left for [`Scene::validate`] to report),
     /// each sky as the directional lights its error budget asks for given the materials'
-    /// phase functions ([`Sky::directions_for`]).
-    pub fn core_lights(&self, materials: &[Material]) -> Result<Vec<Light>, ModelError> {
+    /// phase functions ([`crate::sky::LoadedSky::directions_for`]), its image read relative to
+    /// `base` (the scene file's folder).
+    pub fn core_lights(&self, materials: &[Material], base: &Path) -> Result<Vec<Light>, ModelError> {
         let mut phases: Vec<Phase> = Vec::new();
         for m in materials {
             if let MaterialKind::Phase { phase, .. } = m.kind
@@ -706,8 +707,8 @@ impl SceneFile {
         }
         let mut lights = Vec::with_capacity(self.lights.len());
         for (i, entry) in self.lights.iter().enumerate() {
-            match *entry {
-                LightEntry::Directional { direction, irradiance } => {
+            match entry {
+                &LightEntry::Directional { direction, irradiance } => {
                     let unit = if direction.length() > 0.0 && direction.is_finite() {
                         direction.normalize()
                     } else {
@@ -715,9 +716,9 @@ impl SceneFile {
                     };
                     lights.push(Light::Directional { direction: unit, irradiance });
                 }
-                LightEntry::Point { position, intensity } => lights.push(Light::Point { position, intensity }),
+                &LightEntry::Point { position, intensity } => lights.push(Light::Point { position, intensity }),
                 LightEntry::Sky(sky) => {
-                    sky.validate(&format!("lights[{i}]"))?;
+                    let sky = sky.load(base, &format!("lights[{i}]"))?;
                     lights.extend(sky.lights(sky.directions_for(&phases)));
                 }
             }

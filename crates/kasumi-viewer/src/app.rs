@@ -300,13 +300,16 @@ impl ViewerApp {
                 Err(e) => self.message = Some(e.to_string()),
             },
             Action::SaveScene(path) => {
-                self.message = Some(match scene_io::save(&path, &self.file, &self.state.scene, self.view_size) {
-                    Ok(lost) if lost.is_empty() => format!("saved {}", path.display()),
-                    Ok(lost) => {
-                        format!("saved {}; edits of material(s) {} are not kept", path.display(), lost.join(", "))
-                    }
-                    Err(e) => e.to_string(),
-                });
+                let origin =
+                    self.state.path.clone().unwrap_or_else(|| PathBuf::from(kasumi_scenes::file::DEFAULT_SCENE_NAME));
+                self.message =
+                    Some(match scene_io::save(&path, &self.file, &origin, &self.state.scene, self.view_size) {
+                        Ok(lost) if lost.is_empty() => format!("saved {}", path.display()),
+                        Ok(lost) => {
+                            format!("saved {}; edits of material(s) {} are not kept", path.display(), lost.join(", "))
+                        }
+                        Err(e) => e.to_string(),
+                    });
             }
             Action::SaveImage(path) => {
                 let s = &self.state.scene;

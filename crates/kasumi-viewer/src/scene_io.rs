@@ -49,9 +49,9 @@ pub fn frame(file: &SceneFile, path: Option<&Path>, frame: u32) -> Result<Scene,
     framed.build_within(&origin, file::default_memory_limit()).map_err(ViewerError::Scene)
 }
 
-/// Writes `edited` (built from `file`) back into a copy of `file`, seen at `size`. Returns the
-/// file and the names of material edits that could not be kept.
-pub fn edited_file(file: &SceneFile, edited: &Scene, size: [u32; 2]) -> (SceneFile, Vec<String>) {
+/// Writes `edited` (built from `file`, read from `origin`) back into a copy of `file`, seen at
+/// `size`. Returns the file and the names of material edits that could not be kept.
+pub fn edited_file(file: &SceneFile, origin: &Path, edited: &Scene, size: [u32; 2]) -> (SceneFile, Vec<String>) {
     let mut out = file.clone();
     out.camera = edited.camera;
     out.film = kasumi_core::scene::Film { width: size[0], height: size[1], ..edited.film };
@@ -59,7 +59,7 @@ pub fn edited_file(file: &SceneFile, edited: &Scene, size: [u32; 2]) -> (SceneFi
     out.background = edited.background;
     // The file's own lights stay as written (a sky stays a sky, generators' lights stay the
     // generators') unless an edit changed them; then the edited lights are written one by one.
-    let own = file.core_lights(&edited.materials).ok();
+    let own = file.core_lights(&edited.materials, origin.parent().unwrap_or(Path::new(""))).ok();
     if own.as_ref().is_none_or(|own| !edited.lights.starts_with(own)) {
         out.lights = edited.lights.iter().map(|l| LightEntry::from(*l)).collect();
     }
@@ -102,9 +102,16 @@ fn write_back(generator: &mut Generator, m: &Material) -> bool {
     }
 }
 
-/// Saves the edited scene to `path` as RON; the message lists material edits it cannot keep.
-pub fn save(path: &Path, file: &SceneFile, edited: &Scene, size: [u32; 2]) -> Result<Vec<String>, ViewerError> {
-    let (out, lost) = edited_file(file, edited, size);
+/// Saves the edited scene (built from `file`, read from `origin`) to `path` as RON; the
+/// message lists material edits it cannot keep.
+pub fn save(
+    path: &Path,
+    file: &SceneFile,
+    origin: &Path,
+    edited: &Scene,
+    size: [u32; 2],
+) -> Result<Vec<String>, ViewerError> {
+    let (out, lost) = edited_file(file, origin, edited, size);
     let text = out.to_ron();
     // Parse it back before writing, so a file the viewer cannot read is never written.
     file::parse(&text, path).map_err(ViewerError::Scene)?;

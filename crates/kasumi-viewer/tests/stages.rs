@@ -342,7 +342,8 @@ fn saving_round_trips_the_edits() {
     s.scene.materials[0].gamma = 4.0;
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("edited.ron");
-    let lost = scene_io::save(&path, &loaded.file, &s.scene, [320, 200]).expect("saves");
+    let origin = loaded.path.clone().unwrap_or_default();
+    let lost = scene_io::save(&path, &loaded.file, &origin, &s.scene, [320, 200]).expect("saves");
     assert!(lost.is_empty(), "{lost:?}");
     let back = kasumi_scenes::file::load(&path).expect("reloads");
     assert_eq!(back.camera, s.scene.camera);
@@ -607,10 +608,11 @@ fn saving_keeps_a_sky_unless_a_light_was_edited() {
     let file = kasumi_scenes::file::parse(text, std::path::Path::new("sky.ron")).unwrap();
     let mut scene = file.build(std::path::Path::new("sky.ron")).unwrap();
     assert_eq!(scene.lights.len(), 8, "the 8 directions above the black ground");
-    let (kept, _) = scene_io::edited_file(&file, &scene, [16, 12]);
+    let origin = std::path::Path::new("sky.ron");
+    let (kept, _) = scene_io::edited_file(&file, origin, &scene, [16, 12]);
     assert_eq!(kept.lights, file.lights);
     scene.lights.pop();
-    let (edited, _) = scene_io::edited_file(&file, &scene, [16, 12]);
+    let (edited, _) = scene_io::edited_file(&file, origin, &scene, [16, 12]);
     assert_eq!(edited.lights.len(), 7);
     assert!(matches!(edited.lights[0], kasumi_scenes::file::LightEntry::Directional { .. }));
 }

@@ -44,7 +44,9 @@ fn numeric_edits_match_a_direct_render_of_the_saved_scene() {
     };
     common::check_backend(test, &backend);
     let view = common::read_png(&shot);
-    let lost = scene_io::save(&saved, &loaded.file, &state.scene, [view.width(), view.height()]).expect("saves");
+    let origin = loaded.path.clone().unwrap_or_default();
+    let lost =
+        scene_io::save(&saved, &loaded.file, &origin, &state.scene, [view.width(), view.height()]).expect("saves");
     assert!(lost.is_empty(), "material edits lost: {lost:?}");
     let scene = kasumi_scenes::file::load(&saved).expect("the saved scene loads");
     assert_eq!((scene.film.width, scene.film.height), (view.width(), view.height()));

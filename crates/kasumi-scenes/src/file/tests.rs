@@ -388,3 +388,29 @@ fn skies_count_their_directions_towards_the_light_limit() {
     let file = parse(&minimal(&format!("lights: [{sky}]")), Path::new("s.ron")).unwrap();
     assert_eq!(file.build(Path::new("s.ron")).unwrap().lights.len(), 1024);
 }
+
+#[test]
+fn an_image_sky_is_read_relative_to_the_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("env")).unwrap();
+    // 16×8 lat-long: black, with the top row (straight up) at radiance 4.
+    let pixels = (0..8)
+        .flat_map(|y| (0..16).map(move |_| if y == 0 { glam::Vec4::new(4.0, 4.0, 4.0, 1.0) } else { glam::Vec4::W }));
+    let image = kasumi_core::Image::from_pixels(16, 8, pixels.collect()).unwrap();
+    kasumi_core::io::image_io::write_exr(&dir.path().join("env/sky.exr"), &image).unwrap();
+    let scene_path = dir.path().join("s.ron");
+    let text = minimal("lights: [Sky(image: \"env/sky.exr\", strength: 0.5, directions: Some(32))]");
+    let scene = parse(&text, &scene_path).unwrap().build(&scene_path).unwrap();
+    // The top row covers 2π(1 − cos(π/8)) sr; all of it arrives from above.
+    let expected = 0.5 * 4.0 * 2.0 * std::f32::consts::PI * (1.0 - (std::f32::consts::PI / 8.0).cos());
+    let mut sum = Vec3::ZERO;
+    for light in &scene.lights {
+        let Light::Directional { direction, irradiance } = *light else { panic!() };
+        assert!(direction.y < 0.0, "only light from above: {direction}");
+        sum += irradiance;
+    }
+    assert!(scene.lights.len() < 32, "black directions are left out");
+    assert!((sum.x - expected).abs() < 0.01 * expected, "{sum} vs {expected}");
+    let e = err(&minimal("lights: [Sky(image: \"env/none.exr\")]"));
+    assert!(e.contains("lights[0].image") && e.contains("none.exr"), "{e}");
+}
