@@ -167,6 +167,24 @@ fn the_gpu_backend_matches_the_cpu_compositor() {
     let (a, r) = (read_image(&gpu).unwrap(), read_image(&cpu).unwrap());
     let rel = kasumi::core::metrics::rel_l2(&a, &r).unwrap();
     assert!(rel < 0.01, "GPU vs CPU compositor relL2 {rel}");
+
+    // Layers composited on the GPU add up to the GPU's image as on the CPU.
+    let layered = dir.path().join("layers.exr");
+    let out = kasumi(&["render", s(&scene), "-o", s(&layered), "--backend", "gpu", "--layers", "lights,ambient"]);
+    assert!(out.status.success(), "{}", out.stderr);
+    let image = read_image(&layered).unwrap();
+    let (layers, _) = kasumi::core::io::image_io::read_exr_layers(&layered).unwrap();
+    let channel = |layer: &str, c: &str| {
+        let l = layers.iter().find(|l| l.name == layer).unwrap_or_else(|| panic!("no layer {layer}"));
+        l.channels.iter().find(|(n, _)| *n == c).unwrap().1.clone()
+    };
+    for (c, name) in ["R", "G", "B"].iter().enumerate() {
+        let (light, ambient) = (channel("light0", name), channel("ambient", name));
+        for (p, px) in image.pixels().iter().enumerate() {
+            let sum = light[p] + ambient[p];
+            assert!((sum - px[c]).abs() <= 1e-5, "{name} at {p}: layers {sum} vs image {}", px[c]);
+        }
+    }
 }
 
 #[test]
