@@ -109,7 +109,6 @@ fn apply_tracks(file: &mut SceneFile, tracks: &Tracks, frame: u32) -> Result<(),
         if tracks.keys().any(|p| p.starts_with("grids")) { Vec::new() } else { std::mem::take(&mut file.grids) };
     let json_error = |field: &str, e: serde_json::Error| ModelError::new(field, e.to_string());
     let mut tree = serde_json::to_value(&*file).map_err(|e| json_error("animation", e))?;
-    let original = tree.clone();
     let mut values = Vec::with_capacity(tracks.len());
     for (path, keys) in tracks {
         let value = value_at(keys, frame).map_err(|why| ModelError::new(named(path), why))?;
@@ -122,7 +121,8 @@ fn apply_tracks(file: &mut SceneFile, tracks: &Tracks, frame: u32) -> Result<(),
     let mut framed: SceneFile = match serde_json::from_value(tree) {
         Ok(f) => f,
         Err(e) => {
-            // Name the first track whose value alone breaks the file.
+            // Name the first track whose value alone breaks the file (`file` is still unchanged).
+            let original = serde_json::to_value(&*file).map_err(|e| json_error("animation", e))?;
             for (path, value) in &values {
                 let mut alone = original.clone();
                 *field_mut(&mut alone, path, true).map_err(|why| ModelError::new(named(path), why))? = value.clone();
