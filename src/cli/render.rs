@@ -340,7 +340,6 @@ fn render_frame(args: &Args, scene_file: &SceneFile, frame: u32, start: Instant,
     match layers {
         Some(layers) => {
             let metadata = exr_metadata(args, &scene, frame);
-            let metadata: Vec<(&str, String)> = metadata.iter().map(|(k, v)| (*k, v.clone())).collect();
             image_io::write_exr_layers(&output, &image, &layers, &metadata)?;
         }
         None => image_io::write_image(&output, &image, ToneMap::of(&scene))?,
