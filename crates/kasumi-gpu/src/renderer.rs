@@ -23,6 +23,7 @@
 //! colour `C` it yields `rgb + T·C` (alpha `a + T·a_dst`), which is the physically right
 //! composite of the volume in front of that surface.
 
+use std::mem::offset_of;
 use std::num::NonZeroU64;
 
 use bytemuck::{Pod, Zeroable};
@@ -321,21 +322,7 @@ impl SplatRenderer {
             return Err(GpuError::Target(format!("tile size {}×{} must be at least 1×1", tile.size[0], tile.size[1])));
         }
         let world_from_clip = match (&self.depth_layout, depth) {
-            (Some(layout), Some(d)) => {
-                let inverse = d.clip_from_world.inverse();
-                if !inverse.is_finite() {
-                    return Err(GpuError::Target("EngineDepth::clip_from_world is not invertible".into()));
-                }
-                self.depth_bind_group = Some(device.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("kasumi engine depth"),
-                    layout,
-                    entries: &[wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: wgpu::BindingResource::TextureView(d.view),
-                    }],
-                }));
-                inverse
-            }
+            (Some(_), Some(d)) => self.bind_depth(device, d)?,
             (None, None) => Mat4::IDENTITY,
             (Some(_), None) => {
                 return Err(GpuError::Target(
@@ -360,6 +347,42 @@ impl SplatRenderer {
             self.bases = None;
             self.chunks.clear();
         })
+    }
+
+    /// Points the prepared stream at another depth buffer of the same camera (an engine that
+    /// allocates its depth texture per frame, or resizes it), without uploading the stream
+    /// again. The target must have been made with [`TargetDesc::engine_depth`].
+    pub fn set_engine_depth(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        depth: EngineDepth<'_>,
+    ) -> Result<(), GpuError> {
+        if self.depth_layout.is_none() {
+            return Err(GpuError::Target("set_engine_depth on a target made without engine_depth".into()));
+        }
+        let during = || "binding the engine's depth buffer".to_owned();
+        let world_from_clip = checked(device, during, || self.bind_depth(device, depth))??;
+        let offset = offset_of!(ViewUniform, world_from_clip) as u64;
+        queue.write_buffer(&self.uniform, offset, bytemuck::bytes_of(&world_from_clip.to_cols_array_2d()));
+        Ok(())
+    }
+
+    /// Binds `depth` for the next draws and returns the inverse of its projection.
+    fn bind_depth(&mut self, device: &wgpu::Device, depth: EngineDepth<'_>) -> Result<Mat4, GpuError> {
+        let Some(layout) = &self.depth_layout else {
+            return Err(GpuError::Target("the target was made without engine_depth".into()));
+        };
+        let inverse = depth.clip_from_world.inverse();
+        if !inverse.is_finite() {
+            return Err(GpuError::Target("EngineDepth::clip_from_world is not invertible".into()));
+        }
+        self.depth_bind_group = Some(device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("kasumi engine depth"),
+            layout,
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(depth.view) }],
+        }));
+        Ok(inverse)
     }
 
     fn upload_bases(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, bases: &[CellBasis]) {

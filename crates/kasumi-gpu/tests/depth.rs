@@ -154,3 +154,43 @@ fn a_surface_through_a_splat_keeps_exactly_the_half_in_front() {
     let got = img.get(16, 16).x;
     assert!((got - expected).abs() < 1e-4, "half-cut splat: {got}, expected {expected}");
 }
+
+#[test]
+fn a_new_depth_buffer_replaces_the_old_without_a_new_upload() {
+    let Some(engine) = context() else { return };
+    let device = &engine.device;
+    let view = perspective(Vec3::new(0.0, 0.0, 3.0), 40.0, 96, 64);
+    let mut stream = SplatStream::default();
+    cloud(&mut stream, Vec3::new(-0.5, 0.0, -0.5), Vec3::new(1.0, 0.7, 0.4));
+    cloud(&mut stream, Vec3::new(0.5, 0.0, 0.5), Vec3::new(0.4, 0.8, 1.0));
+    sort_back_to_front(&view, &mut stream);
+    let clip = clip_from_world(&view, 0.1, 100.0);
+    let format = wgpu::TextureFormat::Rgba32Float;
+    // A surface at z = 0 across the whole view: it hides the cloud behind it only.
+    let corners =
+        [Vec3::new(-3.0, -3.0, 0.0), Vec3::new(3.0, -3.0, 0.0), Vec3::new(-3.0, 3.0, 0.0), Vec3::new(3.0, 3.0, 0.0)];
+    let quad = opaque::OpaqueQuad::new(device, format, clip, corners, Vec4::new(0.1, 0.2, 0.3, 1.0));
+    let frame = Frame::new(device, &view, format);
+    let expected = frame.draw(&engine, &quad, Some(&frame.depth_tested(&engine, &view, clip, &stream)));
+
+    // Prepared against another frame's depth buffer (and another projection), then pointed at
+    // this frame's: the same pixels as preparing against this one.
+    let other = Frame::new(device, &view, format);
+    let mut kasumi = other.depth_tested(&engine, &view, clip_from_world(&view, 0.5, 10.0), &stream);
+    let uploaded = kasumi.prepared_splats();
+    let stale = frame.draw(&engine, &quad, Some(&kasumi));
+    assert_ne!(stale.pixels(), expected.pixels(), "the other depth buffer must change the image (the test can fail)");
+    kasumi
+        .set_engine_depth(device, &engine.queue, EngineDepth { view: &frame.depth_view, clip_from_world: clip })
+        .expect("rebind");
+    assert_eq!(kasumi.prepared_splats(), uploaded);
+    let got = frame.draw(&engine, &quad, Some(&kasumi));
+    assert_eq!(got.pixels(), expected.pixels());
+
+    // Without engine depth there is nothing to rebind.
+    let desc = TargetDesc { format, blend: wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING, engine_depth: false };
+    let mut plain = SplatRenderer::new(device, &desc);
+    let rebind =
+        plain.set_engine_depth(device, &engine.queue, EngineDepth { view: &frame.depth_view, clip_from_world: clip });
+    assert!(rebind.is_err());
+}
