@@ -336,3 +336,39 @@ fn exr_layers_add_up_to_the_image() {
     let o = kasumi(&["render", s(&scene), "-o", s(&layered), "--layers", "shadows"]);
     assert!(!o.status.success() && o.stderr.contains("is not a layer"), "{}", o.stderr);
 }
+
+#[test]
+fn a_cloud_of_many_particles_is_merged_unless_asked_not_to() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("cloud.ron");
+    // The paper's cloud's camera and light, with 3,000 particles of 8³ cells.
+    let paper = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cloud.ron")).unwrap();
+    let start = paper.find("generators:").expect("cloud.ron has generators");
+    let end = start + paper[start..].find("\n    ],").expect("the generator list ends") + "\n    ],".len();
+    let small = format!(
+        "{}generators: [Cloud(particles: 3000, template_resolution: 8)],{}",
+        &paper[..start],
+        &paper[end..].trim_start_matches(',')
+    );
+    std::fs::write(&scene, small).unwrap();
+    let run = |extra: &[&str]| {
+        let (exr, stats) = (dir.path().join("c.exr"), dir.path().join("s.json"));
+        let mut args = vec!["render", s(&scene), "-o", s(&exr), "--size", "128x96", "--stats", s(&stats)];
+        args.extend_from_slice(extra);
+        let out = kasumi(&args);
+        assert!(out.status.success(), "{}", out.stderr);
+        let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+        (out.stderr, json["splat"]["merge"].clone())
+    };
+    let (said, merge) = run(&[]);
+    assert_eq!((merge["groups"].as_u64(), merge["instances"].as_u64()), (Some(1), Some(3000)), "{merge}");
+    assert!(merge["clumping"].as_f64().unwrap() < 0.01, "{merge}");
+    assert!(said.contains("merged 3000 instances") && said.contains("--merge off"), "{said}");
+    let (said, merge) = run(&["--merge", "off"]);
+    assert_eq!(merge["groups"].as_u64(), Some(0), "{merge}");
+    assert!(!said.contains("merged"), "{said}");
+    let (_, merge) = run(&["--merge", "32"]);
+    assert_eq!(merge["groups"].as_u64(), Some(1), "{merge}");
+    let out = kasumi(&["render", s(&scene), "-o", "x.exr", "--merge", "1"]);
+    assert!(!out.status.success() && out.stderr.contains("auto, off or a number of cells"), "{}", out.stderr);
+}

@@ -28,7 +28,7 @@ use kasumi_core::Image;
 use kasumi_core::io::image_io::{self, ImageFormat, ToneMap};
 use kasumi_core::light_pass::LightPassSettings;
 use kasumi_core::lod::LightLevels;
-use kasumi_core::merge::MergeSettings;
+use kasumi_core::merge::{self, MergeSettings};
 use kasumi_core::occlusion::OcclusionSettings;
 use kasumi_core::pipeline::{self, Quality, SplatSettings};
 use kasumi_core::predict;
@@ -95,10 +95,12 @@ pub struct Args {
     /// times the brightest source hidden; docs/lod.md §2).
     #[arg(long, value_parser = parse_occlusion, value_name = "off|ε")]
     pub occlusion: Option<Culling>,
-    /// Splat: merge each group of many instances of one material into one grid of this many
-    /// cells along its longest axis (level of detail across instances; docs/lod.md §5).
-    #[arg(long, value_name = "CELLS")]
-    pub merge: Option<u32>,
+    /// Splat: merge each group of many instances of one material into one grid (level of
+    /// detail across instances; docs/lod.md §5). `auto` (the default; off with --paper-mode):
+    /// cells of about a pixel where the group is nearest, only where that draws less and the
+    /// group is not clumped; `off`; or the cells along the group's longest axis, always.
+    #[arg(long, value_parser = parse_merge, value_name = "auto|off|CELLS")]
+    pub merge: Option<MergeArg>,
     /// Splat: the level the light pass draws each instance at. `separate` (the default) from
     /// the shadow texel at the finest cell, whatever the camera; `follow-view` no finer than
     /// the view draws (faster where the view draws coarse levels, less accurate there;
@@ -231,6 +233,29 @@ pub fn parse_occlusion(s: &str) -> Result<Culling, String> {
     match s.trim().parse::<f32>() {
         Ok(e) if e > 0.0 && e < 1.0 => Ok(Culling(Some(e))),
         _ => Err(format!("{s:?} is not off or an ε in (0, 1) such as 0.001")),
+    }
+}
+
+/// `--merge`: automatic, off, or a fixed number of cells.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MergeArg {
+    /// [`merge::auto_merge`] for the scene and film.
+    Auto,
+    /// No merging.
+    Off,
+    /// This many cells along each group's longest axis, however clumped.
+    Cells(u32),
+}
+
+/// Parses `auto`, `off` or a cell count in 2..=1024.
+pub fn parse_merge(s: &str) -> Result<MergeArg, String> {
+    match s.trim().to_ascii_lowercase().as_str() {
+        "auto" => Ok(MergeArg::Auto),
+        "off" => Ok(MergeArg::Off),
+        t => match t.parse::<u32>() {
+            Ok(n) if (2..=1024).contains(&n) => Ok(MergeArg::Cells(n)),
+            _ => Err(format!("{s:?} is not auto, off or a number of cells from 2 to 1024 such as 256")),
+        },
     }
 }
 
@@ -408,8 +433,9 @@ fn reference_settings(args: &Args) -> ReferenceSettings {
     ReferenceSettings { spp: args.spp.unwrap_or(defaults.spp), step: args.step.unwrap_or(defaults.step), ..defaults }
 }
 
-/// The splat settings `args` ask for (`--paper-mode`, `--quality`, `--occlusion`, `--merge`).
-fn splat_settings(args: &Args) -> SplatSettings {
+/// The splat settings `args` ask for (`--paper-mode`, `--quality`, `--occlusion`, `--merge`)
+/// for `scene` at its film size.
+fn splat_settings(args: &Args, scene: &Scene) -> SplatSettings {
     let mut settings = if args.paper_mode { SplatSettings::paper() } else { SplatSettings::default() };
     if let Some(q) = args.quality {
         let chosen = q.settings();
@@ -423,7 +449,11 @@ fn splat_settings(args: &Args) -> SplatSettings {
     if let Some(c) = args.occlusion {
         c.apply(&mut settings);
     }
-    settings.merge = args.merge.map(MergeSettings::with_cells);
+    settings.merge = match (args.merge, args.paper_mode) {
+        (Some(MergeArg::Cells(cells)), _) => Some(MergeSettings::with_cells(cells)),
+        (Some(MergeArg::Auto), _) | (None, false) => merge::auto_merge(scene, [scene.film.width, scene.film.height]),
+        (Some(MergeArg::Off), _) | (None, true) => None,
+    };
     if let (Some(rule), Some(lod)) = (args.light_levels, settings.lod.as_mut()) {
         lod.light_levels = rule.into();
     }
@@ -550,7 +580,7 @@ pub fn memory_needed(scene: &Scene, args: &Args, voxels: u64) -> Result<u64> {
     let pixels = u64::from(scene.film.width) * u64::from(scene.film.height);
     Ok(match args.method {
         Method::Splat => {
-            let settings = splat_settings(args);
+            let settings = splat_settings(args, scene);
             let core = pipeline::memory_estimate(scene, &settings);
             if args.backend == Some(Backend::Cpu) { core } else { core + 32 * voxels + 32 * pixels }
         }
@@ -611,8 +641,11 @@ fn memory_limit(args: &Args) -> (Option<u64>, &'static str) {
 /// above [`MAX_SECONDS`] without `--force`, and says the time when it is above a minute.
 fn check_cost(scene: &Scene, args: &Args) -> Result<()> {
     // Read the grids' densities once: the estimates share it.
-    let voxels =
-        if args.method == Method::Splat { pipeline::drawn_voxel_estimate(scene, &splat_settings(args)) } else { 0 };
+    let voxels = if args.method == Method::Splat {
+        pipeline::drawn_voxel_estimate(scene, &splat_settings(args, scene))
+    } else {
+        0
+    };
     let needed = memory_needed(scene, args, voxels)?;
     let (limit, what) = memory_limit(args);
     if let Some(limit) = limit
@@ -691,7 +724,7 @@ fn render_reference(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Ima
 
 /// The text attributes of a layered EXR: what was rendered and how.
 fn exr_metadata(args: &Args, scene: &Scene, frame: u32) -> Vec<(&'static str, String)> {
-    let settings = splat_settings(args);
+    let settings = splat_settings(args, scene);
     vec![
         ("scene", args.scene.display().to_string()),
         ("frame", frame.to_string()),
@@ -704,7 +737,7 @@ fn exr_metadata(args: &Args, scene: &Scene, frame: u32) -> Vec<(&'static str, St
 
 /// The splat image and, with `--layers`, its EXR layers.
 fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<(Image, Option<Vec<image_io::ExrLayer>>)> {
-    let settings = splat_settings(args);
+    let settings = splat_settings(args, scene);
     if let Some(q) = args.quality {
         let p = q.point();
         eprintln!(
@@ -719,7 +752,7 @@ fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<(Image,
     let voxels = scene.voxel_count();
     if settings.merge.is_none() && voxels > LARGE_SCENE_VOXELS {
         eprintln!(
-            "kasumi: {}: {:.0} M voxels at level 0 drawn one by one: this can take many minutes; `--merge 256` draws groups of many instances as one grid each, in seconds at a few % relL2 on the paper's cloud (docs/lod.md §5)",
+            "kasumi: {}: {:.0} M voxels at level 0 drawn one by one (nothing to merge, or --merge off): this can take many minutes; --quality low draws them coarser",
             args.scene.display(),
             voxels as f64 / 1e6
         );
@@ -740,11 +773,40 @@ fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<(Image,
     // Known once the stream is drawn: on a software rasteriser the faster compositor drew it.
     stats.backend = compositor.kind().name().into();
     stats.adapter = compositor.adapter();
+    report_merge(args, &settings, &drawn.merge);
     stats.splat = Some(drawn);
     stats.stage_seconds.insert("light_pass".into(), times.light_pass);
     stats.stage_seconds.insert("view_pass".into(), times.view_pass);
     stats.stage_seconds.insert("composite".into(), times.composite);
     Ok((image, layers))
+}
+
+/// Says what the merge did: automatic merges and groups left unmerged as clumped, and fixed
+/// merges of clumped groups (which come out too opaque and blurred).
+fn report_merge(args: &Args, settings: &SplatSettings, merged: &merge::MergeStats) {
+    let Some(m) = settings.merge else { return };
+    let scene = args.scene.display();
+    if m.max_clumping.is_some() && merged.groups > 0 {
+        eprintln!(
+            "kasumi: {scene}: merged {} instances into {} grid(s) of {} cells along the longest axis (clumping {:.4}; --merge off draws them one by one)",
+            merged.instances, merged.groups, m.cells, merged.clumping
+        );
+    }
+    if merged.refused > 0 {
+        eprintln!(
+            "kasumi: {scene}: left {} group(s) of instances unmerged: clumped ({:.3} > {}), merged they would come out too opaque and blurred; --merge {} forces it",
+            merged.refused,
+            merged.clumping,
+            merge::AUTO_MAX_CLUMPING,
+            m.cells
+        );
+    } else if m.max_clumping.is_none() && merged.clumping > merge::AUTO_MAX_CLUMPING {
+        eprintln!(
+            "kasumi: {scene}: warning: the merged instances are clumped ({:.3} > {}): merged they come out too opaque and blurred (docs/lod.md §5); --merge auto leaves such groups alone",
+            merged.clumping,
+            merge::AUTO_MAX_CLUMPING
+        );
+    }
 }
 
 /// The splat image and the layers of `set`: one stream per part of the source

@@ -24,10 +24,14 @@
 //!
 //! **What it loses** is detail below the merged cell: each particle's own soft edge and noise,
 //! and, in sparse media, the clumping that makes a clump more transparent than its mass spread
-//! out (`exp(−τ)` averages above `exp(−mean τ)`): merged clumps come out too opaque. Hence
-//! merging is chosen, not automatic: `kasumi render --merge`, the viewer for scenes of many
-//! voxels. Its error is measured against the reference like
-//! any other level of detail (docs/lod.md §5).
+//! out (`exp(−τ)` averages above `exp(−mean τ)`): merged clumps come out too opaque, and too
+//! blurred where they are drawn larger than they are. So the merge measures, per group, the
+//! *clumping* of the sources on the merged cells ([`MergeStats::clumping`]: 0 for a continuous
+//! medium, towards 1 for isolated clumps) and, with [`MergeSettings::max_clumping`], leaves
+//! clumped groups as instances. [`auto_merge`] (the default of `kasumi render`) picks cells of
+//! about a pixel for the view and sets that limit; the viewer merges scenes of many voxels at a
+//! fixed size. Its error is measured against the reference like any other level of detail
+//! (docs/lod.md §5).
 //!
 //! Sources: Ota et al. 2002 (the seed paper: clouds from many small 3D textures, whose level of
 //! detail they note is easy); the cloud-in-cell deposit of particle-mesh methods (Hockney &
@@ -51,18 +55,28 @@ pub struct MergeSettings {
     pub cells: u32,
     /// Groups of fewer instances stay as they are.
     pub min_instances: usize,
+    /// Groups whose clumping ([`MergeStats::clumping`]) exceeds this stay as they are; `None`
+    /// merges every group.
+    #[serde(default)]
+    pub max_clumping: Option<f32>,
 }
 
 impl MergeSettings {
-    /// `cells` cells along the longest axis, groups of at least 16 instances.
+    /// `cells` cells along the longest axis, groups of at least 16 instances, however clumped.
     #[must_use]
     pub fn with_cells(cells: u32) -> Self {
-        Self { cells, min_instances: 16 }
+        Self { cells, min_instances: 16, max_clumping: None }
     }
 }
 
+/// The clumping above which the automatic merge ([`auto_merge`]) leaves a group alone. The
+/// particle clouds measure 0.0002–0.04 at 64–400 cells, the 1,500 sparse spheres that merging
+/// makes 17–40 points worse 0.28–0.64 at 16–128 cells (`merge_refuses_sparse_clumps`,
+/// docs/lod.md §5).
+pub const AUTO_MAX_CLUMPING: f32 = 0.1;
+
 /// What [`merge_instances`] did.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct MergeStats {
     /// Merged grids made.
     pub groups: usize,
@@ -70,11 +84,18 @@ pub struct MergeStats {
     pub instances: usize,
     /// Non-empty cells of the merged grids.
     pub cells: usize,
+    /// The largest clumping over the groups looked at, merged or not: the mass-weighted relative
+    /// variance of the source density within the merged cells, 0 for media continuous on the
+    /// merged cell's scale, towards 1 for isolated clumps much smaller than a cell.
+    pub clumping: f32,
+    /// Groups left as instances because their clumping exceeded `max_clumping`.
+    pub refused: usize,
 }
 
 /// `scene` with every group of at least `settings.min_instances` instances of one material
-/// (their grids holding density only) replaced by one merged grid; the other instances are
-/// kept, in order, before the merged ones.
+/// (their grids holding density only) replaced by one merged grid, unless its clumping exceeds
+/// `settings.max_clumping`; the other instances are kept, in order, then each group left
+/// unmerged, then the merged grids.
 pub fn merge_instances(scene: &Scene, settings: &MergeSettings) -> Result<(Scene, MergeStats), ModelError> {
     if !(2..=1024).contains(&settings.cells) {
         return Err(ModelError::new(
@@ -82,19 +103,7 @@ pub fn merge_instances(scene: &Scene, settings: &MergeSettings) -> Result<(Scene
             format!("{} cells: use 2 to 1024 cells along the longest axis", settings.cells),
         ));
     }
-    // Pure emitters (a lightning bolt's segments) are thin: a sum over coarse cells would
-    // spread the channel, so they keep their own grids and levels.
-    let mergeable = |v: &Volume| {
-        let g = scene.grid_of(v);
-        scene.material_of(v).absorbs() && g.temperature().is_none() && g.emission().is_none() && g.normals().is_none()
-    };
-    let mut groups: Vec<Vec<usize>> = vec![Vec::new(); scene.materials.len()];
-    for (i, v) in scene.volumes.iter().enumerate() {
-        if mergeable(v) {
-            groups[v.material].push(i);
-        }
-    }
-    groups.retain(|g| g.len() >= settings.min_instances.max(2));
+    let groups = groups(scene, settings.min_instances);
     let mut merged = vec![false; scene.volumes.len()];
     for &i in groups.iter().flatten() {
         merged[i] = true;
@@ -129,30 +138,124 @@ pub fn merge_instances(scene: &Scene, settings: &MergeSettings) -> Result<(Scene
                 })?);
             }
         }
-        let (volume, cells) = merge_group(scene, group, &chains, settings.cells)?;
-        out.grids.push(volume.0);
+        let merged = merge_group(scene, group, &chains, settings.cells)?;
+        stats.clumping = stats.clumping.max(merged.clumping);
+        if settings.max_clumping.is_some_and(|limit| merged.clumping > limit) {
+            stats.refused += 1;
+            for &i in group {
+                let v = &scene.volumes[i];
+                let slot = *grid_slot[v.grid].get_or_insert_with(|| {
+                    out.grids.push(scene.grids[v.grid].clone());
+                    out.grids.len() - 1
+                });
+                out.volumes.push(Volume { grid: slot, ..v.clone() });
+            }
+            continue;
+        }
+        out.grids.push(merged.grid);
         let material = scene.volumes[group[0]].material;
         out.volumes.push(Volume {
             name: format!("merged {} ({} instances)", scene.materials[material].name, group.len()),
             grid: out.grids.len() - 1,
             material,
-            transform: volume.1,
+            transform: merged.transform,
             density_scale: 1.0,
         });
         stats.groups += 1;
         stats.instances += group.len();
-        stats.cells += cells;
+        stats.cells += merged.non_empty;
     }
     Ok((out, stats))
 }
 
-/// The merged grid and transform of the instances `group`, and its non-empty cells.
+/// The groups of at least `min_instances` (and 2) mergeable instances, one per material. Pure
+/// emitters (a lightning bolt's segments) are thin: a sum over coarse cells would spread the
+/// channel, so they keep their own grids and levels; so do grids with temperature, emission or
+/// normals, which a sum does not keep.
+fn groups(scene: &Scene, min_instances: usize) -> Vec<Vec<usize>> {
+    let mergeable = |v: &Volume| {
+        let g = scene.grid_of(v);
+        scene.material_of(v).absorbs() && g.temperature().is_none() && g.emission().is_none() && g.normals().is_none()
+    };
+    let mut groups: Vec<Vec<usize>> = vec![Vec::new(); scene.materials.len()];
+    for (i, v) in scene.volumes.iter().enumerate() {
+        if mergeable(v) {
+            groups[v.material].push(i);
+        }
+    }
+    groups.retain(|g| g.len() >= min_instances.max(2));
+    groups
+}
+
+/// The most cells along a group's longest axis that [`auto_merge`] picks: a 512-cell grid over
+/// the paper's cloud is 512 × 300 × 300 cells, 0.2 GB of density.
+pub const AUTO_MAX_CELLS: u32 = 512;
+
+/// The merge a one-shot render of `scene` at `size` pixels should use, or `None` when merging
+/// would not draw less. For the group of the most instances (groups of at least 16 instances,
+/// as [`MergeSettings::with_cells`]), the merged cells are about one pixel where the group is
+/// nearest the camera (the finest the view resolves), no finer than the instances' own cells
+/// and at most [`AUTO_MAX_CELLS`] along its longest axis. It merges only if the merged grid has
+/// fewer than half the group's level-0 cells, and leaves groups clumped above
+/// [`AUTO_MAX_CLUMPING`] alone (decided when merging, [`MergeStats::refused`]).
+#[must_use]
+pub fn auto_merge(scene: &Scene, size: [u32; 2]) -> Option<MergeSettings> {
+    let min_instances = 16;
+    let group = groups(scene, min_instances).into_iter().max_by_key(Vec::len)?;
+    let bounds = group.iter().fold(Aabb::EMPTY, |b, &i| b.union(scene.volume_bounds(i)));
+    let extent = (bounds.max - bounds.min).max_element();
+    let finest = group
+        .iter()
+        .map(|&i| {
+            let v = &scene.volumes[i];
+            v.transform.cell_size(scene.grid_of(v).dims()).min_element()
+        })
+        .fold(f32::INFINITY, f32::min);
+    let view = scene.camera.view(size[0], size[1]);
+    // The world size of a pixel at the group's nearest depth (the eye inside or behind the
+    // bounds: as fine as the instances' cells).
+    let corners = (0..8).map(|k| {
+        Vec3::new(
+            if k & 1 == 0 { bounds.min.x } else { bounds.max.x },
+            if k & 2 == 0 { bounds.min.y } else { bounds.max.y },
+            if k & 4 == 0 { bounds.min.z } else { bounds.max.z },
+        )
+    });
+    let pixel = if view.orthographic {
+        2.0 * view.half_extent / view.height as f32
+    } else {
+        let near = corners.map(|c| (c - view.position).dot(view.forward)).fold(f32::INFINITY, f32::min);
+        2.0 * view.half_extent * near.max(0.0) / view.height as f32
+    };
+    let source_cells = (extent / finest).ceil();
+    let wanted = if pixel > 0.0 { (extent / pixel).ceil() } else { source_cells };
+    let cells = wanted.min(source_cells).clamp(16.0, AUTO_MAX_CELLS as f32) as u32;
+    let h = extent / cells as f32;
+    let merged_cells = ((bounds.max - bounds.min) / h + 2.0).ceil().element_product();
+    let instance_cells: f64 =
+        group.iter().map(|&i| scene.grid_of(&scene.volumes[i]).dims().element_product() as f64).sum();
+    (f64::from(merged_cells) < 0.5 * instance_cells).then_some(MergeSettings {
+        cells,
+        min_instances,
+        max_clumping: Some(AUTO_MAX_CLUMPING),
+    })
+}
+
+/// One group's merged grid and what it measured.
+struct MergedGroup {
+    grid: Arc<Grid>,
+    transform: Transform,
+    non_empty: usize,
+    clumping: f32,
+}
+
+/// The merged grid and transform of the instances `group`, its non-empty cells and its clumping.
 fn merge_group(
     scene: &Scene,
     group: &[usize],
     chains: &[Option<MipChain>],
     cells: u32,
-) -> Result<((Arc<Grid>, Transform), usize), ModelError> {
+) -> Result<MergedGroup, ModelError> {
     let bounds = group.iter().fold(Aabb::EMPTY, |b, &i| b.union(scene.volume_bounds(i)));
     let extent = (bounds.max - bounds.min).max(Vec3::splat(f32::MIN_POSITIVE));
     let h = extent.max_element() / cells as f32;
@@ -160,35 +263,67 @@ fn merge_group(
     let dims = ((extent / h).ceil().as_uvec3() + 2).max(UVec3::splat(2));
     let lo = bounds.min - h;
     let n = (dims.x * dims.y * dims.z) as usize;
-    let mass = group
-        .par_iter()
-        .fold(
-            || vec![0.0f32; n],
-            |mut acc, &i| {
+    // Per merged cell: the mass Σ ρ·V and the second moment Σ ρ²·V of the source cells
+    // deposited on it, which give the clumping estimate.
+    // One accumulator per thread (each the whole merged grid), not one per rayon task: a
+    // grid of millions of cells costs more to allocate, zero and add up than to fill.
+    let per_thread = group.len().div_ceil(rayon::current_num_threads().max(1)).max(1);
+    let moments = group
+        .par_chunks(per_thread)
+        .map(|chunk| {
+            let mut acc = vec![[0.0f32; 2]; n];
+            for &i in chunk {
                 let v = &scene.volumes[i];
                 let chain = chains[v.grid].as_ref().expect("chains are built for every merged grid");
                 deposit(v, chain, lo, h, dims, &mut acc);
-                acc
-            },
-        )
-        .reduce(
-            || vec![0.0f32; n],
-            |mut a, b| {
-                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                a
-            },
-        );
-    let inv_volume = 1.0 / (h * h * h);
-    let density: Vec<f32> = mass.into_iter().map(|m| (m * inv_volume).max(0.0)).collect();
+            }
+            acc
+        })
+        .reduce_with(|mut a, b| {
+            a.iter_mut().zip(&b).for_each(|(x, y)| {
+                x[0] += y[0];
+                x[1] += y[1];
+            });
+            a
+        })
+        .unwrap_or_else(|| vec![[0.0f32; 2]; n]);
+    let cell_volume = h * h * h;
+    let clumping = clumping(&moments, cell_volume);
+    let density: Vec<f32> = moments.into_iter().map(|[m, _]| (m / cell_volume).max(0.0)).collect();
     let non_empty = density.iter().filter(|&&d| d > 0.0).count();
     let grid = Grid::try_new(dims, density).map_err(|e| ModelError::new(format!("merge {}", e.path), e.reason))?;
     let size = dims.as_vec3() * h;
-    Ok(((Arc::new(grid), Transform::centred(lo + 0.5 * size, size, glam::Quat::IDENTITY)), non_empty))
+    let transform = Transform::centred(lo + 0.5 * size, size, glam::Quat::IDENTITY);
+    Ok(MergedGroup { grid: Arc::new(grid), transform, non_empty, clumping })
 }
 
-/// Adds volume `v`'s mass, from the coarsest level of `chain` whose cells are at most one
-/// merged cell `h`, trilinearly onto the merged cells (`dims`, corner `lo`).
-fn deposit(v: &Volume, chain: &MipChain, lo: Vec3, h: f32, dims: UVec3, acc: &mut [f32]) {
+/// The clumping of a merged grid from its cells' moments `[Σ ρV, Σ ρ²V]` (cells of volume
+/// `cell_volume`): the mass-weighted mean over cells of `1 − ρ̄² / mean(ρ²)`, the relative
+/// variance of the source density within each merged cell (`mean(ρ²)` reads the source cells
+/// as disjoint).
+///
+/// It is 0 where the density is constant on the merged cell's scale, also where sources
+/// overlap (a cloud of particles: sums of overlapping sources only raise `ρ̄²`), and tends to
+/// `1 − f` for isolated clumps filling the fraction `f` of a cell. Such clumps are what merging
+/// gets wrong: spread over the cell they come out too opaque (the mean of `e^(−τ)` exceeds
+/// `e^(−mean τ)`) and too blurred.
+fn clumping(moments: &[[f32; 2]], cell_volume: f32) -> f32 {
+    let (mut weighted, mut mass) = (0.0f64, 0.0f64);
+    for &[m, m2] in moments {
+        if m <= 0.0 || m2 <= 0.0 {
+            continue;
+        }
+        let fill = (f64::from(m) * f64::from(m) / (f64::from(m2) * f64::from(cell_volume))).min(1.0);
+        weighted += f64::from(m) * (1.0 - fill);
+        mass += f64::from(m);
+    }
+    if mass > 0.0 { (weighted / mass) as f32 } else { 0.0 }
+}
+
+/// Adds volume `v`'s mass and second moment (`[Σ ρV, Σ ρ²V]`), from the coarsest level of
+/// `chain` whose cells are at most one merged cell `h`, trilinearly onto the merged cells
+/// (`dims`, corner `lo`).
+fn deposit(v: &Volume, chain: &MipChain, lo: Vec3, h: f32, dims: UVec3, acc: &mut [[f32; 2]]) {
     let fine = v.transform.cell_size(chain.levels()[0].dims());
     let level = lod::view_level(h, fine.max_element(), 1.0, chain.levels().len() as u32 - 1) as usize;
     let grid = &chain.levels()[level];
@@ -196,26 +331,44 @@ fn deposit(v: &Volume, chain: &MipChain, lo: Vec3, h: f32, dims: UVec3, acc: &mu
     let cell_volume = v.transform.cell_size(gd).element_product();
     let k = v.density_scale * cell_volume;
     let d = grid.density();
-    let max = dims.as_ivec3() - 1;
+    // Merged-cell coordinates (relative to cell centres) are affine in the source cell's
+    // index: stepped, not transformed per cell.
+    let at = |c: UVec3| (v.transform.to_world(cell_centre(gd, c)) - lo) / h - 0.5;
+    let origin = at(UVec3::ZERO);
+    let [sx, sy, sz] = [UVec3::X, UVec3::Y, UVec3::Z].map(|axis| at(axis) - origin);
+    // The padding keeps every corner inside; the clamp only guards rounding at the edges.
+    let last = (dims.as_ivec3() - 2).max(glam::IVec3::ZERO);
+    let (row, slab) = (dims.x as usize, (dims.x * dims.y) as usize);
+    let mut i = 0;
     for z in 0..gd.z {
         for y in 0..gd.y {
+            let start = origin + y as f32 * sy + z as f32 * sz;
             for x in 0..gd.x {
-                let c = UVec3::new(x, y, z);
-                let rho = d[grid.index(c)];
+                let rho = d[i];
+                i += 1;
                 if rho <= 0.0 {
                     continue;
                 }
                 let m = k * rho;
-                // Merged-cell coordinates of the centre, relative to cell centres.
-                let g = (v.transform.to_world(cell_centre(gd, c)) - lo) / h - 0.5;
-                let base = g.floor();
-                let f = g - base;
-                let b = base.as_ivec3();
-                for corner in 0..8 {
-                    let o = glam::IVec3::new(corner & 1, (corner >> 1) & 1, (corner >> 2) & 1);
-                    let w = Vec3::select(o.cmpeq(glam::IVec3::ZERO), Vec3::ONE - f, f).element_product();
-                    let p = (b + o).clamp(glam::IVec3::ZERO, max).as_uvec3();
-                    acc[((p.z * dims.y + p.y) * dims.x + p.x) as usize] += m * w;
+                let m2 = m * v.density_scale * rho;
+                // Source centres lie inside the bounds, at least half a merged cell from the
+                // padded corner, so `g > 0` and truncation is the floor (and no libm call).
+                let g = start + x as f32 * sx;
+                let base = g.as_ivec3();
+                let f = g - base.as_vec3();
+                let b = base.clamp(glam::IVec3::ZERO, last).as_uvec3();
+                let i0 = (b.z as usize * dims.y as usize + b.y as usize) * row + b.x as usize;
+                let (wx, wy, wz) = ([1.0 - f.x, f.x], [1.0 - f.y, f.y], [1.0 - f.z, f.z]);
+                for (dz, wz) in wz.into_iter().enumerate() {
+                    for (dy, wy) in wy.into_iter().enumerate() {
+                        let j = i0 + dz * slab + dy * row;
+                        let w = wz * wy;
+                        for (dx, wx) in wx.into_iter().enumerate() {
+                            let cell = &mut acc[j + dx];
+                            cell[0] += m * w * wx;
+                            cell[1] += m2 * w * wx;
+                        }
+                    }
                 }
             }
         }

@@ -294,7 +294,7 @@ pub struct StreamReport {
 }
 
 /// Counts of what the stages drew, for reports (`kasumi table`, `bench`, `--stats`).
-#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct StreamStats {
     /// Instances per view level (empty without level of detail).
     pub instances_per_level: Vec<usize>,
@@ -306,7 +306,6 @@ pub struct StreamStats {
     /// Voxels of the scene at the view levels (the merged scene's, with merging).
     pub drawn_voxels: usize,
     /// What instance merging did.
-    #[serde(skip)]
     pub merge: MergeStats,
     /// Voxels occlusion culling left out.
     pub occluded: usize,
