@@ -147,11 +147,18 @@ impl LightPassSettings {
 }
 
 /// One non-empty voxel taking part in a light pass.
+/// One voxel in light order. It carries what the pass reads of it (its cell and extinction),
+/// so that visiting voxels in light order, which jumps across the grids, reads no grid memory:
+/// on a grid of millions of cells those reads missed the cache on almost every voxel.
 #[derive(Clone, Copy, Debug)]
 struct Item {
     depth: f32,
     volume: u32,
     rank: u32,
+    /// Flat index of the voxel's cell in its grid.
+    cell: u32,
+    /// `γ·c(ρ)`, the extinction the voxel deposits (0 for volumes that cast no shadow).
+    sigma: f32,
 }
 
 /// Per-volume constants of a light pass.
@@ -344,11 +351,10 @@ fn support_box(scene: &Scene, i: usize) -> (Vec3, [Vec3; 3]) {
 }
 
 impl Pass<'_> {
-    /// World centre of the cell of rank `rank` of volume `volume`.
-    fn centre(&self, volume: usize, rank: usize) -> Vec3 {
+    /// World centre of cell `cell` (flat index) of volume `volume`.
+    fn centre(&self, volume: usize, cell: u32) -> Vec3 {
         let v = &self.scene.volumes[volume];
         let dims = self.scene.grid_of(v).dims();
-        let cell = self.lit.occupancy(v.grid).cells()[rank];
         v.transform.to_world(cell_centre(dims, cell_coords(dims, cell)))
     }
 
@@ -357,11 +363,14 @@ impl Pass<'_> {
         let mut items: Vec<Item> = volumes
             .par_iter()
             .flat_map_iter(|&vi| {
-                let n = self.lit.occupancy(self.scene.volumes[vi].grid).len();
-                (0..n).map(move |r| Item {
-                    depth: self.frame.depth(self.centre(vi, r)),
+                let v = &self.scene.volumes[vi];
+                let (s, m, density) = (&self.sources[vi], self.scene.material_of(v), self.scene.grid_of(v).density());
+                self.lit.occupancy(v.grid).cells().iter().enumerate().map(move |(r, &cell)| Item {
+                    depth: self.frame.depth(self.centre(vi, cell)),
                     volume: vi as u32,
                     rank: r as u32,
+                    cell,
+                    sigma: s.gamma * m.attenuate(v.density_scale * density[cell as usize]),
                 })
             })
             .collect();
@@ -453,14 +462,11 @@ impl Pass<'_> {
     /// Appends what one voxel lays into the buffers to `out`: `(face, texel, γ·ρ'·F)`.
     fn deposit(&self, it: &Item, planes: &[Plane], out: &mut Vec<(u8, IVec2, f32)>) {
         let s = &self.sources[it.volume as usize];
-        let v = &self.scene.volumes[it.volume as usize];
-        let m = self.scene.material_of(v);
-        let cell = self.lit.occupancy(v.grid).cells()[it.rank as usize] as usize;
-        let sigma = s.gamma * m.attenuate(v.density_scale * self.scene.grid_of(v).density()[cell]);
+        let sigma = it.sigma;
         if sigma <= 0.0 {
             return;
         }
-        let x = self.centre(it.volume as usize, it.rank as usize);
+        let x = self.centre(it.volume as usize, it.cell);
         for (fi, (face, plane)) in self.frame.faces.iter().zip(planes).enumerate() {
             let Some(r) = face.footprint(x, s.cell).and_then(|r| plane.clip(r)) else { continue };
             let mut push = |t: IVec2, f: f32| {
@@ -498,7 +504,7 @@ impl Pass<'_> {
 
     /// `B + S/2` at a lit voxel's centre.
     fn optical_depth(&self, it: &Item, planes: &[Plane]) -> f32 {
-        let x = self.centre(it.volume as usize, it.rank as usize);
+        let x = self.centre(it.volume as usize, it.cell);
         let fi = self.frame.face_of(x);
         let face = &self.frame.faces[fi];
         face.plane(x).map_or(0.0, |p| planes[fi].read(face.texel_coords(p)))
