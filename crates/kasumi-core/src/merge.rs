@@ -267,8 +267,24 @@ fn merge_group(
     // deposited on it, which give the clumping estimate.
     // One accumulator per thread (each the whole merged grid), not one per rayon task: a
     // grid of millions of cells costs more to allocate, zero and add up than to fill.
-    let per_thread = group.len().div_ceil(rayon::current_num_threads().max(1)).max(1);
-    let moments = group
+    // Instances in Morton order of their centres: consecutive deposits land on neighbouring
+    // merged cells, which are then still in the cache (in the group's order, scattered over
+    // the whole cloud, nearly every deposit missed it).
+    let mut order = group.to_vec();
+    let morton = |i: usize| {
+        let c = ((scene.volumes[i].transform.to_world(Vec3::splat(0.5)) - lo) / h).as_uvec3().min(UVec3::splat(1023));
+        // The 10 bits of a coordinate spread to every third bit.
+        let spread = |mut x: u32| {
+            x = (x | (x << 16)) & 0x0300_00ff;
+            x = (x | (x << 8)) & 0x0300_f00f;
+            x = (x | (x << 4)) & 0x030c_30c3;
+            (x | (x << 2)) & 0x0924_9249
+        };
+        spread(c.x) | spread(c.y) << 1 | spread(c.z) << 2
+    };
+    order.sort_by_cached_key(|&i| morton(i));
+    let per_thread = order.len().div_ceil(rayon::current_num_threads().max(1)).max(1);
+    let moments = order
         .par_chunks(per_thread)
         .map(|chunk| {
             let mut acc = vec![[0.0f32; 2]; n];
