@@ -88,9 +88,10 @@ pub struct Args {
     #[arg(long, value_name = "STATS.json")]
     pub stats: Option<PathBuf>,
     /// Splat: speed against error, `low`, `medium` or `high` (the default settings), or a
-    /// target relL2 such as `0.01` (the cheapest level whose budget is within it; docs/lod.md).
+    /// target relL2 such as `0.03`: the cheapest level whose budget, added to the error
+    /// predicted for this scene at the finest level, is within it (docs/lod.md §3).
     #[arg(long, value_parser = parse_quality)]
-    pub quality: Option<Quality>,
+    pub quality: Option<QualityArg>,
     /// Splat: occlusion culling, `off` or its ε (default 0.001: no pixel moves by more than ε
     /// times the brightest source hidden; docs/lod.md §2).
     #[arg(long, value_parser = parse_occlusion, value_name = "off|ε")]
@@ -259,18 +260,38 @@ pub fn parse_merge(s: &str) -> Result<MergeArg, String> {
     }
 }
 
+/// `--quality`: a level by name, or a target relL2 for the scene.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum QualityArg {
+    /// This level.
+    Level(Quality),
+    /// The cheapest level whose budget plus the scene's predicted error is within this relL2.
+    Target(f64),
+}
+
+impl QualityArg {
+    /// The level for `scene`, and whether a target is predicted to be met.
+    fn level(self, scene: &Scene) -> (Quality, bool) {
+        match self {
+            Self::Level(q) => (q, true),
+            Self::Target(t) => {
+                Quality::for_target(t, predict::predict(scene).rel_l2).map_or((Quality::High, false), |q| (q, true))
+            }
+        }
+    }
+}
+
 /// Parses `low`, `medium`, `high` or a target relL2 in `(0, 1)`.
-pub fn parse_quality(s: &str) -> Result<Quality, String> {
+pub fn parse_quality(s: &str) -> Result<QualityArg, String> {
     if let Some(q) = Quality::ALL.into_iter().find(|q| q.name().eq_ignore_ascii_case(s.trim())) {
-        return Ok(q);
+        return Ok(QualityArg::Level(q));
     }
     let target: f64 =
-        s.trim().parse().map_err(|_| format!("{s:?} is not low, medium, high or a relL2 such as 0.01"))?;
+        s.trim().parse().map_err(|_| format!("{s:?} is not low, medium, high or a relL2 such as 0.03"))?;
     if !(target > 0.0 && target < 1.0) {
-        return Err(format!("target relL2 {target} must be in (0, 1), e.g. 0.01 for 1%"));
+        return Err(format!("target relL2 {target} must be in (0, 1), e.g. 0.03 for 3%"));
     }
-    Quality::for_target(target)
-        .ok_or_else(|| format!("no level meets {target}: the finest, high, has a budget of {}", Quality::High.budget()))
+    Ok(QualityArg::Target(target))
 }
 
 fn run(args: Args) -> Result<()> {
@@ -437,7 +458,7 @@ fn reference_settings(args: &Args) -> ReferenceSettings {
 /// for `scene` at its film size.
 fn splat_settings(args: &Args, scene: &Scene) -> SplatSettings {
     let mut settings = if args.paper_mode { SplatSettings::paper() } else { SplatSettings::default() };
-    if let Some(q) = args.quality {
+    if let Some((q, _)) = args.quality.map(|q| q.level(scene)) {
         let chosen = q.settings();
         // The level's detail, shadow resolution and culling; --paper-mode's ordering and blending stay.
         settings = SplatSettings {
@@ -738,8 +759,28 @@ fn exr_metadata(args: &Args, scene: &Scene, frame: u32) -> Vec<(&'static str, St
 /// The splat image and, with `--layers`, its EXR layers.
 fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<(Image, Option<Vec<image_io::ExrLayer>>)> {
     let settings = splat_settings(args, scene);
-    if let Some(q) = args.quality {
+    if let Some(arg) = args.quality {
+        let (q, met) = arg.level(scene);
         let p = q.point();
+        if let QualityArg::Target(target) = arg {
+            let predicted = predict::predict(scene).rel_l2;
+            if met {
+                eprintln!(
+                    "kasumi: target {:.1}% relL2: predicted {:.1}% here at the finest level, so quality {} (adds at most {}%)",
+                    100.0 * target,
+                    100.0 * predicted,
+                    q.name(),
+                    100.0 * q.budget()
+                );
+            } else {
+                eprintln!(
+                    "kasumi: warning: {}: target {:.1}% relL2 not reachable by the splat method here (predicted {:.1}% at its finest level, quality high); `--method reference` meets any target",
+                    args.scene.display(),
+                    100.0 * target,
+                    100.0 * predicted
+                );
+            }
+        }
         eprintln!(
             "kasumi: quality {} (adds at most {}% relL2 on the sweep scenes): LOD bias {} px, {} shadow texels per cell, occlusion culling {}",
             q.name(),
@@ -871,11 +912,17 @@ mod tests {
 
     #[test]
     fn qualities_parse_by_name_or_target() {
+        use super::QualityArg;
         use kasumi_core::pipeline::Quality;
-        assert_eq!(super::parse_quality("Medium"), Ok(Quality::Medium));
-        assert_eq!(super::parse_quality("0.05"), Ok(Quality::Low));
-        assert_eq!(super::parse_quality("0.01"), Ok(Quality::High));
-        assert!(super::parse_quality("0.0001").unwrap_err().contains("high"));
+        assert_eq!(super::parse_quality("Medium"), Ok(QualityArg::Level(Quality::Medium)));
+        assert_eq!(super::parse_quality("0.05"), Ok(QualityArg::Target(0.05)));
+        assert!(super::parse_quality("0").unwrap_err().contains("(0, 1)"));
+        // A target is met from the scene's predicted error plus the level's budget.
+        let scene = kasumi_core::test_scenes::hg_medium(16, 16);
+        let predicted = kasumi_core::predict::predict(&scene).rel_l2;
+        assert_eq!(QualityArg::Target(predicted + 0.051).level(&scene), (Quality::Low, true));
+        assert_eq!(QualityArg::Target(predicted + 0.031).level(&scene), (Quality::Medium, true));
+        assert_eq!(QualityArg::Target(predicted + 0.001).level(&scene), (Quality::High, false));
         assert!(super::parse_quality("fast").unwrap_err().contains("is not low"));
         assert_eq!(super::parse_occlusion("OFF"), Ok(super::Culling(None)));
         assert_eq!(super::parse_occlusion("0.01"), Ok(super::Culling(Some(0.01))));

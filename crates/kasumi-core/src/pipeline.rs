@@ -148,11 +148,12 @@ impl Quality {
         }
     }
 
-    /// The cheapest level whose budget is within `target_rel_l2`, `None` when even `High`'s is
-    /// above it.
+    /// The cheapest level whose budget, added to `predicted_rel_l2` (the scene's error at the
+    /// finest level, [`crate::predict::predict`], or 0 to compare budgets alone), is within
+    /// `target_rel_l2`; `None` when even `High` is predicted above it.
     #[must_use]
-    pub fn for_target(target_rel_l2: f64) -> Option<Self> {
-        Self::ALL.into_iter().find(|q| q.budget() <= target_rel_l2)
+    pub fn for_target(target_rel_l2: f64, predicted_rel_l2: f64) -> Option<Self> {
+        Self::ALL.into_iter().find(|q| predicted_rel_l2 + q.budget() <= target_rel_l2)
     }
 
     /// The sweep point this level chose (docs/lod.md §3).

@@ -396,9 +396,12 @@ fn quality_levels_meet_their_budgets_on_the_sub_pixel_spheres() {
         println!("{}: +{:.2}% relL2, {:.3} s", q.name(), 100.0 * added, t.total());
         assert!(added <= q.budget(), "{}: adds {:.2}% > {:.2}%", q.name(), 100.0 * added, 100.0 * q.budget());
     }
-    assert_eq!(Quality::for_target(0.04), Some(Quality::Medium));
-    assert_eq!(Quality::for_target(0.015), Some(Quality::High));
-    assert_eq!(Quality::for_target(0.001), None);
+    assert_eq!(Quality::for_target(0.04, 0.0), Some(Quality::Medium));
+    assert_eq!(Quality::for_target(0.015, 0.0), Some(Quality::High));
+    assert_eq!(Quality::for_target(0.001, 0.0), None);
+    // With the scene's predicted error: what is left of the target is the budget.
+    assert_eq!(Quality::for_target(0.05, 0.01), Some(Quality::Medium));
+    assert_eq!(Quality::for_target(0.05, 0.049), None);
     assert_eq!(Quality::High.settings(), SplatSettings::default());
 }
 
