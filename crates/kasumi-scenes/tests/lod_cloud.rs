@@ -11,9 +11,12 @@
 //! reference's rays per pixel per axis, `KASUMI_LOD_BIASES` (default `2,1`) the LOD biases run
 //! before LOD off.
 
+mod common;
+
 use std::path::Path;
 use std::time::Instant;
 
+use common::paper_cloud;
 use glam::{Vec2, Vec4};
 use kasumi_core::NoProgress;
 use kasumi_core::compositor::{CpuCompositor, DEFAULT_TILE};
@@ -33,17 +36,6 @@ fn peak_rss() -> Option<usize> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     line.split_whitespace().nth(1)?.parse::<usize>().ok().map(|kb| kb * 1024)
-}
-
-/// `assets/cloud.ron` with `particles` particles on templates of `resolution³`.
-fn cloud(particles: u32, resolution: u32) -> Scene {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/cloud.ron");
-    let mut s = kasumi_scenes::file::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    s.grids.clear();
-    s.materials.clear();
-    s.volumes.clear();
-    Params { particles, template_resolution: resolution, ..Params::default() }.append_to(&mut s).unwrap();
-    s
 }
 
 /// Nine 8×8 tiles centred in a 3×3 grid over the film rectangle the scene's bounds project
@@ -140,7 +132,7 @@ fn lod_on_the_instanced_cloud() {
         .split(',')
         .map(|b| b.trim().parse().unwrap_or_else(|_| panic!("KASUMI_LOD_BIASES: {b:?} is not a number")))
         .collect();
-    let s = cloud(particles, resolution);
+    let s = paper_cloud(particles, resolution);
     let tiles = tiles(&s);
     let t = Instant::now();
     let settings = ReferenceSettings { spp, ..ReferenceSettings::default() };

@@ -3,22 +3,19 @@
 //! particles into cells of about a pixel, follows the film, leaves small scenes alone, and
 //! detects the clumped media where merging fails (docs/lod.md §5) and leaves them unmerged.
 
+mod common;
+
 use std::path::Path;
 
 use kasumi_core::merge::{AUTO_MAX_CLUMPING, MergeSettings, auto_merge, merge_instances};
 use kasumi_core::metrics::rel_l2;
 use kasumi_core::pipeline::{SplatSettings, render_splat, splat_stream};
 use kasumi_core::{Scene, test_scenes};
-use kasumi_scenes::cloud::Params;
 
-/// `assets/cloud.ron` (its camera and light) with `particles` particles of `resolution³`.
+/// The paper's cloud (its camera and light) with `particles` particles of `resolution³` on a
+/// film of `size`.
 fn cloud(particles: u32, resolution: u32, size: [u32; 2]) -> Scene {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/cloud.ron");
-    let mut s = kasumi_scenes::file::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    s.grids.clear();
-    s.materials.clear();
-    s.volumes.clear();
-    Params { particles, template_resolution: resolution, ..Params::default() }.append_to(&mut s).unwrap();
+    let mut s = common::paper_cloud(particles, resolution);
     (s.film.width, s.film.height) = (size[0], size[1]);
     s
 }
