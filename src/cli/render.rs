@@ -270,13 +270,12 @@ pub enum QualityArg {
 }
 
 impl QualityArg {
-    /// The level for `scene`, and whether a target is predicted to be met.
-    fn level(self, scene: &Scene) -> (Quality, bool) {
+    /// The level for a scene whose splat error at the finest level is predicted at
+    /// `predicted`, and whether a target is predicted to be met.
+    fn level(self, predicted: f64) -> (Quality, bool) {
         match self {
             Self::Level(q) => (q, true),
-            Self::Target(t) => {
-                Quality::for_target(t, predict::predict(scene).rel_l2).map_or((Quality::High, false), |q| (q, true))
-            }
+            Self::Target(t) => Quality::for_target(t, predicted).map_or((Quality::High, false), |q| (q, true)),
         }
     }
 }
@@ -373,19 +372,24 @@ fn render_frame(args: &Args, scene_file: &SceneFile, frame: u32, start: Instant,
     stats.width = scene.film.width;
     stats.height = scene.film.height;
 
-    check_cost(&scene, args)?;
-    if args.method == Method::Splat && !args.paper_mode {
-        warn_if_inaccurate(&scene, args, &mut stats);
+    // One prediction and one set of splat settings per frame: the checks, the warning, the
+    // render and the metadata share them.
+    let prediction = (args.method == Method::Splat).then(|| predict::predict(&scene));
+    let predicted = prediction.as_ref().map_or(0.0, |p| p.rel_l2);
+    let settings = splat_settings(args, &scene, predicted);
+    check_cost(&scene, args, &settings)?;
+    if let Some(p) = prediction.filter(|_| !args.paper_mode) {
+        warn_if_inaccurate(p, args, &mut stats);
     }
     let (image, layers) = match args.method {
         Method::Reference => (render_reference(&scene, args, &mut stats)?, None),
-        Method::Splat => render_splat(&scene, args, &mut stats)?,
+        Method::Splat => render_splat(&scene, args, &settings, predicted, &mut stats)?,
     };
 
     let t = Instant::now();
     match layers {
         Some(layers) => {
-            let metadata = exr_metadata(args, &scene, frame);
+            let metadata = exr_metadata(args, &scene, &settings, frame);
             image_io::write_exr_layers(&output, &image, &layers, &metadata)?;
         }
         None => image_io::write_image(&output, &image, ToneMap::of(&scene))?,
@@ -455,10 +459,11 @@ fn reference_settings(args: &Args) -> ReferenceSettings {
 }
 
 /// The splat settings `args` ask for (`--paper-mode`, `--quality`, `--occlusion`, `--merge`)
-/// for `scene` at its film size.
-fn splat_settings(args: &Args, scene: &Scene) -> SplatSettings {
+/// for `scene` at its film size, whose splat error is predicted at `predicted` (for a
+/// `--quality` target).
+fn splat_settings(args: &Args, scene: &Scene, predicted: f64) -> SplatSettings {
     let mut settings = if args.paper_mode { SplatSettings::paper() } else { SplatSettings::default() };
-    if let Some((q, _)) = args.quality.map(|q| q.level(scene)) {
+    if let Some((q, _)) = args.quality.map(|q| q.level(predicted)) {
         let chosen = q.settings();
         // The level's detail, shadow resolution and culling; --paper-mode's ordering and blending stay.
         settings = SplatSettings {
@@ -597,12 +602,11 @@ fn footprint_pixels(view: &View, corners: [Vec3; 8]) -> f64 {
 /// docs/lod.md §4) and the target and its read-back (32 B per pixel). Reference: the grids
 /// (4 B per value), the per-volume data and its acceleration structure
 /// ([`reference::acceleration_memory_bytes`]) and the film (16 B per pixel).
-pub fn memory_needed(scene: &Scene, args: &Args, voxels: u64) -> Result<u64> {
+pub fn memory_needed(scene: &Scene, args: &Args, settings: &SplatSettings, voxels: u64) -> Result<u64> {
     let pixels = u64::from(scene.film.width) * u64::from(scene.film.height);
     Ok(match args.method {
         Method::Splat => {
-            let settings = splat_settings(args, scene);
-            let core = pipeline::memory_estimate(scene, &settings);
+            let core = pipeline::memory_estimate(scene, settings);
             if args.backend == Some(Backend::Cpu) { core } else { core + 32 * voxels + 32 * pixels }
         }
         Method::Reference => {
@@ -660,14 +664,10 @@ fn memory_limit(args: &Args) -> (Option<u64>, &'static str) {
 
 /// Refuses a render whose estimated memory is above the limit, or whose estimated time is
 /// above [`MAX_SECONDS`] without `--force`, and says the time when it is above a minute.
-fn check_cost(scene: &Scene, args: &Args) -> Result<()> {
+fn check_cost(scene: &Scene, args: &Args, settings: &SplatSettings) -> Result<()> {
     // Read the grids' densities once: the estimates share it.
-    let voxels = if args.method == Method::Splat {
-        pipeline::drawn_voxel_estimate(scene, &splat_settings(args, scene))
-    } else {
-        0
-    };
-    let needed = memory_needed(scene, args, voxels)?;
+    let voxels = if args.method == Method::Splat { pipeline::drawn_voxel_estimate(scene, settings) } else { 0 };
+    let needed = memory_needed(scene, args, settings, voxels)?;
     let (limit, what) = memory_limit(args);
     if let Some(limit) = limit
         && needed > limit
@@ -705,11 +705,10 @@ fn check_cost(scene: &Scene, args: &Args) -> Result<()> {
 /// The splat method's accuracy goal: above this predicted relL2 the user is told why.
 const WARN_ABOVE_REL_L2: f64 = 0.03;
 
-/// Predicts the splat method's error from the scene alone ([`predict::predict`]), records it in
+/// Records the splat method's error predicted from the scene alone ([`predict::predict`]) in
 /// the stats and says on stderr which regimes break it when it is above
 /// [`WARN_ABOVE_REL_L2`].
-fn warn_if_inaccurate(scene: &Scene, args: &Args, stats: &mut Stats) {
-    let p = predict::predict(scene);
+fn warn_if_inaccurate(p: predict::Prediction, args: &Args, stats: &mut Stats) {
     if p.rel_l2 > WARN_ABOVE_REL_L2 {
         let terms: Vec<String> = p
             .terms
@@ -744,8 +743,7 @@ fn render_reference(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<Ima
 }
 
 /// The text attributes of a layered EXR: what was rendered and how.
-fn exr_metadata(args: &Args, scene: &Scene, frame: u32) -> Vec<(&'static str, String)> {
-    let settings = splat_settings(args, scene);
+fn exr_metadata(args: &Args, scene: &Scene, settings: &SplatSettings, frame: u32) -> Vec<(&'static str, String)> {
     vec![
         ("scene", args.scene.display().to_string()),
         ("frame", frame.to_string()),
@@ -757,13 +755,17 @@ fn exr_metadata(args: &Args, scene: &Scene, frame: u32) -> Vec<(&'static str, St
 }
 
 /// The splat image and, with `--layers`, its EXR layers.
-fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<(Image, Option<Vec<image_io::ExrLayer>>)> {
-    let settings = splat_settings(args, scene);
+fn render_splat(
+    scene: &Scene,
+    args: &Args,
+    settings: &SplatSettings,
+    predicted: f64,
+    stats: &mut Stats,
+) -> Result<(Image, Option<Vec<image_io::ExrLayer>>)> {
     if let Some(arg) = args.quality {
-        let (q, met) = arg.level(scene);
+        let (q, met) = arg.level(predicted);
         let p = q.point();
         if let QualityArg::Target(target) = arg {
-            let predicted = predict::predict(scene).rel_l2;
             if met {
                 eprintln!(
                     "kasumi: target {:.1}% relL2: predicted {:.1}% here at the finest level, so quality {} (adds at most {}%)",
@@ -806,15 +808,15 @@ fn render_splat(scene: &Scene, args: &Args, stats: &mut Stats) -> Result<(Image,
     }
     let mut bar = Bar::new("splat");
     let rendered = match args.layers {
-        Some(set) => render_layers(&mut compositor, scene, &settings, set, &bar).map(|(i, l, t, d)| (i, Some(l), t, d)),
-        None => compositing::render(&mut compositor, scene, &settings, &bar).map(|(i, t, d)| (i, None, t, d)),
+        Some(set) => render_layers(&mut compositor, scene, settings, set, &bar).map(|(i, l, t, d)| (i, Some(l), t, d)),
+        None => compositing::render(&mut compositor, scene, settings, &bar).map(|(i, t, d)| (i, None, t, d)),
     };
     bar.finish();
     let (image, layers, times, drawn) = rendered.with_context(context)?;
     // Known once the stream is drawn: on a software rasteriser the faster compositor drew it.
     stats.backend = compositor.kind().name().into();
     stats.adapter = compositor.adapter();
-    report_merge(args, &settings, &drawn.merge);
+    report_merge(args, settings, &drawn.merge);
     stats.splat = Some(drawn);
     stats.stage_seconds.insert("light_pass".into(), times.light_pass);
     stats.stage_seconds.insert("view_pass".into(), times.view_pass);
@@ -918,11 +920,11 @@ mod tests {
         assert_eq!(super::parse_quality("0.05"), Ok(QualityArg::Target(0.05)));
         assert!(super::parse_quality("0").unwrap_err().contains("(0, 1)"));
         // A target is met from the scene's predicted error plus the level's budget.
-        let scene = kasumi_core::test_scenes::hg_medium(16, 16);
-        let predicted = kasumi_core::predict::predict(&scene).rel_l2;
-        assert_eq!(QualityArg::Target(predicted + 0.051).level(&scene), (Quality::Low, true));
-        assert_eq!(QualityArg::Target(predicted + 0.031).level(&scene), (Quality::Medium, true));
-        assert_eq!(QualityArg::Target(predicted + 0.001).level(&scene), (Quality::High, false));
+        assert_eq!(QualityArg::Target(0.06).level(0.0), (Quality::Low, true));
+        assert_eq!(QualityArg::Target(0.06).level(0.02), (Quality::Medium, true));
+        assert_eq!(QualityArg::Target(0.06).level(0.057), (Quality::High, true));
+        assert_eq!(QualityArg::Target(0.06).level(0.059), (Quality::High, false));
+        assert_eq!(QualityArg::Level(Quality::Low).level(0.5), (Quality::Low, true));
         assert!(super::parse_quality("fast").unwrap_err().contains("is not low"));
         assert_eq!(super::parse_occlusion("OFF"), Ok(super::Culling(None)));
         assert_eq!(super::parse_occlusion("0.01"), Ok(super::Culling(Some(0.01))));

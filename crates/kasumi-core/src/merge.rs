@@ -70,9 +70,9 @@ impl MergeSettings {
 }
 
 /// The clumping above which the automatic merge ([`auto_merge`]) leaves a group alone. The
-/// particle clouds measure 0.0002–0.04 at 64–400 cells, the 1,500 sparse spheres that merging
-/// makes 17–40 points worse 0.28–0.64 at 16–128 cells (`merge_refuses_sparse_clumps`,
-/// docs/lod.md §5).
+/// particle clouds measure 0.0005–0.04 at 64–400 cells, the 1,500 sparse spheres that merging
+/// makes 17–40 points worse 0.28–0.64 at 16–128 cells (kasumi-scenes'
+/// `sparse_clumps_are_detected_and_left_unmerged`, docs/lod.md §5).
 pub const AUTO_MAX_CLUMPING: f32 = 0.1;
 
 /// What [`merge_instances`] did.
