@@ -121,11 +121,7 @@ pub fn merge_instances(scene: &Scene, settings: &MergeSettings) -> Result<(Scene
     // Kept instances keep their grids (renumbered); merged grids follow.
     let mut grid_slot = vec![None; scene.grids.len()];
     for (v, _) in scene.volumes.iter().zip(&merged).filter(|(_, m)| !**m) {
-        let slot = *grid_slot[v.grid].get_or_insert_with(|| {
-            out.grids.push(scene.grids[v.grid].clone());
-            out.grids.len() - 1
-        });
-        out.volumes.push(Volume { grid: slot, ..v.clone() });
+        keep(scene, v, &mut out, &mut grid_slot);
     }
     let mut chains: Vec<Option<MipChain>> = vec![None; scene.grids.len()];
     let mut stats = MergeStats::default();
@@ -143,12 +139,7 @@ pub fn merge_instances(scene: &Scene, settings: &MergeSettings) -> Result<(Scene
         if settings.max_clumping.is_some_and(|limit| merged.clumping > limit) {
             stats.refused += 1;
             for &i in group {
-                let v = &scene.volumes[i];
-                let slot = *grid_slot[v.grid].get_or_insert_with(|| {
-                    out.grids.push(scene.grids[v.grid].clone());
-                    out.grids.len() - 1
-                });
-                out.volumes.push(Volume { grid: slot, ..v.clone() });
+                keep(scene, &scene.volumes[i], &mut out, &mut grid_slot);
             }
             continue;
         }
@@ -166,6 +157,16 @@ pub fn merge_instances(scene: &Scene, settings: &MergeSettings) -> Result<(Scene
         stats.cells += merged.non_empty;
     }
     Ok((out, stats))
+}
+
+/// Appends instance `v` of `scene` to `out` unmerged, its grid copied once (`grid_slot` maps
+/// `scene`'s grids to `out`'s).
+fn keep(scene: &Scene, v: &Volume, out: &mut Scene, grid_slot: &mut [Option<usize>]) {
+    let slot = *grid_slot[v.grid].get_or_insert_with(|| {
+        out.grids.push(scene.grids[v.grid].clone());
+        out.grids.len() - 1
+    });
+    out.volumes.push(Volume { grid: slot, ..v.clone() });
 }
 
 /// The groups of at least `min_instances` (and 2) mergeable instances, one per material. Pure
@@ -214,17 +215,11 @@ pub fn auto_merge(scene: &Scene, size: [u32; 2]) -> Option<MergeSettings> {
     let view = scene.camera.view(size[0], size[1]);
     // The world size of a pixel at the group's nearest depth (the eye inside or behind the
     // bounds: as fine as the instances' cells).
-    let corners = (0..8).map(|k| {
-        Vec3::new(
-            if k & 1 == 0 { bounds.min.x } else { bounds.max.x },
-            if k & 2 == 0 { bounds.min.y } else { bounds.max.y },
-            if k & 4 == 0 { bounds.min.z } else { bounds.max.z },
-        )
-    });
     let pixel = if view.orthographic {
         2.0 * view.half_extent / view.height as f32
     } else {
-        let near = corners.map(|c| (c - view.position).dot(view.forward)).fold(f32::INFINITY, f32::min);
+        let near =
+            bounds.corners().map(|c| (c - view.position).dot(view.forward)).into_iter().fold(f32::INFINITY, f32::min);
         2.0 * view.half_extent * near.max(0.0) / view.height as f32
     };
     let source_cells = (extent / finest).ceil();
