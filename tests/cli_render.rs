@@ -372,3 +372,38 @@ fn a_cloud_of_many_particles_is_merged_unless_asked_not_to() {
     let out = kasumi(&["render", s(&scene), "-o", "x.exr", "--merge", "1"]);
     assert!(!out.status.success() && out.stderr.contains("auto, off or a number of cells"), "{}", out.stderr);
 }
+
+#[test]
+fn a_hard_edged_box_is_refined_unless_asked_not_to() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_box_scene(dir.path(), "");
+    // γ 2 over the 2-unit box: a light grazing a face crosses 4 optical depths (the refinement
+    // threshold is 2); at 96×64 a cell is 8 pixels wide.
+    let text = std::fs::read_to_string(&scene).unwrap().replace("gamma: 0.5", "gamma: 2.0");
+    std::fs::write(&scene, text).unwrap();
+    let run = |extra: &[&str]| {
+        let (exr, stats) = (dir.path().join("b.exr"), dir.path().join("s.json"));
+        let mut args = vec!["render", s(&scene), "-o", s(&exr), "--size", "96x64", "--stats", s(&stats)];
+        args.extend_from_slice(extra);
+        let out = kasumi(&args);
+        assert!(out.status.success(), "{}", out.stderr);
+        let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+        (out.stderr, json["splat"]["refine"].clone(), read_image(&exr).unwrap())
+    };
+    let (said, refine, refined) = run(&[]);
+    assert_eq!(refine["per_level"], serde_json::json!([1]), "{refine}");
+    assert_eq!((refine["voxels_before"].as_u64(), refine["voxels_after"].as_u64()), (Some(64), Some(729)));
+    assert!(said.contains("refined 1 instance") && said.contains("--refine off"), "{said}");
+    let (said, refine, own) = run(&["--refine", "off"]);
+    assert_eq!(refine["per_level"], serde_json::json!([]), "{refine}");
+    assert!(!said.contains("refined"), "{said}");
+    assert_ne!(refined, own, "refinement changes the image");
+    let (_, refine, _) = run(&["--refine", "2"]);
+    assert_eq!(refine["per_level"], serde_json::json!([0, 1]), "two levels: 4 px cells stay above a pixel");
+    let (_, refine, _) = run(&["--paper-mode"]);
+    assert_eq!(refine["per_level"], serde_json::json!([]), "the paper's method draws its own cells");
+    let out = kasumi(&["render", s(&scene), "-o", "x.exr", "--refine", "5"]);
+    assert!(!out.status.success() && out.stderr.contains("auto, off or a number of levels"), "{}", out.stderr);
+    let out = kasumi(&["render", s(&scene), "-o", "x.exr", "--method", "reference", "--refine", "off"]);
+    assert!(!out.status.success() && out.stderr.contains("--refine change the splat method only"), "{}", out.stderr);
+}

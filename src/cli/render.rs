@@ -33,6 +33,7 @@ use kasumi_core::occlusion::OcclusionSettings;
 use kasumi_core::pipeline::{self, Quality, SplatSettings};
 use kasumi_core::predict;
 use kasumi_core::reference::{self, ReferenceSettings};
+use kasumi_core::refine::{RefineSettings, RefineStats};
 use kasumi_core::scene::View;
 use kasumi_core::{Scene, ViewTransform};
 use kasumi_gpu::CompositorKind;
@@ -102,6 +103,12 @@ pub struct Args {
     /// group is not clumped; `off`; or the cells along the group's longest axis, always.
     #[arg(long, value_parser = parse_merge, value_name = "auto|off|CELLS")]
     pub merge: Option<MergeArg>,
+    /// Splat: refinement below level 0 (docs/lod.md §6). `auto` (the default; off with
+    /// --paper-mode): instances with hard edges, cells thicker than 0.5 optical depths or a
+    /// point light within 8 cells are drawn and lit on half cells, resampled exactly, while
+    /// those stay at least a pixel wide; `off`; or the most levels, 1 to 4.
+    #[arg(long, value_parser = parse_refine, value_name = "auto|off|LEVELS")]
+    pub refine: Option<RefineArg>,
     /// Splat: the level the light pass draws each instance at. `separate` (the default) from
     /// the shadow texel at the finest cell, whatever the camera; `follow-view` no finer than
     /// the view draws (faster where the view draws coarse levels, less accurate there;
@@ -256,6 +263,29 @@ pub fn parse_merge(s: &str) -> Result<MergeArg, String> {
         t => match t.parse::<u32>() {
             Ok(n) if (2..=1024).contains(&n) => Ok(MergeArg::Cells(n)),
             _ => Err(format!("{s:?} is not auto, off or a number of cells from 2 to 1024 such as 256")),
+        },
+    }
+}
+
+/// `--refine`: automatic (one level), off, or the most levels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RefineArg {
+    /// [`RefineSettings::default`].
+    Auto,
+    /// No refinement.
+    Off,
+    /// At most this many levels.
+    Levels(u32),
+}
+
+/// Parses `auto`, `off` or a number of levels in 1..=4.
+pub fn parse_refine(s: &str) -> Result<RefineArg, String> {
+    match s.trim().to_ascii_lowercase().as_str() {
+        "auto" => Ok(RefineArg::Auto),
+        "off" => Ok(RefineArg::Off),
+        t => match t.parse::<u32>() {
+            Ok(n) if (1..=4).contains(&n) => Ok(RefineArg::Levels(n)),
+            _ => Err(format!("{s:?} is not auto, off or a number of levels from 1 to 4")),
         },
     }
 }
@@ -425,8 +455,8 @@ fn check_args(args: &Args) -> Result<()> {
     if args.method == Method::Reference && args.quality.is_some() {
         bail!("--quality sets the splat method's level of detail: use it with --method splat");
     }
-    if args.method == Method::Reference && (args.occlusion.is_some() || args.merge.is_some()) {
-        bail!("--occlusion and --merge change the splat method only: use them with --method splat");
+    if args.method == Method::Reference && (args.occlusion.is_some() || args.merge.is_some() || args.refine.is_some()) {
+        bail!("--occlusion, --merge and --refine change the splat method only: use them with --method splat");
     }
     if args.layers.is_some() {
         if ImageFormat::from_path(&args.output)? != ImageFormat::Exr {
@@ -458,9 +488,9 @@ fn reference_settings(args: &Args) -> ReferenceSettings {
     ReferenceSettings { spp: args.spp.unwrap_or(defaults.spp), step: args.step.unwrap_or(defaults.step), ..defaults }
 }
 
-/// The splat settings `args` ask for (`--paper-mode`, `--quality`, `--occlusion`, `--merge`)
-/// for `scene` at its film size, whose splat error is predicted at `predicted` (for a
-/// `--quality` target).
+/// The splat settings `args` ask for (`--paper-mode`, `--quality`, `--occlusion`, `--merge`,
+/// `--refine`) for `scene` at its film size, whose splat error is predicted at `predicted`
+/// (for a `--quality` target).
 fn splat_settings(args: &Args, scene: &Scene, predicted: f64) -> SplatSettings {
     let mut settings = if args.paper_mode { SplatSettings::paper() } else { SplatSettings::default() };
     if let Some((q, _)) = args.quality.map(|q| q.level(predicted)) {
@@ -479,6 +509,11 @@ fn splat_settings(args: &Args, scene: &Scene, predicted: f64) -> SplatSettings {
         (Some(MergeArg::Cells(cells)), _) => Some(MergeSettings::with_cells(cells)),
         (Some(MergeArg::Auto), _) | (None, false) => merge::auto_merge(scene, [scene.film.width, scene.film.height]),
         (Some(MergeArg::Off), _) | (None, true) => None,
+    };
+    settings.refine = match (args.refine, args.paper_mode) {
+        (Some(RefineArg::Levels(max_levels)), _) => Some(RefineSettings { max_levels, ..RefineSettings::default() }),
+        (Some(RefineArg::Auto), _) | (None, false) => Some(RefineSettings::default()),
+        (Some(RefineArg::Off), _) | (None, true) => None,
     };
     if let (Some(rule), Some(lod)) = (args.light_levels, settings.lod.as_mut()) {
         lod.light_levels = rule.into();
@@ -817,11 +852,32 @@ fn render_splat(
     stats.backend = compositor.kind().name().into();
     stats.adapter = compositor.adapter();
     report_merge(args, settings, &drawn.merge);
+    report_refine(args, &drawn.refine);
     stats.splat = Some(drawn);
     stats.stage_seconds.insert("light_pass".into(), times.light_pass);
     stats.stage_seconds.insert("view_pass".into(), times.view_pass);
     stats.stage_seconds.insert("composite".into(), times.composite);
     Ok((image, layers))
+}
+
+/// Says what refinement below level 0 did, and what the voxel budget left unrefined.
+fn report_refine(args: &Args, refined: &RefineStats) {
+    let scene = args.scene.display();
+    if refined.refined() > 0 {
+        eprintln!(
+            "kasumi: {scene}: refined {} instance(s) below level 0 (hard edges, thick cells or a point light near): {} → {} voxels; --refine off draws them at their own cells",
+            refined.refined(),
+            refined.voxels_before,
+            refined.voxels_after
+        );
+    }
+    if refined.over_budget > 0 {
+        eprintln!(
+            "kasumi: {scene}: {} instance(s) would be refined but the budget of {} voxels is spent: they are drawn at their own cells",
+            refined.over_budget,
+            RefineSettings::default().max_voxels
+        );
+    }
 }
 
 /// Says what the merge did: automatic merges and groups left unmerged as clumped, and fixed

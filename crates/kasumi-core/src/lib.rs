@@ -78,6 +78,7 @@ pub mod merge;
 pub mod occlusion;
 pub mod pipeline;
 pub mod reference;
+pub mod refine;
 pub mod scene;
 pub mod splat;
 pub mod stages;

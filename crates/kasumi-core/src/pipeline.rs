@@ -20,6 +20,7 @@ use crate::lod::{LightLevels, Lod, LodSettings};
 use crate::merge::{MergeSettings, MergeStats};
 use crate::occlusion::OcclusionSettings;
 use crate::progress::{NoProgress, Progress};
+use crate::refine::{RefineSettings, RefineStats};
 use crate::scene::{Scene, View};
 use crate::splat::{Compositing, SplatStream};
 use crate::stages::Stages;
@@ -49,6 +50,11 @@ pub struct SplatSettings {
     /// one coarse grid each; `None` (the default) draws every instance.
     #[serde(default)]
     pub merge: Option<MergeSettings>,
+    /// Refinement below level 0 ([`crate::refine`]): instances with hard edges or thick cells
+    /// drawn and lit on half cells, exactly resampled, while their cells stay wider than a
+    /// pixel (on by default); `None` draws every instance at its own cells or coarser.
+    #[serde(default)]
+    pub refine: Option<RefineSettings>,
 }
 
 impl Default for SplatSettings {
@@ -60,6 +66,7 @@ impl Default for SplatSettings {
             lod: Some(LodSettings::default()),
             occlusion: Some(OcclusionSettings::default()),
             merge: None,
+            refine: Some(RefineSettings::default()),
         }
     }
 }
@@ -71,6 +78,7 @@ impl SplatSettings {
         Self {
             light: LightPassSettings { mode: light_pass::LightPassMode::PaperBoxes, ..LightPassSettings::default() },
             compositing: Compositing::Paper,
+            refine: None,
             ..Self::default()
         }
     }
@@ -308,6 +316,8 @@ pub struct StreamStats {
     pub drawn_voxels: usize,
     /// What instance merging did.
     pub merge: MergeStats,
+    /// What refinement below level 0 did.
+    pub refine: RefineStats,
     /// Voxels occlusion culling left out.
     pub occluded: usize,
     /// Splats in the stream.
@@ -378,6 +388,7 @@ fn report_of(stages: Stages, total: f64) -> Result<StreamReport, ModelError> {
         light_octaves: stages.light_octaves(),
         drawn_voxels: stages.drawn_voxels(),
         merge: stages.merge_stats(),
+        refine: stages.refine_stats().clone(),
         occluded: stages.occluded(),
         splats: stages.splat_count(),
     };
@@ -405,7 +416,8 @@ const BYTES_PER_TI: u64 = 2;
 /// - one shadow buffer per light (six faces for a point light) and its copy, 4 B a texel;
 /// - the film (16 B a pixel).
 ///
-/// Frustum and occlusion culling and instance merging only lower the peak, and are not counted.
+/// Frustum and occlusion culling and instance merging only lower the peak, and are not counted;
+/// refinement below level 0 ([`crate::refine`]) is.
 #[must_use]
 pub fn memory_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
     let lights = scene.lights.len() as u64;
@@ -443,7 +455,8 @@ pub fn memory_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
 /// The voxels a splat render of `scene` draws, estimated as [`memory_estimate`] does: every
 /// instance at the level of detail its screen footprint and optical depth per cell allow
 /// (level 0 without level of detail), its non-empty cells at level 0 and every cell at coarser
-/// levels, before culling and merging.
+/// levels, or every cell of its refined grid where it is refined ([`crate::refine`]), before
+/// culling and merging.
 #[must_use]
 pub fn drawn_voxel_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
     let view = scene.view();
@@ -458,10 +471,20 @@ pub fn drawn_voxel_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
             (max, count as f64 / g.len().max(1) as f64)
         })
         .unzip();
+    // Refinement below level 0 is chosen as the stages will (cheap: a loop over the instances
+    // and one over each candidate grid's faces); instances that merging would replace count as
+    // refined too, which over-states the estimate.
+    let refined = settings
+        .refine
+        .map(|rs| crate::refine::choose(scene, &view, &rs, &mut crate::refine::RefineCache::default(), |_| true).0);
     (0..scene.volumes.len())
         .map(|i| {
             let v = &scene.volumes[i];
             let dims = scene.grid_of(v).dims();
+            if let Some(l) = refined.as_ref().map(|r| r[i]).filter(|&l| l > 0) {
+                // A refined instance is drawn at its refined cells, which are wider than a pixel.
+                return ((dims.as_u64vec3() + 1) * (1 << l) - 1).element_product();
+            }
             let level = lod.map_or(0, |ls| {
                 // What `Lod::level` decides, without building the mip chains: the footprint at
                 // the nearest depth, and the optical depth of a cell at the grid's peak density

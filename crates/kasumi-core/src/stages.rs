@@ -52,6 +52,7 @@ use crate::merge::{MergeSettings, MergeStats, merge_instances};
 use crate::occlusion::OcclusionSettings;
 use crate::pipeline::{SplatSettings, StageTimes};
 use crate::progress::{NoProgress, Progress};
+use crate::refine::{self, RefineCache, RefineSettings, RefineStats};
 use crate::scene::{AttenuationCurve, Camera, Light, Material, Scene, View};
 use crate::splat::{Compositing, SplatStream};
 use crate::view_pass::{SourcePart, ViewPass};
@@ -213,27 +214,52 @@ pub struct Stages {
     merged: Option<(MergeKey, Scene)>,
     /// What the latest merge did (nothing merged without `settings.merge`).
     merge_stats: MergeStats,
+    /// The refined scene the stages run on (after merging), and what it was refined for.
+    refined: Option<(RefineKey, Scene)>,
+    /// What the latest refinement did.
+    refine_stats: RefineStats,
+    /// What refinement measures once per grid.
+    refine_cache: RefineCache,
     /// Voxels of the scene the latest view pass drew.
     drawn_voxels: usize,
 }
 
-/// What a merged scene depends on: the instances (their count, placements and grids) and the
-/// merge settings.
+/// The instances a merged or refined scene was made of: their count, and a fingerprint of
+/// their placements and grids (the sum of their coordinates and grid ids).
+#[derive(Clone, Debug, PartialEq)]
+struct Instances {
+    volumes: usize,
+    fingerprint: (f64, usize),
+}
+
+impl Instances {
+    fn of(scene: &Scene) -> Self {
+        let placements =
+            scene.volumes.iter().map(|v| f64::from(v.transform.translation.element_sum() + v.density_scale)).sum();
+        let grids = scene.grids.iter().map(|g| Arc::as_ptr(g) as usize).fold(0, usize::wrapping_add);
+        Self { volumes: scene.volumes.len(), fingerprint: (placements, grids) }
+    }
+}
+
+/// What a merged scene depends on: the instances and the merge settings.
 #[derive(Clone, Debug, PartialEq)]
 struct MergeKey {
     settings: MergeSettings,
-    volumes: usize,
-    /// A fingerprint of the placements and grids: the sum of their coordinates and grid ids.
-    fingerprint: (f64, usize),
+    instances: Instances,
 }
 
 impl MergeKey {
     fn of(scene: &Scene, settings: MergeSettings) -> Self {
-        let placements =
-            scene.volumes.iter().map(|v| f64::from(v.transform.translation.element_sum() + v.density_scale)).sum();
-        let grids = scene.grids.iter().map(|g| Arc::as_ptr(g) as usize).fold(0, usize::wrapping_add);
-        Self { settings, volumes: scene.volumes.len(), fingerprint: (placements, grids) }
+        Self { settings, instances: Instances::of(scene) }
     }
+}
+
+/// What a refined scene depends on: the instances, the settings and the levels chosen.
+#[derive(Clone, Debug, PartialEq)]
+struct RefineKey {
+    settings: RefineSettings,
+    instances: Instances,
+    levels: Vec<u32>,
 }
 
 impl Stages {
@@ -253,6 +279,9 @@ impl Stages {
             times: StageTimes::default(),
             merged: None,
             merge_stats: MergeStats::default(),
+            refined: None,
+            refine_stats: RefineStats::default(),
+            refine_cache: RefineCache::default(),
             drawn_voxels: 0,
         }
     }
@@ -260,6 +289,13 @@ impl Stages {
     /// Forgets everything (after opening another scene: the volumes and grids changed).
     pub fn reset(&mut self) {
         self.merged = None;
+        self.refined = None;
+        self.refine_cache = RefineCache::default();
+        self.reset_below_refine();
+    }
+
+    /// Forgets everything made of the scene the stages ran on (after a new refinement).
+    fn reset_below_refine(&mut self) {
         self.lod = None;
         self.view_scene = None;
         self.held = None;
@@ -313,7 +349,7 @@ impl Stages {
                 self.reset();
             }
             self.merge_stats = MergeStats::default();
-            return self.update_scene(scene, size, settings, hold_levels, progress);
+            return self.update_refined(scene, size, settings, hold_levels, progress, 0);
         };
         let key = MergeKey::of(scene, m);
         let mut merged = match self.merged.take() {
@@ -328,8 +364,64 @@ impl Stages {
             }
         };
         copy_edits(&mut merged.1, scene);
-        let ran = self.update_scene(&merged.1, size, settings, hold_levels, progress);
+        // The merged grids are the last volumes of the merged scene.
+        let merged_grids = self.merge_stats.groups;
+        let ran = self.update_refined(&merged.1, size, settings, hold_levels, progress, merged_grids);
         self.merged = Some(merged);
+        ran
+    }
+
+    /// The stages on `scene` (merged or not) refined below level 0 ([`crate::refine`]) as
+    /// `settings.refine` chooses for the view: the refined scene is kept while the instances,
+    /// the settings and the chosen levels stay (and, with `hold_levels`, while the user drags);
+    /// another choice starts every later stage afresh. The last `merged_grids` volumes, the
+    /// grids merging made, are never refined.
+    fn update_refined(
+        &mut self,
+        scene: &Scene,
+        size: [u32; 2],
+        settings: &SplatSettings,
+        hold_levels: bool,
+        progress: &dyn Progress,
+        merged_grids: usize,
+    ) -> Result<StagesRun, ModelError> {
+        let instances = Instances::of(scene);
+        let kept = |r: &(RefineKey, Scene), rs: &RefineSettings| r.0.instances == instances && r.0.settings == *rs;
+        let chosen = match settings.refine {
+            Some(rs) if hold_levels && self.refined.as_ref().is_some_and(|r| kept(r, &rs)) => {
+                self.refined.as_ref().map(|r| (rs, r.0.levels.clone(), self.refine_stats.over_budget))
+            }
+            Some(rs) => {
+                rs.validate()?;
+                let view = scene.camera.view(size[0], size[1]);
+                let first_merged = scene.volumes.len() - merged_grids;
+                let (levels, over) = refine::choose(scene, &view, &rs, &mut self.refine_cache, |i| i < first_merged);
+                Some((rs, levels, over))
+            }
+            None => None,
+        };
+        let over_budget = chosen.as_ref().map_or(0, |c| c.2);
+        let Some((rs, levels, over)) = chosen.filter(|(_, levels, _)| levels.iter().any(|&l| l > 0)) else {
+            if self.refined.take().is_some() {
+                self.reset_below_refine();
+            }
+            self.refine_stats = RefineStats { over_budget, ..RefineStats::default() };
+            return self.update_scene(scene, size, settings, hold_levels, progress);
+        };
+        let key = RefineKey { settings: rs, instances, levels };
+        let mut refined = match self.refined.take() {
+            Some(refined) if refined.0 == key => refined,
+            _ => {
+                self.reset_below_refine();
+                progress.stage("refine");
+                let (refined, stats) = refine::refine(scene, &key.levels, over)?;
+                self.refine_stats = stats;
+                (key, refined)
+            }
+        };
+        copy_edits(&mut refined.1, scene);
+        let ran = self.update_scene(&refined.1, size, settings, hold_levels, progress);
+        self.refined = Some(refined);
         ran
     }
 
@@ -458,7 +550,11 @@ impl Stages {
     /// before the first update.
     pub fn part_stream(&mut self, scene: &Scene, part: SourcePart, out: &mut SplatStream) -> bool {
         let (Some(view), Some(light)) = (self.view.as_ref(), self.light.as_ref()) else { return false };
-        let scene = self.merged.as_ref().map_or(scene, |(_, merged)| merged);
+        let scene = match (&self.refined, &self.merged) {
+            (Some((_, refined)), _) => refined,
+            (None, Some((_, merged))) => merged,
+            (None, None) => scene,
+        };
         let view_scene = self.view_scene.as_ref().map_or(scene, |l| &l.scene);
         let light_scene = self.light_scene.as_ref().map_or(scene, |l| &l.scene);
         self.view_pass.set_part(part);
@@ -503,6 +599,12 @@ impl Stages {
     #[must_use]
     pub fn merge_stats(&self) -> MergeStats {
         self.merge_stats
+    }
+
+    /// What the latest refinement below level 0 did (nothing without `settings.refine`).
+    #[must_use]
+    pub fn refine_stats(&self) -> &RefineStats {
+        &self.refine_stats
     }
 
     /// Octaves the light pass's automatic shadow texel is coarser than the finest stored cell

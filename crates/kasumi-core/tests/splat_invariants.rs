@@ -8,8 +8,9 @@ use glam::{Quat, UVec3, Vec2, Vec3};
 use kasumi_core::compositor::CpuCompositor;
 use kasumi_core::lit::LitScene;
 use kasumi_core::metrics::rel_l2;
-use kasumi_core::pipeline::{SplatSettings, render_splat};
+use kasumi_core::pipeline::{SplatSettings, render_splat, splat_stream};
 use kasumi_core::procedural;
+use kasumi_core::refine::RefineSettings;
 use kasumi_core::scene::{Camera, Material, MaterialKind, Projection, Scene, Transform, Volume};
 use kasumi_core::splat::{Compositing, Splat, SplatStream, splat_fragment};
 use kasumi_core::test_scenes;
@@ -192,6 +193,40 @@ fn one_box_equals_eight_boxes() {
     let paper = |s: &Scene| render_splat(s, &SplatSettings::paper()).unwrap().0;
     let ep = rel_l2(&paper(&split_scene(true)), &paper(&split_scene(false))).unwrap();
     println!("paper mode, eight boxes vs one: relL2 {:.3}%", 100.0 * ep);
+}
+
+/// Refinement below level 0 forced on every instance keeps the invariants: one box and the
+/// same field in eight boxes still agree (each box is refined to the same field, and the nodes
+/// the boxes share on their faces add up to the one box's), two lights are still the sum of
+/// one-light renders, and on this smooth, thin field the refined image is the unrefined one
+/// to within the splat's own discretisation error.
+#[test]
+fn refinement_keeps_the_invariants() {
+    let forced = SplatSettings {
+        refine: Some(RefineSettings { min_edge_tau: 1e-6, min_footprint_px: 1e-3, ..RefineSettings::default() }),
+        ..SplatSettings::default()
+    };
+    let refined = |s: &Scene| render_splat(s, &forced).unwrap().0;
+    assert_eq!(splat_stream(&split_scene(true), &forced).unwrap().stats.refine.per_level, vec![8]);
+    let (one, eight) = (refined(&split_scene(false)), refined(&split_scene(true)));
+    let e = rel_l2(&eight, &one).unwrap();
+    let plain = render_splat(&split_scene(false), &SplatSettings { refine: None, ..forced }).unwrap().0;
+    let own = rel_l2(&one, &plain).unwrap();
+    println!("refined: eight boxes vs one {:.3}%, refined vs own cells {:.3}%", 100.0 * e, 100.0 * own);
+    assert!(e < 0.01, "relL2 {e}");
+    assert!(own < 0.01, "refined vs own cells: relL2 {own}");
+
+    let both = test_scenes::asymmetric_two_lights(64, 64);
+    let one_light = |k: usize| {
+        let mut s = both.clone();
+        s.lights = vec![both.lights[k]];
+        refined(&s)
+    };
+    let (a, b, ab) = (one_light(0), one_light(1), refined(&both));
+    let sum: Vec<_> =
+        a.pixels().iter().zip(b.pixels()).map(|(x, y)| (x.truncate() + y.truncate()).extend(x.w)).collect();
+    let e = rel_l2(&ab, &Image::from_pixels(64, 64, sum).unwrap()).unwrap();
+    assert!(e < 1e-5, "two lights vs the sum, refined: relL2 {e}");
 }
 
 #[test]

@@ -64,6 +64,7 @@ use kasumi_core::merge::{MergeSettings, merge_instances};
 use kasumi_core::metrics::{self, FlipSettings};
 use kasumi_core::pipeline::{Quality, SplatSettings};
 use kasumi_core::reference::{self, ReferenceSettings};
+use kasumi_core::refine::RefineSettings;
 use kasumi_core::variation::{self, Param};
 
 use super::compositing::{self, Backend};
@@ -335,7 +336,12 @@ fn trade_off_jobs(scene: &Scene, quick: bool) -> Vec<(&'static str, String, Job)
         jobs.push(("reference", "spp=2,step=0.5".into(), Job::Reference(coarse_reference(2, 0.5))));
         return jobs;
     }
+    let refine = |levels: Option<u32>| SplatSettings {
+        refine: levels.map(|max_levels| RefineSettings { max_levels, ..RefineSettings::default() }),
+        ..d
+    };
     if quick {
+        jobs.push(("splat", "refine=off".into(), Job::Splat(refine(None))));
         jobs.push(("splat", "quality=low".into(), Job::Splat(Quality::Low.settings())));
         jobs.push(("splat", "bias=4".into(), Job::Splat(with_bias(4.0))));
         jobs.push(("reference", "spp=1,step=1".into(), Job::Reference(coarse_reference(1, 1.0))));
@@ -352,6 +358,9 @@ fn trade_off_jobs(scene: &Scene, quick: bool) -> Vec<(&'static str, String, Job)
         jobs.push(("splat", format!("texels={t}"), Job::Splat(with_texels(t))));
     }
     jobs.push(("splat", "culling=off".into(), Job::Splat(SplatSettings { occlusion: None, ..d })));
+    // Refinement below level 0: what it buys, and a second level.
+    jobs.push(("splat", "refine=off".into(), Job::Splat(refine(None))));
+    jobs.push(("splat", "refine=2".into(), Job::Splat(refine(Some(2)))));
     // Light levels that follow the view: no finer than it draws.
     jobs.push(("splat", "light=follow-view".into(), Job::Splat(SplatSettings { lod: Some(follow), ..d })));
     jobs.push(("splat", "paper".into(), Job::Splat(SplatSettings::paper())));
