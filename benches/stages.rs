@@ -3,7 +3,8 @@
 //! docs/PERFORMANCE.md states against its goal):
 //!
 //! - `light_pass`: [`light_pass::run`] on every non-empty voxel at level 0; one unit is a voxel
-//!   and a light;
+//!   and a light; `cloud_300` on the particles, `cloud_300_merged_256` on them merged into one
+//!   grid of 256 cells;
 //! - `view_pass`: [`ViewPass::run`] (shade, cull, sort); one unit is a voxel;
 //! - `composite_cpu/per_splat` and `composite_cpu/per_covered_pixel`: the CPU compositor on
 //!   the view pass's stream, per splat and per pixel a splat covers (where its kernel is not
@@ -30,6 +31,7 @@ use kasumi_core::Scene;
 use kasumi_core::compositor::CpuCompositor;
 use kasumi_core::light_pass::{self, LightPassSettings};
 use kasumi_core::lit::LitScene;
+use kasumi_core::merge::{MergeSettings, merge_instances};
 use kasumi_core::scene::View;
 use kasumi_core::splat::{Compositing, SplatRaster, SplatStream, splat_pixel_bounds};
 use kasumi_core::view_pass::ViewPass;
@@ -86,6 +88,17 @@ fn stages(c: &mut Criterion) {
     let mut g = group(c, "light_pass");
     g.throughput(Throughput::Elements(voxels * scene.lights.len() as u64));
     g.bench_function("cloud_300", |b| b.iter(|| light_pass::run(&scene, &settings, &mut lit).expect("lights")));
+    g.finish();
+    // The same particles merged into one grid of 256 cells, as `kasumi render` merges large
+    // clouds: one volume of 1.8 M voxels, whose records no longer fit in the cache.
+    let (merged, _) = merge_instances(&scene, &MergeSettings::with_cells(256)).expect("merges");
+    let mut merged_lit = LitScene::new(&merged);
+    let merged_voxels: u64 = merged.volumes.iter().map(|v| merged_lit.occupancy(v.grid).len() as u64).sum();
+    let mut g = group(c, "light_pass");
+    g.throughput(Throughput::Elements(merged_voxels * merged.lights.len() as u64));
+    g.bench_function("cloud_300_merged_256", |b| {
+        b.iter(|| light_pass::run(&merged, &settings, &mut merged_lit).expect("lights"));
+    });
     g.finish();
 
     let view = scene.view();

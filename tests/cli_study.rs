@@ -52,7 +52,8 @@ fn a_small_study_writes_points_charts_and_a_report() {
     let scene = out.join("core-hg_medium");
     let pts = points(&scene.join("points.json"));
     let splats: Vec<&Value> = pts.iter().filter(|p| p["method"] == "splat").collect();
-    assert_eq!(splats.len(), 3, "three splat settings in a quick study: {pts:?}");
+    let labels: Vec<&str> = splats.iter().filter_map(|p| p["label"].as_str()).collect();
+    assert_eq!(labels, ["default", "refine=off", "quality=low", "bias=4"], "the quick study's splat settings: {pts:?}");
     assert!(pts.iter().any(|p| p["method"] == "reference"));
     for p in &pts {
         for key in ["wall_seconds", "rel_l2", "rel_l2_blocks", "flip"] {

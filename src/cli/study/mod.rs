@@ -109,7 +109,7 @@ pub struct Args {
     /// Run the whole documented suite (docs/ACCURACY.md) into --out.
     #[arg(long, conflicts_with_all = ["sweep", "orbit"])]
     pub suite: bool,
-    /// Fewer points (three splat settings, one coarse reference, Mitsuba at one spp).
+    /// Fewer points (four splat settings, one coarse reference, Mitsuba at 16 spp).
     #[arg(long)]
     pub quick: bool,
     /// Where the splats are composited (default: wgpu when an adapter exists, else the CPU).
