@@ -38,6 +38,7 @@
 //! on the instances it touches, and occlusion culling keeps what is drawn to the visible
 //! surface. A scene-wide budget ([`RefineSettings::max_voxels`]) caps what it may add.
 
+use std::collections::HashMap;
 use std::sync::Arc;
 
 use glam::{UVec3, Vec3};
@@ -227,20 +228,17 @@ impl Edges {
     }
 }
 
-/// Per-grid measurements kept between frames ([`choose`] is called for every view).
+/// Per-grid measurements kept between frames ([`choose`] is called for every view), keyed by
+/// the grid's address; the cache holds the grid, so the address is not reused while it is
+/// there.
 #[derive(Clone, Debug, Default)]
 pub struct RefineCache {
-    edges: Vec<(Arc<Grid>, Edges)>,
+    edges: HashMap<usize, (Arc<Grid>, Edges)>,
 }
 
 impl RefineCache {
     fn edges(&mut self, grid: &Arc<Grid>) -> Edges {
-        if let Some((_, e)) = self.edges.iter().find(|(g, _)| Arc::ptr_eq(g, grid)) {
-            return *e;
-        }
-        let e = Edges::of(grid);
-        self.edges.push((grid.clone(), e));
-        e
+        self.edges.entry(Arc::as_ptr(grid) as usize).or_insert_with(|| (grid.clone(), Edges::of(grid))).1
     }
 }
 
