@@ -416,17 +416,11 @@ mod tests {
         let fine = refine_grid(&grid).unwrap().unwrap();
         assert_eq!(fine.dims(), UVec3::new(11, 9, 7));
         let ft = refined_box(&t, grid.dims());
-        let mut state = 7u64;
-        let mut unit = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut rng = crate::test_scenes::SplitMix64(7);
         let mut inside = 0;
         for _ in 0..2000 {
             // Points over the support and beyond it.
-            let u = Vec3::new(unit(), unit(), unit()) * 1.6 - 0.3;
+            let u = Vec3::new(rng.unit(), rng.unit(), rng.unit()) * 1.6 - 0.3;
             let x = t.to_world(u);
             let coarse = grid.sample_density(u);
             let refined = fine.sample_density(ft.to_local(x));

@@ -337,8 +337,8 @@ fn empty_scene(camera: Camera, width: u32, height: u32) -> Scene {
 }
 
 /// SplitMix64 (Steele, Lea & Flood 2014): a tiny fixed-seed generator so scenes are
-/// identical on every platform.
-struct SplitMix64(u64);
+/// identical on every platform (and the unit tests' random points).
+pub(crate) struct SplitMix64(pub(crate) u64);
 
 impl SplitMix64 {
     fn next(&mut self) -> u64 {
@@ -350,7 +350,7 @@ impl SplitMix64 {
     }
 
     /// Uniform in `[0, 1)`.
-    fn unit(&mut self) -> f32 {
+    pub(crate) fn unit(&mut self) -> f32 {
         (self.next() >> 40) as f32 / (1u64 << 24) as f32
     }
 
