@@ -62,27 +62,33 @@ fn emissive_mass_is_conserved_at_every_angle() {
     }
 }
 
-#[test]
-fn two_lights_are_the_sum_of_one_light_renders() {
-    let both = test_scenes::asymmetric_two_lights(96, 96);
-    assert_eq!(both.lights.len(), 2);
-    assert_eq!(both.ambient, Vec3::ZERO);
+/// relL2 of `render` of the two-light scene `both` against the sum of its one-light renders
+/// (alpha from the first), and of the first light's render against that sum.
+fn two_lights_against_their_sum(both: &Scene, render: impl Fn(&Scene) -> Image) -> (f64, f64) {
     let one = |k: usize| {
         let mut s = both.clone();
         s.lights = vec![both.lights[k]];
         render(&s)
     };
-    let (a, b, ab) = (one(0), one(1), render(&both));
+    let (a, b, ab) = (one(0), one(1), render(both));
     let sum = Image::from_pixels(
-        96,
-        96,
+        a.width(),
+        a.height(),
         a.pixels().iter().zip(b.pixels()).map(|(x, y)| (x.truncate() + y.truncate()).extend(x.w)).collect(),
     )
     .unwrap();
-    let e = rel_l2(&ab, &sum).unwrap();
+    (rel_l2(&ab, &sum).unwrap(), rel_l2(&a, &sum).unwrap())
+}
+
+#[test]
+fn two_lights_are_the_sum_of_one_light_renders() {
+    let both = test_scenes::asymmetric_two_lights(96, 96);
+    assert_eq!(both.lights.len(), 2);
+    assert_eq!(both.ambient, Vec3::ZERO);
+    let (e, first) = two_lights_against_their_sum(&both, render);
     println!("two lights vs sum of one-light renders: relL2 {e:.2e}");
     assert!(e < 1e-5, "relL2 {e}");
-    assert!(rel_l2(&a, &sum).unwrap() > 0.05, "each light must matter");
+    assert!(first > 0.05, "each light must matter");
 }
 
 #[test]
@@ -216,16 +222,7 @@ fn refinement_keeps_the_invariants() {
     assert!(e < 0.01, "relL2 {e}");
     assert!(own < 0.01, "refined vs own cells: relL2 {own}");
 
-    let both = test_scenes::asymmetric_two_lights(64, 64);
-    let one_light = |k: usize| {
-        let mut s = both.clone();
-        s.lights = vec![both.lights[k]];
-        refined(&s)
-    };
-    let (a, b, ab) = (one_light(0), one_light(1), refined(&both));
-    let sum: Vec<_> =
-        a.pixels().iter().zip(b.pixels()).map(|(x, y)| (x.truncate() + y.truncate()).extend(x.w)).collect();
-    let e = rel_l2(&ab, &Image::from_pixels(64, 64, sum).unwrap()).unwrap();
+    let (e, _) = two_lights_against_their_sum(&test_scenes::asymmetric_two_lights(64, 64), refined);
     assert!(e < 1e-5, "two lights vs the sum, refined: relL2 {e}");
 }
 
