@@ -47,7 +47,9 @@ impl ParallelLines {
     }
 
     /// [`tent3_line_integral`]`(p, q, t_min)` for this direction `q`.
-    #[inline]
+    // Always inlined: in the light pass's innermost loop the compiler otherwise keeps a call,
+    // which reloads the direction's constants for every texel.
+    #[inline(always)]
     #[must_use]
     pub fn integral(&self, p: Vec3, t_min: f32) -> f32 {
         let p = Vec3A::from(p);

@@ -355,7 +355,7 @@ impl SplitMix64 {
     }
 
     /// Uniform in `[−1, 1)`.
-    fn symmetric(&mut self) -> f32 {
+    pub(crate) fn symmetric(&mut self) -> f32 {
         2.0 * self.unit() - 1.0
     }
 }

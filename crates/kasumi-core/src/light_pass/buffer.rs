@@ -1,16 +1,56 @@
 //! The 2D shadow buffer of one light face, holding optical depth.
 //!
 //! Two layers: `depth`, the optical depth `B` of every slab already processed, and `slab`, the
-//! current slab's own deposit `S`. Voxels of a slab first all deposit into `S`, then all read
+//! current slab's own deposit `S`. A slab's voxels first all deposit into `S`, then all read
 //! `B + S/2` (the light reaching a voxel has crossed everything in front of it and, to first
-//! order, half of its own layer), then `S` is added to `B`. Optical depth rather than
-//! transmittance keeps sums exact and bilinear reads unbiased in `τ`.
+//! order, half of its own layer), then `S` is added to `B` over the rectangle it covers.
+//! Optical depth rather than transmittance keeps sums exact and bilinear reads unbiased in `τ`.
+//!
+//! Deposits run in parallel over bands of rows: each band visits the voxels whose footprints
+//! cross it and adds their values on its own rows, so no thread writes another's texels and no
+//! deposit is stored on the way.
 //!
 //! A [`Plane`] can also be a window of a larger one (the paper's local buffer): a texel-aligned
 //! rectangle copied out of the global buffer and written back after a box is processed, so no
 //! resampling error is introduced by the copies.
 
+use std::ops::Range;
+
 use glam::{IVec2, Vec2};
+use rayon::prelude::*;
+
+/// Texels below which a slab's deposits are made, and the slab ended, on one thread:
+/// splitting smaller work costs more than it saves.
+const PARALLEL_TEXELS: usize = 1 << 14;
+
+/// One voxel's footprint on one face: the voxel (its index in the slab) and its texel
+/// rectangle `[x0, y0, x1, y1)` (face coordinates, inside the plane).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Footprint {
+    pub voxel: u32,
+    pub face: u8,
+    pub rect: [i32; 4],
+}
+
+/// Some rows of a plane's current slab, where the deposits of one band land.
+pub(crate) struct Band<'a> {
+    /// Face coordinates of the band's first texel.
+    origin: IVec2,
+    width: usize,
+    data: &'a mut [f32],
+}
+
+impl<'a> Band<'a> {
+    /// Rows of `width` texels starting at face texel `origin`.
+    pub fn new(origin: IVec2, width: usize, data: &'a mut [f32]) -> Self {
+        Self { origin, width, data }
+    }
+
+    /// The `n` texels from `(x, y)` on (face coordinates, inside the band).
+    pub fn row(&mut self, x: i32, y: i32, n: usize) -> &mut [f32] {
+        &mut self.data[(y - self.origin.y) as usize * self.width + (x - self.origin.x) as usize..][..n]
+    }
+}
 
 /// A rectangle of a face's texel grid with its two layers.
 #[derive(Clone, Debug, PartialEq)]
@@ -70,12 +110,42 @@ impl Plane {
         (r[0] < r[2] && r[1] < r[3]).then_some(r)
     }
 
-    /// Adds optical depth `tau` to the current slab at face texel `t` (inside the plane).
-    pub(crate) fn deposit(&mut self, t: IVec2, tau: f32) {
-        let i = self.index(t);
-        self.slab[i] += tau;
-        let r = self.dirty.get_or_insert([t.x, t.y, t.x + 1, t.y + 1]);
-        *r = [r[0].min(t.x), r[1].min(t.y), r[2].max(t.x + 1), r[3].max(t.y + 1)];
+    /// Deposits into the current slab every footprint on face `face` of `footprints`, by
+    /// `add(footprint, rows, band)` adding its values on face rows `rows` (within the band).
+    pub fn deposit(
+        &mut self,
+        face: u8,
+        footprints: &[Footprint],
+        add: impl Fn(&Footprint, Range<i32>, &mut Band<'_>) + Sync,
+    ) {
+        let width = self.size.x as usize;
+        let mut texels = 0;
+        for f in footprints.iter().filter(|f| f.face == face) {
+            let r = f.rect;
+            texels += ((r[2] - r[0]) * (r[3] - r[1])) as usize;
+            let d = self.dirty.get_or_insert(r);
+            *d = [d[0].min(r[0]), d[1].min(r[1]), d[2].max(r[2]), d[3].max(r[3])];
+        }
+        let Some(dirty) = self.dirty else { return };
+        let origin = self.origin;
+        let add_band = |y0: i32, data: &mut [f32]| {
+            let y1 = y0 + (data.len() / width) as i32;
+            let mut band = Band::new(IVec2::new(origin.x, y0), width, data);
+            for f in footprints.iter().filter(|f| f.face == face && f.rect[1] < y1 && f.rect[3] > y0) {
+                add(f, f.rect[1].max(y0)..f.rect[3].min(y1), &mut band);
+            }
+        };
+        // Only the dirty rows can change.
+        let (first, rows) = ((dirty[1] - origin.y) as usize, (dirty[3] - dirty[1]) as usize);
+        let slab = &mut self.slab[first * width..(first + rows) * width];
+        if texels < PARALLEL_TEXELS || rows < 2 {
+            add_band(dirty[1], slab);
+            return;
+        }
+        let band_rows = rows.div_ceil(4 * rayon::current_num_threads());
+        slab.par_chunks_mut(band_rows * width)
+            .enumerate()
+            .for_each(|(b, band)| add_band(dirty[1] + (b * band_rows) as i32, band));
     }
 
     /// Optical depth `B + S/2` at continuous face texel coordinates `tc` (texel centres at
@@ -83,9 +153,16 @@ impl Plane {
     #[must_use]
     pub fn read(&self, tc: Vec2) -> f32 {
         let g = tc - 0.5;
-        let base = g.floor();
-        let f = g - base;
-        let b = base.as_ivec2();
+        let b = IVec2::new(floor(g.x), floor(g.y));
+        let f = g - b.as_vec2();
+        let l = b - self.origin;
+        if l.x >= 0 && l.y >= 0 && l.x + 1 < self.size.x && l.y + 1 < self.size.y {
+            // All four taps inside: no test per tap.
+            let (i, n) = (self.index(b), self.size.x as usize);
+            let at = |i: usize| self.depth[i] + 0.5 * self.slab[i];
+            let (top, bottom) = (at(i) + f.x * (at(i + 1) - at(i)), at(i + n) + f.x * (at(i + n + 1) - at(i + n)));
+            return top + f.y * (bottom - top);
+        }
         let mut acc = 0.0;
         for (d, w) in [
             (IVec2::new(0, 0), (1.0 - f.x) * (1.0 - f.y)),
@@ -106,13 +183,29 @@ impl Plane {
     /// Ends a slab: its deposit joins the optical depth in front of the next one.
     pub(crate) fn end_slab(&mut self) {
         let Some(r) = self.dirty.take() else { return };
-        for y in r[1]..r[3] {
-            let row = self.index(IVec2::new(r[0], y));
-            let n = (r[2] - r[0]) as usize;
-            for (b, s) in self.depth[row..row + n].iter_mut().zip(&mut self.slab[row..row + n]) {
+        let width = self.size.x as usize;
+        let (x0, n) = ((r[0] - self.origin.x) as usize, (r[2] - r[0]) as usize);
+        let rows = (r[1] - self.origin.y) as usize * width..(r[3] - self.origin.y) as usize * width;
+        let end_row = |(b, s): (&mut [f32], &mut [f32])| {
+            for (b, s) in b[x0..x0 + n].iter_mut().zip(&mut s[x0..x0 + n]) {
                 *b += *s;
                 *s = 0.0;
             }
+        };
+        let (depth, slab) = (&mut self.depth[rows.clone()], &mut self.slab[rows]);
+        if n * (r[3] - r[1]) as usize >= PARALLEL_TEXELS {
+            depth.par_chunks_mut(width).zip(slab.par_chunks_mut(width)).for_each(end_row);
+        } else {
+            depth.chunks_mut(width).zip(slab.chunks_mut(width)).for_each(end_row);
         }
     }
+}
+
+/// `⌊x⌋` as an integer, saturating far outside `i32` (where a texel is never read): `f32::floor`
+/// is a library call on the baseline x86-64 target, in the pass's innermost loops.
+#[inline]
+#[must_use]
+pub(crate) fn floor(x: f32) -> i32 {
+    let i = x as i32;
+    i.saturating_sub(i32::from((i as f32) > x))
 }

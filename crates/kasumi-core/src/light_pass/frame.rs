@@ -10,6 +10,8 @@
 
 use glam::{IVec2, Vec2, Vec3};
 
+use super::buffer::floor;
+
 /// Plane coordinates beyond the face edge that a cube face still stores, in texels, so that
 /// bilinear reads at the edge of a face have all four taps.
 const CUBE_MARGIN_TEXELS: f32 = 2.0;
@@ -62,7 +64,7 @@ impl Face {
     /// Continuous texel coordinates (texel centres at `i + ½`) of plane coordinates `p`.
     #[must_use]
     pub(crate) fn texel_coords(&self, p: Vec2) -> Vec2 {
-        (p - self.origin) / self.texel
+        (p - self.origin) * (1.0 / self.texel)
     }
 
     /// The ray through the centre of texel `t` that reaches the point `near`: its origin and
@@ -88,7 +90,7 @@ impl Face {
         let (lo, hi) = match self.projection {
             Projection::Orthographic => {
                 let c = Vec2::new(centre.dot(self.u), centre.dot(self.v));
-                let e = axes.iter().fold(Vec2::ZERO, |e, a| e + Vec2::new(a.dot(self.u).abs(), a.dot(self.v).abs()));
+                let e = self.extent(&axes);
                 (c - e, c + e)
             }
             Projection::Perspective { position } => {
@@ -132,8 +134,25 @@ impl Face {
                 (lo, hi)
             }
         };
-        let a = self.texel_coords(lo).floor().as_ivec2().max(IVec2::ZERO);
-        let b = (self.texel_coords(hi).floor().as_ivec2() + 1).min(self.size);
+        self.rect(lo, hi)
+    }
+
+    /// Half-extent along `u` and `v` of the parallelepiped `± a0 ± a1 ± a2` (orthographic faces).
+    #[must_use]
+    pub fn extent(&self, axes: &[Vec3; 3]) -> Vec2 {
+        axes.iter().fold(Vec2::ZERO, |e, a| e + Vec2::new(a.dot(self.u).abs(), a.dot(self.v).abs()))
+    }
+
+    /// Texel rectangle `[x0, x1) × [y0, y1)` (clipped to the face) touched by the plane
+    /// rectangle `[lo, hi]`; `None` when it misses the face.
+    #[must_use]
+    pub fn rect(&self, lo: Vec2, hi: Vec2) -> Option<[i32; 4]> {
+        let floor = |p: Vec2| {
+            let t = self.texel_coords(p);
+            IVec2::new(floor(t.x), floor(t.y))
+        };
+        let a = floor(lo).max(IVec2::ZERO);
+        let b = (floor(hi) + 1).min(self.size);
         (a.x < b.x && a.y < b.y).then_some([a.x, a.y, b.x, b.y])
     }
 }

@@ -9,14 +9,17 @@
 //! one cell thick ([`LightPassSettings::slab_cells`]). One global buffer per light face holds
 //! the optical depth of everything in front. For each slab:
 //!
-//! 1. every absorbing voxel deposits `γ·ρ'·F` into the slab layer of the buffer, where
-//!    `ρ' = c(ρ)` is its density after the material's attenuation curve and `F` is the exact
-//!    line integral of its tent³ kernel along the light through each texel centre
-//!    (`crate::kernel`) — the same kernel the splats use, so the buffer holds the trilinear
-//!    field's optical depth;
+//! 1. every absorbing voxel computes its deposit `γ·ρ'·F`, where `ρ' = c(ρ)` is its density
+//!    after the material's attenuation curve and `F` is the exact line integral of its tent³
+//!    kernel along the light through each texel centre of its footprint (`crate::kernel`) —
+//!    the same kernel the splats use, so the buffer holds the trilinear field's optical depth;
 //! 2. every lit voxel reads `τ = B + S/2` bilinearly at its centre's projection, `B` the depth
 //!    of all earlier slabs and `S` the current slab's own deposit, and stores `T = exp(−τ)`;
 //! 3. `S` is added to `B`.
+//!
+//! The deposits are computed in parallel over runs of voxels into buffers kept between slabs,
+//! and added in parallel over bands of buffer rows; cell centres are computed once, when the
+//! voxels are sorted.
 //!
 //! **Self-shadow (the `S/2` choice).** Reading before one's own layer misses all of its own
 //! extinction, reading after counts all of it; the model needs the part in front of the centre.
@@ -53,20 +56,24 @@
 //! cast none.
 
 mod buffer;
+mod footprint;
 mod frame;
 
+use std::collections::HashMap;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use glam::{IVec2, Mat3, Vec3};
+use glam::{IVec2, Mat3, Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::error::ModelError;
-use crate::kernel::{ParallelLines, tent3_line_integral};
+use crate::kernel::tent3_line_integral;
 use crate::lit::{LitScene, cell_coords};
 use crate::progress::{NoProgress, Progress};
 use crate::scene::{Light, Scene, Volume, volume::cell_centre};
 use crate::shading::is_lit;
-use buffer::Plane;
+use buffer::{Band, Footprint, Plane};
+use footprint::Table;
 use frame::{LightFrame, Projection};
 
 /// How voxels are ordered along the light.
@@ -146,19 +153,37 @@ impl LightPassSettings {
     }
 }
 
-/// One non-empty voxel taking part in a light pass.
-/// One voxel in light order. It carries what the pass reads of it (its cell and extinction),
+/// One voxel in light order. It carries what the pass reads of it (its centre and extinction),
 /// so that visiting voxels in light order, which jumps across the grids, reads no grid memory:
 /// on a grid of millions of cells those reads missed the cache on almost every voxel.
 #[derive(Clone, Copy, Debug)]
 struct Item {
-    depth: f32,
-    volume: u32,
-    rank: u32,
-    /// Flat index of the voxel's cell in its grid.
-    cell: u32,
+    /// The depth along the light in the high half (as order-preserving bits), the voxel's index
+    /// in generation order (volume, then rank) in the low half: one integer to sort by, with
+    /// every key distinct.
+    key: u64,
+    /// World centre of the voxel's cell.
+    x: Vec3,
     /// `γ·c(ρ)`, the extinction the voxel deposits (0 for volumes that cast no shadow).
     sigma: f32,
+    volume: u32,
+    rank: u32,
+}
+
+impl Item {
+    fn depth(&self) -> f32 {
+        from_ordered_bits((self.key >> 32) as u32)
+    }
+}
+
+/// Bits of `d` whose unsigned order is `f32::total_cmp`'s.
+fn ordered_bits(d: f32) -> u32 {
+    let b = d.to_bits();
+    if b >> 31 == 1 { !b } else { b | 0x8000_0000 }
+}
+
+fn from_ordered_bits(o: u32) -> f32 {
+    f32::from_bits(if o >> 31 == 1 { o & 0x7fff_ffff } else { !o })
 }
 
 /// Per-volume constants of a light pass.
@@ -177,6 +202,9 @@ struct Pass<'a> {
     lit: &'a LitScene,
     sources: &'a [Source],
     frame: LightFrame,
+    /// Per volume, its cell shape's tabulated footprint on the frame's one orthographic face,
+    /// where one pays.
+    tables: Vec<Option<Arc<Table>>>,
     slab: f32,
     report: &'a Report<'a>,
 }
@@ -321,16 +349,49 @@ pub fn run_reporting(
     let done = AtomicU64::new(0);
     let report = Report { progress, done: &done, total: voxels * frames.len() as u64 };
     for (l, frame) in frames.into_iter().enumerate() {
-        let pass = Pass { scene, lit, sources: &sources, frame, slab, report: &report };
+        let tables = tables(&frame, &sources, &active, |i| lit.occupancy(scene.volumes[i].grid).len());
+        let pass = Pass { scene, lit, sources: &sources, frame, tables, slab, report: &report };
         let results = match settings.mode {
             LightPassMode::Slabs => pass.global(&active),
             LightPassMode::PaperBoxes => pass.per_box(&active),
         };
-        for (item, t) in results {
-            lit.set_transmittance(item.volume as usize, item.rank as usize, l, t);
+        for (volume, rank, t) in results {
+            lit.set_transmittance(volume as usize, rank as usize, l, t);
         }
     }
     Ok(())
+}
+
+/// The footprint tables of a pass through `frame`: one per cell shape of the shadow-casting
+/// volumes `active` (`voxels` their non-empty voxels), for a directional light's face and
+/// where the voxels of that shape pay for it.
+fn tables(
+    frame: &LightFrame,
+    sources: &[Source],
+    active: &[usize],
+    voxels: impl Fn(usize) -> usize,
+) -> Vec<Option<Arc<Table>>> {
+    let mut out = vec![None; sources.len()];
+    let [face] = frame.faces.as_slice() else { return out };
+    if face.projection != Projection::Orthographic {
+        return out;
+    }
+    let shape = |i: usize| sources[i].cell.map(|a| a.to_array().map(f32::to_bits));
+    let mut counts: HashMap<_, usize> = HashMap::new();
+    for &i in active.iter().filter(|&&i| sources[i].gamma > 0.0) {
+        *counts.entry(shape(i)).or_default() += voxels(i);
+    }
+    let mut built: HashMap<_, Option<Arc<Table>>> = HashMap::new();
+    for &i in active.iter().filter(|&&i| sources[i].gamma > 0.0) {
+        let s = &sources[i];
+        out[i] = built
+            .entry(shape(i))
+            .or_insert_with_key(|k| {
+                Table::pays(face, &s.cell, counts[k]).then(|| Arc::new(Table::new(face, &s.cell, s.to_kernel)))
+            })
+            .clone();
+    }
+    out
 }
 
 fn source(scene: &Scene, v: &Volume) -> Source {
@@ -351,34 +412,34 @@ fn support_box(scene: &Scene, i: usize) -> (Vec3, [Vec3; 3]) {
 }
 
 impl Pass<'_> {
-    /// World centre of cell `cell` (flat index) of volume `volume`.
-    fn centre(&self, volume: usize, cell: u32) -> Vec3 {
-        let v = &self.scene.volumes[volume];
-        let dims = self.scene.grid_of(v).dims();
-        v.transform.to_world(cell_centre(dims, cell_coords(dims, cell)))
-    }
-
-    /// The voxels of `volumes`, sorted along the light (ties by volume, then cell).
+    /// The voxels of `volumes`, sorted along the light (ties by volume, then rank).
     fn items(&self, volumes: &[usize]) -> Vec<Item> {
+        let mut first = Vec::with_capacity(volumes.len());
+        let mut n = 0u32;
+        for &vi in volumes {
+            first.push(n);
+            n += self.lit.occupancy(self.scene.volumes[vi].grid).len() as u32;
+        }
         let mut items: Vec<Item> = volumes
             .par_iter()
-            .flat_map_iter(|&vi| {
+            .zip(first)
+            .flat_map_iter(|(&vi, first)| {
                 let v = &self.scene.volumes[vi];
-                let (s, m, density) = (&self.sources[vi], self.scene.material_of(v), self.scene.grid_of(v).density());
-                self.lit.occupancy(v.grid).cells().iter().enumerate().map(move |(r, &cell)| Item {
-                    depth: self.frame.depth(self.centre(vi, cell)),
-                    volume: vi as u32,
-                    rank: r as u32,
-                    cell,
-                    sigma: s.gamma * m.attenuate(v.density_scale * density[cell as usize]),
+                let (s, m, grid) = (&self.sources[vi], self.scene.material_of(v), self.scene.grid_of(v));
+                let (dims, density) = (grid.dims(), grid.density());
+                self.lit.occupancy(v.grid).cells().iter().enumerate().map(move |(r, &cell)| {
+                    let x = v.transform.to_world(cell_centre(dims, cell_coords(dims, cell)));
+                    Item {
+                        key: u64::from(ordered_bits(self.frame.depth(x))) << 32 | u64::from(first + r as u32),
+                        x,
+                        sigma: s.gamma * m.attenuate(v.density_scale * density[cell as usize]),
+                        volume: vi as u32,
+                        rank: r as u32,
+                    }
                 })
             })
             .collect();
-        // Ties in the order generated: unstable, but every key is distinct, so the result is
-        // the stable sort's without its scene-sized merge buffer.
-        items.par_sort_unstable_by(|a, b| {
-            a.depth.total_cmp(&b.depth).then(a.volume.cmp(&b.volume)).then(a.rank.cmp(&b.rank))
-        });
+        items.par_sort_unstable_by_key(|it| it.key);
         items
     }
 
@@ -387,13 +448,13 @@ impl Pass<'_> {
     }
 
     /// Default mode: all voxels in slabs through one global buffer.
-    fn global(&self, volumes: &[usize]) -> Vec<(Item, f32)> {
+    fn global(&self, volumes: &[usize]) -> Vec<(u32, u32, f32)> {
         let mut planes = self.planes();
         self.slabs(&self.items(volumes), &mut planes)
     }
 
     /// Paper mode: boxes in order of their centres, each through a window of the global buffer.
-    fn per_box(&self, volumes: &[usize]) -> Vec<(Item, f32)> {
+    fn per_box(&self, volumes: &[usize]) -> Vec<(u32, u32, f32)> {
         let mut order: Vec<(f32, usize)> =
             volumes.iter().map(|&i| (self.frame.depth(support_box(self.scene, i).0), i)).collect();
         order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
@@ -424,30 +485,28 @@ impl Pass<'_> {
     }
 
     /// Processes `items` (sorted along the light) slab by slab through `planes`, returning the
-    /// transmittance of every lit voxel.
-    fn slabs(&self, items: &[Item], planes: &mut [Plane]) -> Vec<(Item, f32)> {
+    /// transmittance of every lit voxel as `(volume, rank, T)`.
+    fn slabs(&self, items: &[Item], planes: &mut [Plane]) -> Vec<(u32, u32, f32)> {
         let mut out = Vec::new();
+        let mut footprints = Vec::new();
         let mut start = 0;
         while start < items.len() {
-            let limit = items[start].depth + self.slab;
-            let end = start + items[start..].partition_point(|it| it.depth < limit);
+            let limit = items[start].depth() + self.slab;
+            let end = start + items[start..].partition_point(|it| it.depth() < limit);
             let slab = &items[start..end];
-            let deposits: Vec<Vec<(u8, IVec2, f32)>> = slab
-                .par_chunks(64)
-                .map(|chunk| {
-                    let mut out = Vec::new();
-                    chunk.iter().for_each(|it| self.deposit(it, planes, &mut out));
-                    out
-                })
-                .collect();
-            for (face, t, tau) in deposits.into_iter().flatten() {
-                planes[face as usize].deposit(t, tau);
+            let planes_ref = &*planes;
+            footprints.clear();
+            footprints.par_extend(
+                slab.par_iter().enumerate().flat_map_iter(|(k, it)| self.footprints(k as u32, it, planes_ref)),
+            );
+            for (fi, p) in planes.iter_mut().enumerate() {
+                p.deposit(fi as u8, &footprints, |f, rows, band| self.add(&slab[f.voxel as usize], f, rows, band));
             }
             let planes_ref = &*planes;
             out.par_extend(
                 slab.par_iter()
                     .filter(|it| self.sources[it.volume as usize].lit)
-                    .map(|it| (*it, (-self.optical_depth(it, planes_ref)).exp())),
+                    .map(|it| (it.volume, it.rank, (-self.optical_depth(it, planes_ref)).exp())),
             );
             for p in planes.iter_mut() {
                 p.end_slab();
@@ -459,43 +518,49 @@ impl Pass<'_> {
         out
     }
 
-    /// Appends what one voxel lays into the buffers to `out`: `(face, texel, γ·ρ'·F)`.
-    fn deposit(&self, it: &Item, planes: &[Plane], out: &mut Vec<(u8, IVec2, f32)>) {
-        let s = &self.sources[it.volume as usize];
-        let sigma = it.sigma;
-        if sigma <= 0.0 {
-            return;
-        }
-        let x = self.centre(it.volume as usize, it.cell);
-        for (fi, (face, plane)) in self.frame.faces.iter().zip(planes).enumerate() {
-            let Some(r) = face.footprint(x, s.cell).and_then(|r| plane.clip(r)) else { continue };
-            let mut push = |t: IVec2, f: f32| {
-                if f > 0.0 {
-                    out.push((fi as u8, t, sigma * f));
+    /// The texel rectangles voxel `k` of a slab, `it`, deposits into, one per face it touches.
+    fn footprints<'p>(&'p self, k: u32, it: &Item, planes: &'p [Plane]) -> impl Iterator<Item = Footprint> + 'p {
+        let (s, x) = (&self.sources[it.volume as usize], it.x);
+        let table = self.tables[it.volume as usize].as_deref();
+        let faces = if it.sigma > 0.0 { &self.frame.faces[..] } else { &[] };
+        faces.iter().zip(planes).enumerate().filter_map(move |(fi, (face, plane))| {
+            // A table holds its shape's extent on the (only) face, so its footprint needs no
+            // projection of the cell's edges.
+            let rect = match table {
+                Some(t) => {
+                    let c = Vec2::new(x.dot(face.u), x.dot(face.v));
+                    face.rect(c - t.extent, c + t.extent)
                 }
+                None => face.footprint(x, s.cell),
             };
-            match face.projection {
-                Projection::Orthographic => {
-                    // Parallel texel rays: one direction, and an origin that moves by a fixed
-                    // kernel-space step per texel (as `Face::texel_ray`).
-                    let lines = ParallelLines::new(s.to_kernel * face.w);
-                    let (o, _, t_min) = face.texel_ray(IVec2::new(r[0], r[1]), x);
-                    let start = s.to_kernel * (o - x);
-                    let (du, dv) = (s.to_kernel * (face.texel * face.u), s.to_kernel * (face.texel * face.v));
-                    for ty in r[1]..r[3] {
-                        let row = start + (ty - r[1]) as f32 * dv;
-                        for tx in r[0]..r[2] {
-                            push(IVec2::new(tx, ty), lines.integral(row + (tx - r[0]) as f32 * du, t_min));
+            Some(Footprint { voxel: k, face: fi as u8, rect: plane.clip(rect?)? })
+        })
+    }
+
+    /// Adds what voxel `it` lays on face rows `rows` of its footprint `f` into `band`:
+    /// `γ·ρ'·F` at the texels' centres.
+    fn add(&self, it: &Item, f: &Footprint, rows: std::ops::Range<i32>, band: &mut Band<'_>) {
+        let (s, x, sigma, r) = (&self.sources[it.volume as usize], it.x, it.sigma, f.rect);
+        let face = &self.frame.faces[f.face as usize];
+        match face.projection {
+            Projection::Orthographic => {
+                if let Some(t) = &self.tables[it.volume as usize] {
+                    let c = Vec2::new(x.dot(face.u), x.dot(face.v));
+                    if let Some(w) = t.weights(face, c, r, sigma) {
+                        let n = (r[2] - r[0]) as usize;
+                        for y in rows {
+                            t.add_row(&w, (y - r[1]) as usize, band.row(r[0], y, n));
                         }
+                        return;
                     }
                 }
-                Projection::Perspective { .. } => {
-                    for ty in r[1]..r[3] {
-                        for tx in r[0]..r[2] {
-                            let t = IVec2::new(tx, ty);
-                            let (o, dir, t_min) = face.texel_ray(t, x);
-                            push(t, tent3_line_integral(s.to_kernel * (o - x), s.to_kernel * dir, t_min));
-                        }
+                footprint::add_integrals(face, s.to_kernel, x, r, rows, sigma, band);
+            }
+            Projection::Perspective { .. } => {
+                for ty in rows {
+                    for (tx, d) in (r[0]..r[2]).zip(band.row(r[0], ty, (r[2] - r[0]) as usize)) {
+                        let (o, dir, t_min) = face.texel_ray(IVec2::new(tx, ty), x);
+                        *d += sigma * tent3_line_integral(s.to_kernel * (o - x), s.to_kernel * dir, t_min);
                     }
                 }
             }
@@ -504,7 +569,7 @@ impl Pass<'_> {
 
     /// `B + S/2` at a lit voxel's centre.
     fn optical_depth(&self, it: &Item, planes: &[Plane]) -> f32 {
-        let x = self.centre(it.volume as usize, it.cell);
+        let x = it.x;
         let fi = self.frame.face_of(x);
         let face = &self.frame.faces[fi];
         face.plane(x).map_or(0.0, |p| planes[fi].read(face.texel_coords(p)))
