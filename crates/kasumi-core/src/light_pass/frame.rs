@@ -137,6 +137,24 @@ impl Face {
         self.rect(lo, hi)
     }
 
+    /// Whether a ball of `radius` around `d` (relative to the light; perspective faces) can
+    /// reach the part of space this face stores, the pyramid over its plane rectangle, margin
+    /// included. `false` means [`Face::footprint`] would find no texel whose ray crosses the
+    /// ball: a cube face tests this before projecting a voxel's corners.
+    #[must_use]
+    pub fn may_touch(&self, d: Vec3, radius: f32) -> bool {
+        let lo = self.origin;
+        let hi = self.origin + self.size.as_vec2() * self.texel;
+        let z = d.dot(self.w);
+        // The four side planes through the light, `±(p − c)·z` against the plane coordinate
+        // `p = (d·u, d·v)`; the ball must not lie wholly outside any of them.
+        let (pu, pv) = (d.dot(self.u), d.dot(self.v));
+        [(pu, lo.x, -1.0), (pu, hi.x, 1.0), (pv, lo.y, -1.0), (pv, hi.y, 1.0)].iter().all(|&(p, edge, side)| {
+            // Outside means `side·(p − edge·z) > 0`; the plane's normal has length √(1 + edge²).
+            side * (p - edge * z) <= radius * (1.0 + edge * edge).sqrt()
+        }) && z >= -radius
+    }
+
     /// Half-extent along `u` and `v` of the parallelepiped `± a0 ± a1 ± a2` (orthographic faces).
     #[must_use]
     pub fn extent(&self, axes: &[Vec3; 3]) -> Vec2 {
@@ -310,5 +328,47 @@ impl LightFrame {
             }
             _ => 0,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Mat3;
+
+    use super::*;
+    use crate::kernel::tent3_line_integral;
+    use crate::test_scenes::SplitMix64;
+
+    /// A cube face that `may_touch` rules out holds nothing of the voxel: every texel ray of
+    /// its footprint misses the kernel. And it rules some out, or it would save nothing.
+    #[test]
+    fn faces_ruled_out_receive_nothing() {
+        let light = Vec3::new(0.1, -0.2, 0.3);
+        let frame = LightFrame::point(light, &[(Vec3::ZERO, [Vec3::X, Vec3::Y, Vec3::Z])], 0.05, Some(256), 4096);
+        assert_eq!(frame.faces.len(), 6, "a light inside the box gets a cube");
+        let mut rng = SplitMix64(0x5eed_0004);
+        let (mut ruled_out, mut touched) = (0, 0);
+        for _ in 0..400 {
+            let x = light + Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric());
+            let axes = Mat3::from_diagonal(Vec3::new(rng.unit(), rng.unit(), rng.unit()) * 0.04 + 0.01);
+            let cell = [axes.col(0), axes.col(1), axes.col(2)];
+            let radius = cell.iter().map(|a| a.length()).sum();
+            for face in &frame.faces {
+                if face.may_touch(x - light, radius) {
+                    touched += 1;
+                    continue;
+                }
+                ruled_out += 1;
+                let Some(r) = face.footprint(x, cell) else { continue };
+                for ty in r[1]..r[3] {
+                    for tx in r[0]..r[2] {
+                        let (o, dir, t_min) = face.texel_ray(IVec2::new(tx, ty), x);
+                        let f = tent3_line_integral(axes.inverse() * (o - x), axes.inverse() * dir, t_min);
+                        assert!(f == 0.0, "texel ({tx}, {ty}) of a face ruled out gets {f}");
+                    }
+                }
+            }
+        }
+        assert!(ruled_out > 3 * touched, "{ruled_out} faces ruled out, {touched} kept");
     }
 }

@@ -193,6 +193,8 @@ struct Source {
     lit: bool,
     /// World edge vectors of one cell (the kernel's support is ± one of each).
     cell: [Vec3; 3],
+    /// Radius of a ball holding the kernel's support.
+    radius: f32,
     to_kernel: Mat3,
 }
 
@@ -399,7 +401,8 @@ fn source(scene: &Scene, v: &Volume) -> Source {
     let axes = v.transform.cell_axes(scene.grid_of(v).dims());
     let cell = [axes.col(0), axes.col(1), axes.col(2)];
     let gamma = if m.absorbs() && v.density_scale > 0.0 { m.gamma } else { 0.0 };
-    Source { gamma, lit: is_lit(m), cell, to_kernel: axes.inverse() }
+    let radius = cell.iter().map(|a| a.length()).sum();
+    Source { gamma, lit: is_lit(m), cell, radius, to_kernel: axes.inverse() }
 }
 
 /// Centre and half-edge vectors of the support of volume `i` (its box grown by half a cell).
@@ -523,7 +526,16 @@ impl Pass<'_> {
         let (s, x) = (&self.sources[it.volume as usize], it.x);
         let table = self.tables[it.volume as usize].as_deref();
         let faces = if it.sigma > 0.0 { &self.frame.faces[..] } else { &[] };
+        let cube = faces.len() > 1;
         faces.iter().zip(planes).enumerate().filter_map(move |(fi, (face, plane))| {
+            // A voxel near a cube face's axis reaches no other face: skip projecting its corners
+            // onto the five it misses.
+            if cube {
+                let Projection::Perspective { position } = face.projection else { return None };
+                if !face.may_touch(x - position, s.radius) {
+                    return None;
+                }
+            }
             // A table holds its shape's extent on the (only) face, so its footprint needs no
             // projection of the cell's edges.
             let rect = match table {
@@ -556,11 +568,17 @@ impl Pass<'_> {
                 }
                 footprint::add_integrals(face, s.to_kernel, x, r, rows, sigma, band);
             }
-            Projection::Perspective { .. } => {
+            Projection::Perspective { position } => {
+                // Rays from the light through texel centres `p`: direction `(w + p.x·u + p.y·v)`
+                // over its length `√(1 + |p|²)` (`Face::texel_ray`), mapped to the kernel once.
+                let origin = s.to_kernel * (position - x);
+                let (ku, kv, kw) = (s.to_kernel * face.u, s.to_kernel * face.v, s.to_kernel * face.w);
                 for ty in rows {
-                    for (tx, d) in (r[0]..r[2]).zip(band.row(r[0], ty, (r[2] - r[0]) as usize)) {
-                        let (o, dir, t_min) = face.texel_ray(IVec2::new(tx, ty), x);
-                        *d += sigma * tent3_line_integral(s.to_kernel * (o - x), s.to_kernel * dir, t_min);
+                    let py = face.origin.y + (ty as f32 + 0.5) * face.texel;
+                    for (tx, d) in (r[0]..).zip(band.row(r[0], ty, (r[2] - r[0]) as usize)) {
+                        let px = face.origin.x + (tx as f32 + 0.5) * face.texel;
+                        let dir = (kw + px * ku + py * kv) / (1.0 + px * px + py * py).sqrt();
+                        *d += sigma * tent3_line_integral(origin, dir, 0.0);
                     }
                 }
             }
