@@ -404,7 +404,7 @@ fn render_frame(args: &Args, scene_file: &SceneFile, frame: u32, start: Instant,
 
     // One prediction and one set of splat settings per frame: the checks, the warning, the
     // render and the metadata share them.
-    let prediction = (args.method == Method::Splat).then(|| predict::predict(&scene));
+    let prediction = (args.method == Method::Splat).then(|| predict::predict(&scene, refine_settings(args).as_ref()));
     let predicted = prediction.as_ref().map_or(0.0, |p| p.rel_l2);
     let settings = splat_settings(args, &scene, predicted);
     check_cost(&scene, args, &settings)?;
@@ -510,15 +510,20 @@ fn splat_settings(args: &Args, scene: &Scene, predicted: f64) -> SplatSettings {
         (Some(MergeArg::Auto), _) | (None, false) => merge::auto_merge(scene, [scene.film.width, scene.film.height]),
         (Some(MergeArg::Off), _) | (None, true) => None,
     };
-    settings.refine = match (args.refine, args.paper_mode) {
-        (Some(RefineArg::Levels(max_levels)), _) => Some(RefineSettings { max_levels, ..RefineSettings::default() }),
-        (Some(RefineArg::Auto), _) | (None, false) => Some(RefineSettings::default()),
-        (Some(RefineArg::Off), _) | (None, true) => None,
-    };
+    settings.refine = refine_settings(args);
     if let (Some(rule), Some(lod)) = (args.light_levels, settings.lod.as_mut()) {
         lod.light_levels = rule.into();
     }
     settings
+}
+
+/// The refinement below level 0 `args` ask for (`--refine`, off with `--paper-mode`).
+fn refine_settings(args: &Args) -> Option<RefineSettings> {
+    match (args.refine, args.paper_mode) {
+        (Some(RefineArg::Levels(max_levels)), _) => Some(RefineSettings { max_levels, ..RefineSettings::default() }),
+        (Some(RefineArg::Auto), _) | (None, false) => Some(RefineSettings::default()),
+        (Some(RefineArg::Off), _) | (None, true) => None,
+    }
 }
 
 /// `--light-levels`: [`LightLevels`] by name.

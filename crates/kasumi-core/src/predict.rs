@@ -4,13 +4,20 @@
 //! converged reference grows with each quantity that breaks it. [`predict`] reads those
 //! quantities off a scene and looks each up on its measured curve:
 //!
-//! | quantity | read from the scene | curve (measured 2026-12-16, `kasumi study --sweep`) |
+//! | quantity | read from the scene | curve (`kasumi study --sweep`) |
 //! |---|---|---|
 //! | optical depth per cell | mass-weighted mean of `γ·ρ·cell` over absorbing cells | `core:hg_medium`, `tau=0.01..8` |
 //! | point light near the medium | the nearest point light's distance outside the volumes' bounds, in finest cells (the worst light counts once) | `core:gaussian_blob`, `point_light=-4..32` |
 //! | camera in the medium | the camera's distance to the bounds' centre over their half-diagonal | `core:gaussian_blob`, `camera_distance=1..0.05` |
-//! | sub-pixel cells | the finest cell's footprint in pixels, below 0.67 px | `core:thin_voxels`, `footprint=0.1..30` |
+//! | sub-pixel cells | the finest cell's footprint in pixels | `core:thin_voxels`, `footprint=0.1..30` |
 //! | flat cells | the largest edge ratio of a cell (≥ 4: the plates of `core:thin_voxels`) | `core:thin_voxels` at its defaults |
+//!
+//! Refinement below level 0 ([`crate::refine`]) changes three of the maps, so each has two
+//! curves: one measured without refinement (2026-12-16, before it existed, the same as
+//! `--refine off`) and one with it (2026-12-17, the defaults). The camera map has one. A term
+//! blends its two curves by the share of the absorbing mass that [`crate::refine::choose`]
+//! refines for the scene's own view: all of it on the maps' scenes, none where refinement is
+//! off or the cells are sub-pixel.
 //!
 //! The terms add in quadrature over a base of 1% (the benign scenes of the trade-off table
 //! measure 0.2–1.3%). A scene outside every failure regime predicts about the base; one inside
@@ -22,6 +29,7 @@
 
 use glam::Vec3;
 
+use crate::refine::{self, RefineCache, RefineSettings};
 use crate::scene::{Light, Scene};
 use crate::variation::{cell_footprint_px, finest_cell};
 
@@ -65,10 +73,27 @@ const TAU: &[(f64, f64)] = &[
     (8.0, 0.9805),
 ];
 
+/// [`TAU`] with refinement below level 0 (2026-12-17).
+const TAU_REFINED: &[(f64, f64)] = &[
+    (0.0, 0.0),
+    (0.01, 0.0101),
+    (0.026, 0.0212),
+    (0.068, 0.0207),
+    (0.175, 0.0643),
+    (0.456, 0.1282),
+    (1.185, 0.1568),
+    (3.079, 0.2542),
+    (8.0, 0.6152),
+];
+
 /// relL2 against a point light's distance outside the bounds in finest cells (negative
 /// inside; `core:gaussian_blob`, `point_light=-4..32:7`).
 const POINT_LIGHT: &[(f64, f64)] =
     &[(-4.0, 0.4611), (2.0, 0.0328), (8.0, 0.0107), (14.0, 0.0071), (20.0, 0.006), (26.0, 0.0053), (32.0, 0.005)];
+
+/// [`POINT_LIGHT`] with refinement below level 0 (2026-12-17).
+const POINT_LIGHT_REFINED: &[(f64, f64)] =
+    &[(-4.0, 0.3791), (2.0, 0.0105), (8.0, 0.0028), (14.0, 0.0071), (20.0, 0.006), (26.0, 0.0053), (32.0, 0.005)];
 
 /// relL2 against the camera's distance to the bounds' centre over their half-diagonal
 /// (`core:gaussian_blob`, `camera_distance=1..0.05:6`, whose camera starts 3.89 half-diagonals
@@ -80,9 +105,15 @@ const CAMERA: &[(f64, f64)] =
 /// footprint in pixels (`core:thin_voxels`, `footprint=0.1..30:7`, minus its 17.6% floor).
 const FOOTPRINT: &[(f64, f64)] = &[(0.1, 0.204), (0.259, 0.092), (0.669, 0.0)];
 
+/// [`FOOTPRINT`] with refinement below level 0, over its 5.67% floor (2026-12-17).
+const FOOTPRINT_REFINED: &[(f64, f64)] = &[(0.1, 0.3228), (0.259, 0.2099), (0.669, 0.0829), (1.732, 0.0)];
+
 /// The floor of flat cells, from a largest-to-smallest edge ratio of 4 up (`core:thin_voxels`:
 /// 17.6–18.2% at every footprint above 0.67 px).
 const FLAT_CELLS: f64 = 0.176;
+
+/// [`FLAT_CELLS`] with refinement below level 0 (5.67–5.68% from 1.73 px up, 2026-12-17).
+const FLAT_CELLS_REFINED: f64 = 0.0567;
 
 /// Cells whose largest edge is this many times their smallest count as flat.
 const FLAT_RATIO: f32 = 4.0;
@@ -120,6 +151,33 @@ fn mean_tau(scene: &Scene) -> f64 {
     if den > 0.0 { num / den } else { 0.0 }
 }
 
+/// The share of the absorbing mass that refinement below level 0 refines for the scene's view
+/// (0 without `refine`).
+fn refined_share(scene: &Scene, refine: Option<&RefineSettings>) -> f64 {
+    let Some(settings) = refine else { return 0.0 };
+    let (levels, _) = refine::choose(scene, &scene.view(), settings, &mut RefineCache::default(), |_| true);
+    // The mass of one instance of each grid, per unit density scale and box volume.
+    let per_grid: Vec<f64> = scene
+        .grids
+        .iter()
+        .map(|g| g.density().iter().map(|&r| f64::from(r)).sum::<f64>() / f64::from(g.dims().element_product()))
+        .collect();
+    let (mut refined, mut total) = (0.0, 0.0);
+    for (v, &level) in scene.volumes.iter().zip(&levels).filter(|(v, _)| scene.material_of(v).absorbs()) {
+        let m = per_grid[v.grid] * f64::from(v.density_scale * v.transform.scale.element_product());
+        total += m;
+        if level > 0 {
+            refined += m;
+        }
+    }
+    if total > 0.0 { refined / total } else { 0.0 }
+}
+
+/// `unrefined` and `refined` blended by the refined share `f`.
+fn blend(unrefined: f64, refined: f64, f: f64) -> f64 {
+    (1.0 - f) * unrefined + f * refined
+}
+
 /// The largest edge ratio of any volume's cells.
 fn flattest_cell(scene: &Scene) -> f32 {
     scene
@@ -132,13 +190,17 @@ fn flattest_cell(scene: &Scene) -> f32 {
         .fold(1.0, f32::max)
 }
 
-/// The splat method's predicted relL2 on `scene` at its default settings, from the scene's
-/// optical depths, lights, camera and footprints (see the module docs).
+/// The splat method's predicted relL2 on `scene` at its default settings with refinement below
+/// level 0 at `refine` (`None`: off), from the scene's optical depths, lights, camera and
+/// footprints (see the module docs).
 #[must_use]
-pub fn predict(scene: &Scene) -> Prediction {
+pub fn predict(scene: &Scene, refine: Option<&RefineSettings>) -> Prediction {
+    let f = refined_share(scene, refine);
+    let curve =
+        |unrefined: &[(f64, f64)], refined: &[(f64, f64)], x: f64| blend(lookup(unrefined, x), lookup(refined, x), f);
     let mut terms = Vec::new();
     let tau = mean_tau(scene);
-    terms.push(Term { what: "optical depth per cell", value: tau, rel_l2: lookup(TAU, tau) });
+    terms.push(Term { what: "optical depth per cell", value: tau, rel_l2: curve(TAU, TAU_REFINED, tau) });
 
     let b = scene.bounds();
     let (centre, half) = (0.5 * (b.min + b.max), 0.5 * (b.max - b.min));
@@ -153,7 +215,8 @@ pub fn predict(scene: &Scene) -> Prediction {
             let outside = d.max(Vec3::ZERO).length();
             let dist = if outside > 0.0 { f64::from(outside) } else { f64::from(d.max_element()) };
             let cells = dist / cell.max(f64::MIN_POSITIVE);
-            let term = Term { what: "point light near the medium", value: cells, rel_l2: lookup(POINT_LIGHT, cells) };
+            let rel_l2 = curve(POINT_LIGHT, POINT_LIGHT_REFINED, cells);
+            let term = Term { what: "point light near the medium", value: cells, rel_l2 };
             if worst_light.as_ref().is_none_or(|w| term.rel_l2 > w.rel_l2) {
                 worst_light = Some(term);
             }
@@ -166,11 +229,16 @@ pub fn predict(scene: &Scene) -> Prediction {
 
     let footprint = f64::from(cell_footprint_px(scene));
     if footprint > 0.0 {
-        terms.push(Term { what: "sub-pixel cells", value: footprint, rel_l2: lookup(FOOTPRINT, footprint) });
+        let rel_l2 = curve(FOOTPRINT, FOOTPRINT_REFINED, footprint);
+        terms.push(Term { what: "sub-pixel cells", value: footprint, rel_l2 });
     }
     let flat = flattest_cell(scene);
     if flat >= FLAT_RATIO {
-        terms.push(Term { what: "flat cells", value: f64::from(flat), rel_l2: FLAT_CELLS });
+        terms.push(Term {
+            what: "flat cells",
+            value: f64::from(flat),
+            rel_l2: blend(FLAT_CELLS, FLAT_CELLS_REFINED, f),
+        });
     }
 
     let rel_l2 = (BASE * BASE + terms.iter().map(|t| t.rel_l2 * t.rel_l2).sum::<f64>()).sqrt();
@@ -197,11 +265,27 @@ mod tests {
     fn a_scene_predicts_its_maps_value() {
         // The homogeneous medium at τ 1.185 per cell is a point of its own map.
         let s = Param::Tau.apply(&test_scenes::hg_medium(64, 64), 1.185).unwrap();
-        let p = predict(&s);
+        let p = predict(&s, None);
         assert_eq!(p.terms[0].what, "optical depth per cell");
         assert!((p.terms[0].value - 1.185).abs() < 1e-3 && (p.terms[0].rel_l2 - 0.4351).abs() < 1e-3, "{p:?}");
         // A point light inside the bounds dominates.
         let s = Param::PointLight.apply(&test_scenes::gaussian_blob(64, 64), -4.0).unwrap();
-        assert_eq!(predict(&s).terms[0].what, "point light near the medium");
+        assert_eq!(predict(&s, None).terms[0].what, "point light near the medium");
+    }
+
+    #[test]
+    fn refinement_selects_the_refined_maps() {
+        // On the map's own film every cell of the medium is refined; at a quarter of it the
+        // refined cells would be sub-pixel, so none is.
+        let refine = RefineSettings::default();
+        for (film, share) in [(128, 1.0), (32, 0.0)] {
+            let s = Param::Tau.apply(&test_scenes::hg_medium(film, film), 1.185).unwrap();
+            assert_eq!(refined_share(&s, Some(&refine)), share, "{film}²");
+            let tau = predict(&s, Some(&refine)).terms[0].rel_l2;
+            let expected = blend(0.4351, 0.1568, share);
+            assert!((tau - expected).abs() < 1e-3, "{film}²: {tau} vs {expected}");
+        }
+        let s = Param::Tau.apply(&test_scenes::hg_medium(128, 128), 1.185).unwrap();
+        assert_eq!(refined_share(&s, None), 0.0);
     }
 }

@@ -19,17 +19,30 @@ fn measured(s: &Scene) -> f64 {
 #[test]
 fn the_prediction_never_under_estimates_by_more_than_one_and_a_half() {
     let n = 64;
-    let mut scenes: Vec<(&str, Scene)> = test_scenes::core(n, n);
+    let mut scenes: Vec<(String, Scene)> =
+        test_scenes::core(n, n).into_iter().map(|(k, s)| (k.to_owned(), s)).collect();
     scenes.extend([
-        ("gaussian_blob", test_scenes::gaussian_blob(n, n)),
-        ("dense hg_medium (τ 2)", Param::Tau.apply(&test_scenes::hg_medium(n, n), 2.0).unwrap()),
-        ("point light in the box", Param::PointLight.apply(&test_scenes::gaussian_blob(n, n), -2.0).unwrap()),
-        ("camera in the blob", Param::CameraDistance.apply(&test_scenes::gaussian_blob(n, n), 0.1).unwrap()),
+        ("gaussian_blob".to_owned(), test_scenes::gaussian_blob(n, n)),
+        ("dense hg_medium (τ 2)".to_owned(), Param::Tau.apply(&test_scenes::hg_medium(n, n), 2.0).unwrap()),
+        (
+            "point light in the box".to_owned(),
+            Param::PointLight.apply(&test_scenes::gaussian_blob(n, n), -2.0).unwrap(),
+        ),
+        ("camera in the blob".to_owned(), Param::CameraDistance.apply(&test_scenes::gaussian_blob(n, n), 0.1).unwrap()),
     ]);
+    // At 64² the refined cells of these would be sub-pixel; at 96² refinement below level 0
+    // draws them on half cells, and the prediction reads the refined maps.
+    let refined = ["homogeneous_cube", "hg_medium", "point_light", "phong_sphere", "thin_voxels"];
+    scenes.extend(
+        test_scenes::core(96, 96)
+            .into_iter()
+            .filter(|(k, _)| refined.contains(k))
+            .map(|(k, s)| (format!("{k} at 96²"), s)),
+    );
     let mut worst: f64 = 0.0;
     for (name, s) in &scenes {
         let m = measured(s);
-        let p = predict(s);
+        let p = predict(s, SplatSettings::default().refine.as_ref());
         let ratio = m / p.rel_l2;
         worst = worst.max(ratio);
         let why: Vec<String> =

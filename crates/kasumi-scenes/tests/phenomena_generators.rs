@@ -307,7 +307,7 @@ fn predictions_of_the_paper_scenes_stay_below_one() {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../assets/{name}.ron"));
         let mut scene = kasumi_scenes::file::load(&path).unwrap();
         (scene.film.width, scene.film.height) = (500, 424);
-        let p = kasumi_core::predict::predict(&scene);
+        let p = kasumi_core::predict::predict(&scene, kasumi_core::pipeline::SplatSettings::default().refine.as_ref());
         let terms: Vec<String> =
             p.terms.iter().map(|t| format!("{} {:.3} → {:.1}%", t.what, t.value, 100.0 * t.rel_l2)).collect();
         println!("{name}: predicted {:.1}% ({})", 100.0 * p.rel_l2, terms.join("; "));

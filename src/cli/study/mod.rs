@@ -742,7 +742,7 @@ fn trade_off_report(
         scene.voxel_count(),
         region.describe()
     );
-    let p = kasumi_core::predict::predict(scene);
+    let p = kasumi_core::predict::predict(scene, SplatSettings::default().refine.as_ref());
     let terms: Vec<String> =
         p.terms.iter().map(|t| format!("{} {:.3} → {:.1}%", t.what, t.value, 100.0 * t.rel_l2)).collect();
     let _ = writeln!(
