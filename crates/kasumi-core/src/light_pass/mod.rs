@@ -17,9 +17,10 @@
 //!    of all earlier slabs and `S` the current slab's own deposit, and stores `T = exp(−τ)`;
 //! 3. `S` is added to `B`.
 //!
-//! The deposits are computed in parallel over runs of voxels into buffers kept between slabs,
-//! and added in parallel over bands of buffer rows; cell centres are computed once, when the
-//! voxels are sorted.
+//! Deposits are computed and added in parallel over bands of buffer rows, each band adding the
+//! rows of the footprints that cross it (`buffer.rs`); under a directional light each cell
+//! shape's footprint is tabulated once (`footprint.rs`); cell centres are computed once, when
+//! the voxels are sorted.
 //!
 //! **Self-shadow (the `S/2` choice).** Reading before one's own layer misses all of its own
 //! extinction, reading after counts all of it; the model needs the part in front of the centre.
@@ -60,6 +61,7 @@ mod footprint;
 mod frame;
 
 use std::collections::HashMap;
+use std::ops::Range;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -551,7 +553,7 @@ impl Pass<'_> {
 
     /// Adds what voxel `it` lays on face rows `rows` of its footprint `f` into `band`:
     /// `γ·ρ'·F` at the texels' centres.
-    fn add(&self, it: &Item, f: &Footprint, rows: std::ops::Range<i32>, band: &mut Band<'_>) {
+    fn add(&self, it: &Item, f: &Footprint, rows: Range<i32>, band: &mut Band<'_>) {
         let (s, x, sigma, r) = (&self.sources[it.volume as usize], it.x, it.sigma, f.rect);
         let face = &self.frame.faces[f.face as usize];
         match face.projection {
