@@ -133,40 +133,51 @@ fn lookup(curve: &[(f64, f64)], x: f64) -> f64 {
         .map_or(last.1, |w| w[0].1 + (w[1].1 - w[0].1) * (x - w[0].0) / (w[1].0 - w[0].0))
 }
 
+/// Per grid, `[Σρ, Σρ²]` over its cells: read once per grid, however many instances share it.
+fn moments(scene: &Scene) -> Vec<[f64; 2]> {
+    scene
+        .grids
+        .iter()
+        .map(|g| {
+            g.density().iter().fold([0.0, 0.0], |[s, s2], &r| [s + f64::from(r), s2 + f64::from(r) * f64::from(r)])
+        })
+        .collect()
+}
+
+/// The absorbing volumes of `scene` with the mass of a cell of density 1 in each, `ds·V/n`
+/// (density scale, box volume, cell count): an instance's mass is that times its grid's `Σρ`.
+fn absorbing(scene: &Scene) -> impl Iterator<Item = (usize, f64)> + '_ {
+    scene.volumes.iter().enumerate().filter(|(_, v)| scene.material_of(v).absorbs()).map(|(i, v)| {
+        let cells = f64::from(scene.grid_of(v).dims().element_product());
+        (i, f64::from(v.density_scale) * f64::from(v.transform.scale.element_product()) / cells)
+    })
+}
+
 /// The mass-weighted mean optical depth per cell over the scene's absorbing volumes.
-fn mean_tau(scene: &Scene) -> f64 {
+fn mean_tau(scene: &Scene, moments: &[[f64; 2]]) -> f64 {
     let (mut num, mut den) = (0.0f64, 0.0f64);
-    for v in scene.volumes.iter().filter(|v| scene.material_of(v).absorbs()) {
-        let g = scene.grid_of(v);
-        let cell = f64::from(v.transform.cell_size(g.dims()).max_element());
+    for (i, unit_mass) in absorbing(scene) {
+        let v = &scene.volumes[i];
+        let [sum, sum2] = moments[v.grid];
+        // A cell's optical depth is k·ρ and its mass unit_mass·ρ.
+        let cell = f64::from(v.transform.cell_size(scene.grid_of(v).dims()).max_element());
         let k = f64::from(scene.material_of(v).gamma * v.density_scale) * cell;
-        let cell_volume = f64::from(v.transform.scale.element_product()) / f64::from(g.dims().element_product());
-        for &rho in g.density() {
-            // Mass of the cell, and its optical depth k·ρ.
-            let m = f64::from(rho * v.density_scale) * cell_volume;
-            num += m * k * f64::from(rho);
-            den += m;
-        }
+        num += unit_mass * k * sum2;
+        den += unit_mass * sum;
     }
     if den > 0.0 { num / den } else { 0.0 }
 }
 
 /// The share of the absorbing mass that refinement below level 0 refines for the scene's view
 /// (0 without `refine`).
-fn refined_share(scene: &Scene, refine: Option<&RefineSettings>) -> f64 {
+fn refined_share(scene: &Scene, moments: &[[f64; 2]], refine: Option<&RefineSettings>) -> f64 {
     let Some(settings) = refine else { return 0.0 };
     let (levels, _) = refine::choose(scene, &scene.view(), settings, &mut RefineCache::default(), |_| true);
-    // The mass of one instance of each grid, per unit density scale and box volume.
-    let per_grid: Vec<f64> = scene
-        .grids
-        .iter()
-        .map(|g| g.density().iter().map(|&r| f64::from(r)).sum::<f64>() / f64::from(g.dims().element_product()))
-        .collect();
     let (mut refined, mut total) = (0.0, 0.0);
-    for (v, &level) in scene.volumes.iter().zip(&levels).filter(|(v, _)| scene.material_of(v).absorbs()) {
-        let m = per_grid[v.grid] * f64::from(v.density_scale * v.transform.scale.element_product());
+    for (i, unit_mass) in absorbing(scene) {
+        let m = unit_mass * moments[scene.volumes[i].grid][0];
         total += m;
-        if level > 0 {
+        if levels[i] > 0 {
             refined += m;
         }
     }
@@ -195,11 +206,12 @@ fn flattest_cell(scene: &Scene) -> f32 {
 /// footprints (see the module docs).
 #[must_use]
 pub fn predict(scene: &Scene, refine: Option<&RefineSettings>) -> Prediction {
-    let f = refined_share(scene, refine);
+    let moments = moments(scene);
+    let f = refined_share(scene, &moments, refine);
     let curve =
         |unrefined: &[(f64, f64)], refined: &[(f64, f64)], x: f64| blend(lookup(unrefined, x), lookup(refined, x), f);
     let mut terms = Vec::new();
-    let tau = mean_tau(scene);
+    let tau = mean_tau(scene, &moments);
     terms.push(Term { what: "optical depth per cell", value: tau, rel_l2: curve(TAU, TAU_REFINED, tau) });
 
     let b = scene.bounds();
@@ -280,12 +292,12 @@ mod tests {
         let refine = RefineSettings::default();
         for (film, share) in [(128, 1.0), (32, 0.0)] {
             let s = Param::Tau.apply(&test_scenes::hg_medium(film, film), 1.185).unwrap();
-            assert_eq!(refined_share(&s, Some(&refine)), share, "{film}²");
+            assert_eq!(refined_share(&s, &moments(&s), Some(&refine)), share, "{film}²");
             let tau = predict(&s, Some(&refine)).terms[0].rel_l2;
             let expected = blend(0.4351, 0.1568, share);
             assert!((tau - expected).abs() < 1e-3, "{film}²: {tau} vs {expected}");
         }
         let s = Param::Tau.apply(&test_scenes::hg_medium(128, 128), 1.185).unwrap();
-        assert_eq!(refined_share(&s, None), 0.0);
+        assert_eq!(refined_share(&s, &moments(&s), None), 0.0);
     }
 }

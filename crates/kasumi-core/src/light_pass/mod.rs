@@ -532,11 +532,10 @@ impl Pass<'_> {
         faces.iter().zip(planes).enumerate().filter_map(move |(fi, (face, plane))| {
             // A voxel near a cube face's axis reaches no other face: skip projecting its corners
             // onto the five it misses.
-            if cube {
-                let Projection::Perspective { position } = face.projection else { return None };
-                if !face.may_touch(x - position, s.radius) {
-                    return None;
-                }
+            if let (true, Projection::Perspective { position }) = (cube, face.projection)
+                && !face.may_touch(x - position, s.radius)
+            {
+                return None;
             }
             // A table holds its shape's extent on the (only) face, so its footprint needs no
             // projection of the cell's edges.
