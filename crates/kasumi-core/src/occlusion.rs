@@ -46,6 +46,20 @@
 //! template and block size (`block_minima`), found from the voxel's centre. Measured against
 //! what it saves in docs/lod.md §2.
 //!
+//! **Whole bricks, before shading.** The voxel walk needs the voxels shaded and sorted first,
+//! and on a dense medium most of them are hidden: the paper's explosion keeps 1.8 M of 27.6 M
+//! non-empty voxels. So [`Occlusion::hide_bricks`] runs the same test on bricks of `2³`–`8³`
+//! cells ([`Bricks`]) before the view pass shades anything. A brick's test uses the pixel
+//! rectangle and the nearest depth of its voxels' kernel support; its occluder is its dual
+//! block, the block of [`Bricks::edge_for`] cells starting at its first cell. Bricks are tested
+//! in order of nearest depth, and a block is added once the brick being tested starts behind
+//! the block's farthest corner, so everything said above holds with "voxel" read as "every
+//! voxel of the brick": a hidden brick's voxels would each pass the voxel test against the
+//! same blocks. The bands run in parallel, each over every brick that reaches its rows; a
+//! brick is hidden when no band keeps it. The voxels of visible bricks then go through the
+//! voxel walk as before. Only volumes whose splats are not dilated and that absorb occlude,
+//! so scenes of sub-pixel cells (a cloud seen whole) skip this step.
+//!
 //! Sources: Greene, Kass & Miller 1993, "Hierarchical Z-buffer visibility" (culling against
 //! what is already drawn); Zhang et al. 1997, "Visibility culling using hierarchical occlusion
 //! maps" (opacity rather than depth, and the conservative coarse buffer).
@@ -57,7 +71,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use glam::{Mat3, UVec3, Vec2, Vec3};
 use rayon::prelude::*;
 
-use crate::scene::{Aabb, Grid, Scene, View};
+use crate::lit::Occupancy;
+use crate::scene::{Aabb, Grid, Scene, View, Volume};
 use crate::splat::{CellBasis, MIN_FOOTPRINT_PX, Splat, SplatStream, box_pixel_bounds};
 
 /// Occlusion-culling settings.
@@ -98,6 +113,8 @@ struct VolumeInfo {
     half: Vec3,
     /// True when the volume's splats are not dilated (cells of at least a pixel) and absorb.
     occludes: bool,
+    /// True when they are not dilated ([`sharp`]).
+    sharp: bool,
     /// World (relative to `translation`) to unit-cube coordinates.
     to_local: Mat3,
     translation: Vec3,
@@ -223,6 +240,85 @@ pub struct Occlusion {
     kept: KeptBits,
     /// Voxels dropped by the latest [`Occlusion::cull`].
     pub culled: usize,
+    /// [`Occlusion::hide_bricks`]' constants and block minima (a block per brick), and its
+    /// answer: a flag per brick, volume `v`'s from `brick_start[v]`.
+    brick_info: Vec<VolumeInfo>,
+    brick_minima: Vec<BlockMinima>,
+    hidden: Vec<bool>,
+    brick_start: Vec<usize>,
+}
+
+/// The non-empty cells of a grid grouped by brick: what [`Occlusion::hide_bricks`] tests and
+/// the view pass leaves out a brick at a time. Brick `b` holds cells `b·edge ..< (b + 1)·edge`
+/// (`x` fastest over bricks), and its dual block is the culling pass's block of the same edge
+/// at the same cell.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Bricks {
+    edge: u32,
+    /// Bricks per axis.
+    count: UVec3,
+    /// Per brick, its non-empty cells.
+    cells: Vec<u32>,
+    /// Per rank of the grid's [`Occupancy`] (the light pass's record number), its brick.
+    brick: Vec<u32>,
+}
+
+impl Bricks {
+    /// The bricks of `grid`, whose non-empty cells are `occupancy`: edge
+    /// [`Bricks::edge_for`].
+    #[must_use]
+    pub fn of(grid: &Grid, occupancy: &Occupancy) -> Self {
+        let dims = grid.dims();
+        let edge = Self::edge_for(dims);
+        let count = (dims + edge - 1) / edge;
+        let shift = edge.trailing_zeros();
+        let brick: Vec<u32> = occupancy
+            .cells()
+            .par_iter()
+            .map(|&cell| {
+                let b = crate::lit::cell_coords(dims, cell) >> shift;
+                (b.z * count.y + b.y) * count.x + b.x
+            })
+            .collect();
+        let mut cells = vec![0; (count.x * count.y * count.z) as usize];
+        for &b in &brick {
+            cells[b as usize] += 1;
+        }
+        Self { edge, count, cells, brick }
+    }
+
+    /// The brick edge in cells for a grid of `dims`: about an eighth of the longest axis, the
+    /// power of two from 2 to 8 at or below it (a 16³ template has 512 bricks, its refined
+    /// 33³ grid 729, a merged cloud of 374³ cells 47³).
+    #[must_use]
+    pub fn edge_for(dims: UVec3) -> u32 {
+        let eighth = (dims.max_element() / 8).max(1);
+        (1 << eighth.ilog2()).clamp(2, 8)
+    }
+
+    /// Number of bricks.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+
+    /// True when the grid has no cells.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+
+    /// Per rank of the grid's occupancy, its brick.
+    #[must_use]
+    pub fn of_ranks(&self) -> &[u32] {
+        &self.brick
+    }
+
+    /// The first cell of brick `b`.
+    fn corner(&self, b: usize) -> UVec3 {
+        let b = b as u32;
+        UVec3::new(b % self.count.x, b / self.count.x % self.count.y, b / (self.count.x * self.count.y)) * self.edge
+    }
 }
 
 /// The least chord of the rays `rays` (world origin and unit direction) through the box
@@ -278,7 +374,7 @@ impl Occlusion {
         } else {
             self.per_texel = 1;
         }
-        self.prepare_volumes(scene, view, &stream.bases, k);
+        Self::prepare_volumes(&mut self.info, &mut self.minima, scene, view, &stream.bases, k, |_, b| b);
         let n = stream.splats.len();
         let [rect_lo, rect_hi, reach] = scratch;
         for v in [&mut *rect_lo, &mut *rect_hi, &mut *reach] {
@@ -321,6 +417,79 @@ impl Occlusion {
         self.culled = before - stream.splats.len();
     }
 
+    /// True when some volume among `candidates` (`bases` their cell bases) can hide others,
+    /// so that [`Occlusion::hide_bricks`] may find something to hide.
+    #[must_use]
+    pub fn can_hide(scene: &Scene, view: &View, bases: &[CellBasis], candidates: &[bool]) -> bool {
+        candidates.iter().zip(&scene.volumes).zip(bases).any(|((&c, v), basis)| c && occludes(scene, view, v, basis))
+    }
+
+    /// Marks the bricks ([`Bricks`]) of the volumes among `candidates` that are hidden
+    /// whole: at every pixel the kernels of a brick's voxels can cover, the dual blocks of the
+    /// bricks lying wholly in front of them already hold optical depth `−ln ε`. The view
+    /// pass leaves their voxels unshaded. `bases` are the volumes' cell bases, `bricks` the
+    /// bricks of each grid of `scene`. Returns one flag per brick, and per volume where its
+    /// flags start (module docs, "Whole bricks, before shading").
+    pub fn hide_bricks(
+        &mut self,
+        scene: &Scene,
+        view: &View,
+        settings: &OcclusionSettings,
+        bases: &[CellBasis],
+        candidates: &[bool],
+        bricks: &[Arc<Bricks>],
+    ) -> (&[bool], &[usize]) {
+        self.brick_start.clear();
+        let mut total = 0;
+        for v in &scene.volumes {
+            self.brick_start.push(total);
+            total += bricks[v.grid].len();
+        }
+        self.hidden.clear();
+        self.hidden.resize(total, false);
+        let k = settings.texel_px.max(1);
+        let (tw, th) = (view.width.div_ceil(k), view.height.div_ceil(k));
+        if candidates.iter().all(|c| !c) || tw > u32::from(u16::MAX) || th > u32::from(u16::MAX) {
+            return (&self.hidden, &self.brick_start);
+        }
+        self.rays.clear();
+        if k > 1 || view.orthographic {
+            self.prepare_rays(view, k, tw, th);
+        } else {
+            self.per_texel = 1;
+        }
+        let edge = |g: &Grid, _| Bricks::edge_for(g.dims());
+        Self::prepare_volumes(&mut self.brick_info, &mut self.brick_minima, scene, view, bases, k, edge);
+        let sh = Shared {
+            scene,
+            view,
+            k,
+            tw,
+            tau_eps: -settings.epsilon.max(f32::MIN_POSITIVE).ln(),
+            rays: &self.rays,
+            per_texel: self.per_texel,
+            info: &self.brick_info,
+            minima: &self.brick_minima,
+        };
+        let (mut tests, mut blocks) = brick_probes(&sh, candidates, bricks, &self.brick_start);
+        tests.par_sort_unstable_by(|a, b| a.front.total_cmp(&b.front));
+        blocks.par_sort_unstable_by(|a, b| a.pending.z_max.total_cmp(&b.pending.z_max));
+        let kept: Vec<AtomicU64> = (0..total.div_ceil(64)).map(|_| AtomicU64::new(0)).collect();
+        let bands = (4 * rayon::current_num_threads()).clamp(1, th as usize) as u32;
+        let rows = th.div_ceil(bands);
+        (0..bands).into_par_iter().for_each(|b| {
+            let r0 = (b * rows).min(th);
+            let mut band = Band { rows: (r0, (r0 + rows).min(th)), ..Band::default() };
+            band.tau.resize(((band.rows.1 - band.rows.0) * tw) as usize, 0.0);
+            band.walk_bricks(&sh, &tests, &blocks, &kept);
+        });
+        for t in &tests {
+            let f = t.flag as usize;
+            self.hidden[f] = kept[f / 64].load(Ordering::Relaxed) & (1 << (f % 64)) == 0;
+        }
+        (&self.hidden, &self.brick_start)
+    }
+
     /// Per texel, the rays through its four corner pixel centres and its centre (the one
     /// pixel centre of a one-pixel texel).
     fn prepare_rays(&mut self, view: &View, k: u32, tw: u32, th: u32) {
@@ -348,23 +517,31 @@ impl Occlusion {
         }
     }
 
-    /// Per volume its constants, a block size from its cells' size on screen at its centre,
-    /// and the block minima of its template at that size (computed once per template and
-    /// size, kept while the template lives).
-    fn prepare_volumes(&mut self, scene: &Scene, view: &View, bases: &[CellBasis], k: u32) {
+    /// Per volume its constants, a block size from its cells' size on screen at its centre
+    /// (`block(grid, that size)` cells), and the block minima of its template at that size,
+    /// taken from `cache` or computed; `cache` is left holding the minima in use.
+    fn prepare_volumes(
+        info: &mut Vec<VolumeInfo>,
+        cache: &mut Vec<BlockMinima>,
+        scene: &Scene,
+        view: &View,
+        bases: &[CellBasis],
+        k: u32,
+        block: impl Fn(&Grid, u32) -> u32,
+    ) {
         let mut minima = Vec::new();
-        self.info.clear();
+        info.clear();
         for (v, basis) in scene.volumes.iter().zip(bases) {
             let g = &scene.grids[v.grid];
             let dims = g.dims();
             let centre = v.transform.to_world(Vec3::splat(0.5));
             let z = (centre - view.position).dot(view.forward);
             let px = basis.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
-            let block = block_cells(px, k);
+            let block = block(g, block_cells(px, k));
             let slot = match minima.iter().position(|m: &BlockMinima| m.block == block && Arc::ptr_eq(&m.grid, g)) {
                 Some(j) => j,
                 None => {
-                    let found = self.minima.iter().find(|m| m.block == block && Arc::ptr_eq(&m.grid, g));
+                    let found = cache.iter().find(|m| m.block == block && Arc::ptr_eq(&m.grid, g));
                     let d = found.map_or_else(|| Arc::new(block_minima(g, block)), |m| m.minima.clone());
                     minima.push(BlockMinima { grid: g.clone(), block, minima: d });
                     minima.len() - 1
@@ -374,13 +551,13 @@ impl Occlusion {
             let lin = v.transform.linear();
             let cell = v.transform.cell_axes(dims);
             let axes = [cell.col(0), cell.col(1), cell.col(2)];
-            let occludes = m.absorbs()
-                && (view.orthographic || z > 0.0)
-                && basis.min_edge() >= MIN_FOOTPRINT_PX * view.pixel_world_size(z + 0.5 * v.transform.scale.length());
-            self.info.push(VolumeInfo {
+            let sharp = sharp(view, v, basis);
+            let occludes = m.absorbs() && sharp;
+            info.push(VolumeInfo {
                 along: Vec3::from(axes.map(|a| a.dot(view.forward))),
                 half: basis.view_half_extent(view),
                 occludes,
+                sharp,
                 to_local: lin.inverse(),
                 translation: v.transform.translation,
                 dims,
@@ -389,7 +566,121 @@ impl Occlusion {
                 sigma_scale: m.gamma * v.density_scale,
             });
         }
-        self.minima = minima;
+        *cache = minima;
+    }
+}
+
+/// A brick of [`Occlusion::hide_bricks`] to test: the nearest depth of its voxels' kernel
+/// support, its flag, and the inclusive texel rectangle that support can cover.
+#[derive(Clone, Copy, Debug)]
+struct BrickTest {
+    front: f32,
+    flag: u32,
+    rect: [u32; 4],
+}
+
+/// A brick's dual block with its corners' pixel bounds.
+#[derive(Clone, Copy, Debug)]
+struct BrickBlock {
+    pending: Pending,
+    lo: Vec2,
+    hi: Vec2,
+}
+
+/// Per non-empty brick of the candidate volumes (in parallel), its test and, where it
+/// occludes, its dual block. A brick whose support reaches behind a perspective eye or lies
+/// off screen is not tested (it is drawn).
+fn brick_probes(
+    sh: &Shared,
+    candidates: &[bool],
+    bricks: &[Arc<Bricks>],
+    brick_start: &[usize],
+) -> (Vec<BrickTest>, Vec<BrickBlock>) {
+    let view = sh.view;
+    let (w, h) = (view.width as f32, view.height as f32);
+    let per_volume: Vec<(Vec<BrickTest>, Vec<BrickBlock>)> = (0..candidates.len())
+        .into_par_iter()
+        .filter(|&i| candidates[i])
+        .map(|i| {
+            let v = &sh.scene.volumes[i];
+            let info = &sh.info[i];
+            // Pixel `x` is drawn when its centre `x + ½` can lie in the support (dilated
+            // splats reach `2·MIN_FOOTPRINT_PX` around their centre: `box_pixel_bounds`).
+            let grow = if info.sharp { 0.5 } else { 0.5 + 2.0 * MIN_FOOTPRINT_PX };
+            let b = &bricks[v.grid];
+            let n = info.dims.as_vec3();
+            let (mut tests, mut blocks) = (Vec::new(), Vec::new());
+            for j in (0..b.len()).filter(|&j| b.cells[j] > 0) {
+                let c = b.corner(j);
+                let cf = c.as_vec3();
+                let support = Aabb::new((cf - 0.5) / n, ((cf + b.edge as f32).min(n) + 0.5) / n);
+                let (mut lo, mut hi, mut front) =
+                    (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY), f32::INFINITY);
+                let mut behind = false;
+                for corner in support.corners() {
+                    match view.project(v.transform.to_world(corner)) {
+                        Some((q, z)) => (lo, hi, front) = (lo.min(q), hi.max(q), front.min(z)),
+                        None => behind = true,
+                    }
+                }
+                if behind || hi.x + grow < 0.0 || hi.y + grow < 0.0 || lo.x - grow > w || lo.y - grow > h {
+                    continue;
+                }
+                let k = sh.k;
+                let (x0, y0) = ((lo.x - grow).clamp(0.0, w - 1.0) as u32, (lo.y - grow).clamp(0.0, h - 1.0) as u32);
+                let (x1, y1) = ((hi.x + grow).clamp(0.0, w - 1.0) as u32, (hi.y + grow).clamp(0.0, h - 1.0) as u32);
+                let flag = (brick_start[i] + j) as u32;
+                tests.push(BrickTest { front, flag, rect: [x0 / k, y0 / k, x1 / k, y1 / k] });
+                if info.occludes
+                    && let Some(p) = dual_block(sh, i as u32, info, c)
+                    && let Some((lo, hi)) = projected(sh, &p)
+                {
+                    blocks.push(BrickBlock { pending: p, lo, hi });
+                }
+            }
+            (tests, blocks)
+        })
+        .collect();
+    let tests = per_volume.iter().flat_map(|(t, _)| t.iter().copied()).collect();
+    let blocks = per_volume.iter().flat_map(|(_, b)| b.iter().copied()).collect();
+    (tests, blocks)
+}
+
+impl Band {
+    /// [`Occlusion::hide_bricks`] in this band's rows: `tests` by nearest depth, `blocks` by
+    /// farthest; a block is deposited once the brick being tested starts behind it. Sets the
+    /// kept bit of every brick this band does not hide.
+    fn walk_bricks(&mut self, sh: &Shared, tests: &[BrickTest], blocks: &[BrickBlock], kept: &[AtomicU64]) {
+        let (r0, r1) = self.rows;
+        if r0 >= r1 {
+            return;
+        }
+        let k = sh.k as f32;
+        let (row_lo, row_hi) = (r0 as f32 * k - 0.5, r1 as f32 * k + 0.5);
+        let mut next = 0;
+        for t in tests {
+            let [x0, y0, x1, y1] = t.rect;
+            let (y0, y1) = (y0.max(r0), y1.min(r1 - 1));
+            if y0 > y1 {
+                continue;
+            }
+            while let Some(b) = blocks.get(next).filter(|b| b.pending.z_max < t.front) {
+                if b.hi.y >= row_lo && b.lo.y <= row_hi {
+                    self.deposit_projected(sh, &b.pending, b.lo, b.hi);
+                }
+                next += 1;
+            }
+            let tw = sh.tw as usize;
+            let (x0, x1) = (x0 as usize, x1 as usize);
+            let hidden = (y0..=y1).all(|ty| {
+                let row = (ty - r0) as usize * tw;
+                all_at_least(&self.tau[row + x0..=row + x1], sh.tau_eps)
+            });
+            if !hidden {
+                let f = t.flag as usize;
+                kept[f / 64].fetch_or(1 << (f % 64), Ordering::Relaxed);
+            }
+        }
     }
 }
 
@@ -455,32 +746,22 @@ impl Band {
 
     /// Queues the dual block starting at cell `c` of `volume`, unless its least density is 0.
     fn push_block(&mut self, sh: &Shared, volume: u32, info: &VolumeInfo, c: UVec3) {
-        let dims = info.dims;
-        let nb = (dims + info.block - 1) / info.block;
-        let b = c / info.block;
-        let sigma = info.sigma_scale * sh.minima[info.minima].minima[((b.z * nb.y + b.y) * nb.x + b.x) as usize];
-        if sigma <= 0.0 {
-            return;
+        if let Some(p) = dual_block(sh, volume, info, c) {
+            self.pending.push_back(p);
         }
-        let cells = ((c + info.block).min(dims - 1) - c).as_vec3();
-        let lo = crate::scene::volume::cell_centre(dims, c);
-        let v = &sh.scene.volumes[volume as usize];
-        let z_max = (v.transform.to_world(lo) - sh.view.position).dot(sh.view.forward)
-            + (info.along * cells).max(Vec3::ZERO).element_sum();
-        self.pending.push_back(Pending { z_max, volume, lo, size: cells / dims.as_vec3(), sigma });
     }
 
     /// Adds dual block `p`'s `σ·min chord` to every texel of this band whose pixel centres
     /// lie inside its projected bounds.
     fn deposit(&mut self, sh: &Shared, p: Pending) {
-        let v = &sh.scene.volumes[p.volume as usize];
-        let info = &sh.info[p.volume as usize];
-        let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
-        for c in Aabb::new(p.lo, p.lo + p.size).corners() {
-            let Some((q, _)) = sh.view.project(v.transform.to_world(c)) else { return };
-            lo = lo.min(q);
-            hi = hi.max(q);
+        if let Some((lo, hi)) = projected(sh, &p) {
+            self.deposit_projected(sh, &p, lo, hi);
         }
+    }
+
+    /// [`Band::deposit`] of a block whose corners project into pixels `lo ..= hi`.
+    fn deposit_projected(&mut self, sh: &Shared, p: &Pending, lo: Vec2, hi: Vec2) {
+        let info = &sh.info[p.volume as usize];
         // Texel t's pixel centres span [t·k + ½, (t + 1)·k − ½].
         let k = sh.k as f32;
         let (r0, r1) = self.rows;
@@ -491,7 +772,7 @@ impl Band {
         }
         let origin = (!sh.view.orthographic).then(|| info.to_local * (sh.view.position - info.translation));
         if let (Some(o), 1) = (origin, sh.per_texel) {
-            self.deposit_pixels(sh, info, o, &p, (first.as_uvec2(), last.as_uvec2()));
+            self.deposit_pixels(sh, info, o, p, (first.as_uvec2(), last.as_uvec2()));
             return;
         }
         for ty in first.y as u32..=last.y as u32 {
@@ -552,6 +833,49 @@ impl Band {
     }
 }
 
+/// True when volume `v`, of cell basis `basis`, can hide what lies behind it: it absorbs and
+/// its splats are [`sharp`].
+fn occludes(scene: &Scene, view: &View, v: &Volume, basis: &CellBasis) -> bool {
+    scene.material_of(v).absorbs() && sharp(view, v, basis)
+}
+
+/// True when volume `v` lies in front of a perspective eye and its splats are not dilated:
+/// their cells are at least [`MIN_FOOTPRINT_PX`] even at its far side.
+fn sharp(view: &View, v: &Volume, basis: &CellBasis) -> bool {
+    let z = (v.transform.to_world(Vec3::splat(0.5)) - view.position).dot(view.forward);
+    (view.orthographic || z > 0.0)
+        && basis.min_edge() >= MIN_FOOTPRINT_PX * view.pixel_world_size(z + 0.5 * v.transform.scale.length())
+}
+
+/// The pixel bounds of block `p`'s corners; `None` when one lies behind a perspective eye.
+fn projected(sh: &Shared, p: &Pending) -> Option<(Vec2, Vec2)> {
+    let v = &sh.scene.volumes[p.volume as usize];
+    let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+    for c in Aabb::new(p.lo, p.lo + p.size).corners() {
+        let (q, _) = sh.view.project(v.transform.to_world(c))?;
+        lo = lo.min(q);
+        hi = hi.max(q);
+    }
+    Some((lo, hi))
+}
+
+/// The dual block starting at cell `c` of `volume`, unless its least density is 0.
+fn dual_block(sh: &Shared, volume: u32, info: &VolumeInfo, c: UVec3) -> Option<Pending> {
+    let dims = info.dims;
+    let nb = (dims + info.block - 1) / info.block;
+    let b = c / info.block;
+    let sigma = info.sigma_scale * sh.minima[info.minima].minima[((b.z * nb.y + b.y) * nb.x + b.x) as usize];
+    if sigma <= 0.0 {
+        return None;
+    }
+    let cells = ((c + info.block).min(dims - 1) - c).as_vec3();
+    let lo = crate::scene::volume::cell_centre(dims, c);
+    let v = &sh.scene.volumes[volume as usize];
+    let z_max = (v.transform.to_world(lo) - sh.view.position).dot(sh.view.forward)
+        + (info.along * cells).max(Vec3::ZERO).element_sum();
+    Some(Pending { z_max, volume, lo, size: cells / dims.as_vec3(), sigma })
+}
+
 /// True when every bound of `row` is at least `tau`: eight at a time without an early exit
 /// inside a group (which vectorises), since most voxels tested behind an opaque layer pass
 /// every texel.
@@ -605,4 +929,44 @@ pub(crate) fn block_minima(grid: &Grid, block: u32) -> Vec<f32> {
 pub(crate) fn block_cells(cell_px: f32, texel_px: u32) -> u32 {
     let want = (2.0 * texel_px as f32 / cell_px.max(1e-6)).ceil();
     if want <= 1.0 { 1 } else { (want as u32).next_power_of_two().min(16) }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::{UVec3, Vec3};
+
+    use super::Bricks;
+    use crate::lit::{Occupancy, cell_coords};
+    use crate::scene::Grid;
+
+    /// Every non-empty cell lies in exactly one brick, the one whose cells contain it, for
+    /// grid sizes that bricks divide and sizes they do not.
+    #[test]
+    fn bricks_hold_every_non_empty_cell_once() {
+        for dims in [UVec3::new(16, 16, 16), UVec3::new(33, 20, 7), UVec3::new(5, 64, 9)] {
+            // Empty on a sphere shell and a slab, so bricks are full, partly full and empty.
+            let grid = Grid::from_fn(dims, |u: Vec3| {
+                let r = (u - 0.5).length();
+                if (0.3..0.35).contains(&r) || u.y > 0.8 { 0.0 } else { 1.0 + u.x }
+            })
+            .unwrap();
+            let occupancy = Occupancy::of(&grid);
+            let bricks = Bricks::of(&grid, &occupancy);
+            let edge = Bricks::edge_for(dims);
+            assert!(edge.is_power_of_two() && (2..=8).contains(&edge));
+            let mut cells = vec![0u32; bricks.len()];
+            for (&cell, &b) in occupancy.cells().iter().zip(bricks.of_ranks()) {
+                let (c, first) = (cell_coords(dims, cell), bricks.corner(b as usize));
+                assert!(first.cmple(c).all() && c.cmplt(first + edge).all(), "{dims}: cell {c} in brick at {first}");
+                cells[b as usize] += 1;
+            }
+            assert_eq!(cells, bricks.cells, "{dims}");
+            assert_eq!(cells.iter().sum::<u32>() as usize, occupancy.len());
+            let full = |b: usize| {
+                let first = bricks.corner(b);
+                ((first + edge).min(dims) - first).element_product()
+            };
+            assert!(cells.contains(&0) && (0..cells.len()).any(|b| cells[b] == full(b)), "{dims}: {cells:?}");
+        }
+    }
 }

@@ -320,6 +320,10 @@ pub struct StreamStats {
     pub refine: RefineStats,
     /// Voxels occlusion culling left out.
     pub occluded: usize,
+    /// Of `occluded`, the voxels left out a brick at a time before they were shaded.
+    pub occluded_unshaded: usize,
+    /// Volumes occlusion culling left out whole, before shading their voxels.
+    pub occluded_volumes: usize,
     /// Splats in the stream.
     pub splats: usize,
 }
@@ -390,6 +394,8 @@ fn report_of(stages: Stages, total: f64) -> Result<StreamReport, ModelError> {
         merge: stages.merge_stats(),
         refine: stages.refine_stats().clone(),
         occluded: stages.occluded(),
+        occluded_unshaded: stages.occluded_unshaded(),
+        occluded_volumes: stages.occluded_volumes(),
         splats: stages.splat_count(),
     };
     let (view, stream) = stages.into_stream().ok_or_else(|| ModelError::new("scene", "the stages drew no view"))?;

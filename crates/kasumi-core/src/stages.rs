@@ -621,6 +621,20 @@ impl Stages {
         self.view_pass.occluded()
     }
 
+    /// Volumes the latest view pass left out whole as occluded, before shading (0 with culling
+    /// off).
+    #[must_use]
+    pub fn occluded_volumes(&self) -> usize {
+        self.view_pass.occluded_volumes()
+    }
+
+    /// Voxels the latest view pass left out as occluded before shading them (part of
+    /// [`Self::occluded`]).
+    #[must_use]
+    pub fn occluded_unshaded(&self) -> usize {
+        self.view_pass.occluded_unshaded()
+    }
+
     /// Voxels of the scene the latest view pass drew: every instance at its view level (the
     /// merged scene's, with merging).
     #[must_use]

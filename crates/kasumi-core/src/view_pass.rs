@@ -31,8 +31,11 @@
 //! order in place and become the stream, so only one scene-sized splat buffer exists at a
 //! time (docs/lod.md §4); when it has one, the sorted splats are gathered into it in parallel.
 //!
-//! **Occlusion culling** ([`ViewPass::set_occlusion`], [`crate::occlusion`]) walks the sorted
-//! voxels front to back and leaves out those behind layers already opaque from the eye.
+//! **Occlusion culling** ([`ViewPass::set_occlusion`], [`crate::occlusion`]) works twice.
+//! Before shading, whole bricks of cells ([`crate::occlusion::Bricks`]) hidden behind bricks
+//! wholly in front of them are left out, so a dense medium seen from outside shades and sorts
+//! little more than its visible layer; then the sorted voxels are walked front to back and
+//! those behind layers already opaque from the eye are left out.
 //!
 //! **Parts of the source** ([`ViewPass::set_part`]): `J` is linear in the emission, the
 //! ambient radiance and each light's `Li·Ti`, and compositing is linear in `J` for fixed
@@ -46,7 +49,7 @@ use glam::{UVec3, Vec3};
 use rayon::prelude::*;
 
 use crate::lit::{LitScene, Occupancy, cell_coords};
-use crate::occlusion::{Occlusion, OcclusionSettings};
+use crate::occlusion::{Bricks, Occlusion, OcclusionSettings};
 use crate::scene::{Grid, Scene, View, volume::cell_centre};
 use crate::shading::{LightSample, emission_at, source};
 use crate::splat::{CellBasis, Splat, SplatStream};
@@ -71,6 +74,15 @@ pub struct ViewPass {
     /// Occlusion culling, when on ([`Self::set_occlusion`]).
     occlusion: Option<OcclusionSettings>,
     culler: Occlusion,
+    /// Bricks of the drawn grids ([`Bricks`]), kept between runs while the grid stays the same.
+    bricks: Vec<(Arc<Grid>, Arc<Bricks>)>,
+    /// Per volume, where its ranks lie in `listed` (start, count) when some of its bricks are
+    /// hidden ([`Occlusion::hide_bricks`]); `None` when every non-empty cell is drawn.
+    list: Vec<Option<(usize, usize)>>,
+    listed: Vec<u32>,
+    /// Volumes and voxels the latest run left out as hidden before shading.
+    hidden_volumes: usize,
+    hidden_voxels: usize,
     /// Which part of `J` the splats carry ([`Self::set_part`]).
     part: SourcePart,
 }
@@ -201,13 +213,44 @@ impl ViewPass {
         );
         out.bases.clear();
         out.bases.extend((0..scene.volumes.len()).map(|i| cell_basis(scene, i)));
+        // Instances wholly outside the frustum add nothing; they still cast shadows.
+        let in_view: Vec<bool> = (0..scene.volumes.len())
+            .map(|i| drawn(scene, i) && !crate::lod::outside_view(view, &scene.volume_bounds(i), CULL_MARGIN_PX))
+            .collect();
+        self.list.clear();
+        self.listed.clear();
+        (self.hidden_volumes, self.hidden_voxels) = (0, 0);
+        if let Some(settings) = self.occlusion
+            && Occlusion::can_hide(scene, view, &out.bases, &in_view)
+        {
+            // Bricks hidden whole behind others are never shaded.
+            let bricks = self.bricks(scene, &occupancy);
+            let (hidden, starts) = self.culler.hide_bricks(scene, view, &settings, &out.bases, &in_view, &bricks);
+            for (i, v) in scene.volumes.iter().enumerate() {
+                let b = &bricks[v.grid];
+                let first = starts[i];
+                let flags = &hidden[first..first + b.len()];
+                if !flags.contains(&true) {
+                    self.list.push(None);
+                    continue;
+                }
+                // Ascending ranks: the sort's ties keep the generation order.
+                let start = self.listed.len();
+                self.listed.extend((0..).zip(b.of_ranks()).filter(|(_, j)| !flags[**j as usize]).map(|(r, _)| r));
+                let shown = self.listed.len() - start;
+                self.list.push(Some((start, shown)));
+                self.hidden_voxels += occupancy[v.grid].len() - shown;
+                self.hidden_volumes += usize::from(shown == 0);
+            }
+        } else {
+            self.list.resize(scene.volumes.len(), None);
+        }
         self.offsets.clear();
         self.offsets.push(0);
         let mut total = 0;
-        for i in 0..scene.volumes.len() {
-            // Instances wholly outside the frustum add nothing; they still cast shadows.
-            if drawn(scene, i) && !crate::lod::outside_view(view, &scene.volume_bounds(i), CULL_MARGIN_PX) {
-                total += occupancy[scene.volumes[i].grid].len();
+        for (i, &shown) in in_view.iter().enumerate() {
+            if shown {
+                total += self.list[i].map_or_else(|| occupancy[scene.volumes[i].grid].len(), |(_, n)| n);
             }
             self.offsets.push(total);
         }
@@ -215,6 +258,7 @@ impl ViewPass {
         self.keys.resize(total, 0);
         let offsets = &self.offsets;
         let bases = &out.bases;
+        let (list, listed) = (&self.list, &self.listed);
         let lights = scene.lights.len();
         let ctx =
             Shading { scene, light_scene, lit, view, occupancy: &occupancy, lookups: &self.lookups, part: self.part };
@@ -229,7 +273,11 @@ impl ViewPass {
                     while offsets[vi + 1] <= g {
                         vi += 1;
                     }
-                    *splat = ctx.shade(vi, g - offsets[vi], samples, ti);
+                    let rank = match list[vi] {
+                        None => g - offsets[vi],
+                        Some((start, _)) => listed[start + g - offsets[vi]] as usize,
+                    };
+                    *splat = ctx.shade(vi, rank, samples, ti);
                     let z = (Vec3::from(splat.centre) - view.position).dot(view.forward);
                     *key = if behind(view, &bases[vi], z) { CULLED } else { depth_key(z) };
                 }
@@ -268,10 +316,24 @@ impl ViewPass {
         self.occlusion = settings;
     }
 
-    /// Voxels the latest run left out as occluded (0 with occlusion culling off).
+    /// Voxels the latest run left out as occluded, those of bricks hidden before shading
+    /// included (0 with occlusion culling off).
     #[must_use]
     pub fn occluded(&self) -> usize {
-        if self.occlusion.is_some() { self.culler.culled } else { 0 }
+        if self.occlusion.is_some() { self.culler.culled + self.hidden_voxels } else { 0 }
+    }
+
+    /// Volumes the latest run left out whole as occluded, before shading any of their voxels.
+    #[must_use]
+    pub fn occluded_volumes(&self) -> usize {
+        if self.occlusion.is_some() { self.hidden_volumes } else { 0 }
+    }
+
+    /// Voxels the latest run left out as occluded before shading them, a brick at a time
+    /// (part of [`Self::occluded`]).
+    #[must_use]
+    pub fn occluded_unshaded(&self) -> usize {
+        if self.occlusion.is_some() { self.hidden_voxels } else { 0 }
     }
 
     /// The occupancy of every grid of `scene`: the light pass's where `light_scene` holds the
@@ -295,6 +357,21 @@ impl ViewPass {
             .collect();
         self.occupancies = kept;
         occupancy
+    }
+
+    /// The bricks of every grid of `scene` (kept between runs while the grid stays the same).
+    fn bricks(&mut self, scene: &Scene, occupancy: &[Arc<Occupancy>]) -> Vec<Arc<Bricks>> {
+        let bricks: Vec<Arc<Bricks>> = scene
+            .grids
+            .iter()
+            .zip(occupancy)
+            .map(|(g, occ)| match self.bricks.iter().find(|(k, _)| Arc::ptr_eq(k, g)) {
+                Some((_, b)) => b.clone(),
+                None => Arc::new(Bricks::of(g, occ)),
+            })
+            .collect();
+        self.bricks = scene.grids.iter().cloned().zip(bricks.iter().cloned()).collect();
+        bricks
     }
 
     /// Stable LSD radix sort of `0..n` by `keys`, into `order`.

@@ -5,6 +5,7 @@
 use std::path::Path;
 use std::time::Instant;
 
+use glam::Vec3;
 use kasumi_core::compositor::CpuCompositor;
 use kasumi_core::metrics::rel_l2;
 use kasumi_core::occlusion::OcclusionSettings;
@@ -101,6 +102,55 @@ fn culling_keeps_its_bound_on_opaque_media() {
             }
         }
     }
+}
+
+/// Whole bricks hidden before shading keep the same bound: on a dense cloud of many
+/// instances, bricks behind the front ones are never shaded, and no pixel
+/// moves by more than `ε·Jmax` from the unculled image.
+#[test]
+fn hidden_bricks_keep_the_bound() {
+    // 200 spheres of 16³ cells with flat cores, four times their usual size: cells of 1–3 px,
+    // the cloud opaque a few spheres deep.
+    let mut s = kasumi_core::test_scenes::many_boxes(200, 256, 256);
+    s.grids[0] =
+        std::sync::Arc::new(kasumi_core::procedural::smooth_sphere(glam::UVec3::splat(16), 0.5, 0.15, 1.0).unwrap());
+    for v in &mut s.volumes {
+        let t = v.transform;
+        v.transform = kasumi_core::scene::Transform::centred(t.to_world(Vec3::splat(0.5)), 4.0 * t.scale, t.rotation);
+    }
+    let off_settings = SplatSettings { occlusion: None, ..SplatSettings::default() };
+    let off = splat_stream(&s, &off_settings).unwrap();
+    let j_max = off.stream.splats.iter().map(|p| p.colour.iter().copied().fold(0.0, f32::max)).fold(0.0, f32::max);
+    let on = splat_stream(&s, &SplatSettings::default()).unwrap();
+    let draw = |r: &kasumi_core::pipeline::StreamReport| {
+        let mut image = Image::new(r.view.width, r.view.height);
+        CpuCompositor::default().composite(&r.view, &r.stream, off_settings.compositing, &mut image);
+        image
+    };
+    let (a, b) = (draw(&on), draw(&off));
+    let worst = a
+        .pixels()
+        .iter()
+        .zip(b.pixels())
+        .map(|(a, b)| ((*a - *b).truncate().abs().max_element(), (a.w - b.w).abs()))
+        .fold((0.0f32, 0.0f32), |m, d| (m.0.max(d.0), m.1.max(d.1)));
+    let stats = &on.stats;
+    println!(
+        "{} of {} splats kept, {} voxels occluded ({} before shading, {} of {} instances whole); max |ΔL| {:.2e} (ε·Jmax {:.2e}), max |Δα| {:.2e}",
+        stats.splats,
+        off.stats.splats,
+        stats.occluded,
+        stats.occluded_unshaded,
+        stats.occluded_volumes,
+        s.volumes.len(),
+        worst.0,
+        1e-3 * j_max,
+        worst.1
+    );
+    assert!(stats.occluded_unshaded > stats.occluded / 4, "bricks behind the front of the cloud are never shaded");
+    assert_eq!(stats.splats + stats.occluded, off.stats.splats, "every voxel is drawn or occluded");
+    assert!(worst.0 <= 1.01e-3 * j_max + 1e-6, "ΔL {worst:?}");
+    assert!(worst.1 <= 1.01e-3 + 1e-6, "Δα {worst:?}");
 }
 
 /// `assets/small-cloud.ron` with its cloud replaced by `particles` particles on `resolution³`
