@@ -323,8 +323,15 @@ fn renders_beyond_the_memory_limit_are_refused_with_the_estimate() {
     let scene = dir.path().join("big.ron");
     std::fs::write(&scene, text).unwrap();
     let o = dir.path().join("o.png");
-    let out = refused(dir.path(), &["render", s(&scene), "-o", s(&o)], &["big.ron", "needs an estimated", "TiB"]);
+    // Drawn one by one (merged, the instances would make one grid of 514³ cells that fits).
+    let out = refused(
+        dir.path(),
+        &["render", s(&scene), "-o", s(&o), "--merge", "off"],
+        &["big.ron", "needs an estimated", "TiB"],
+    );
     assert!(out.stderr.contains("--memory-limit BYTES|NG"), "{}", out.stderr);
+    // `bench` refuses it too, before drawing anything.
+    refused(dir.path(), &["bench", "--scene", s(&scene), "--level", "0"], &["big.ron", "needs an estimated", "TiB"]);
     // The box scene fits by default, not in a kibibyte.
     let small = write_box_scene(dir.path(), "");
     let o = dir.path().join("s.exr");

@@ -2,8 +2,10 @@
 //! docs/benchmarks.md: every Cloud generator's particle count swept (`--particles
 //! 10000,100000,1000000`: scaling), the camera orbited about its target (`--views 12`: time
 //! against the viewpoint), at the automatic level of detail or one fixed voxel level
-//! (`--level`), on the GPU compositor when an adapter exists (the same choice as
-//! `kasumi table`). Each frame is timed end to end and per stage (light pass, view pass,
+//! (`--level`), merged automatically as `kasumi render` merges unless `--merge` or `--level`
+//! says otherwise, on the GPU compositor when an adapter exists (the same choice as
+//! `kasumi table`). A count whose estimated memory is above 80% of the machine's is refused
+//! before it is rendered. Each frame is timed end to end and per stage (light pass, view pass,
 //! composite = upload + draw + readback on the GPU) with the voxels the chosen levels place,
 //! the splats drawn and the process's peak resident memory so far (`VmHWM`: monotone, so run
 //! one particle count per invocation to get each one's own peak).
@@ -15,10 +17,12 @@ use std::io::Write as _;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{Context, Result, ensure};
+use anyhow::{Context, Result, bail, ensure};
 use glam::{Quat, Vec3};
 use kasumi_core::NoProgress;
-use kasumi_scenes::file;
+use kasumi_core::merge;
+use kasumi_core::pipeline;
+use kasumi_scenes::file::{self, bytes_text};
 use kasumi_scenes::generator::Generator;
 use serde::Serialize;
 
@@ -112,6 +116,24 @@ fn run(args: Args) -> Result<()> {
         let mut scene = scene_file.build_within(&args.scene, file::default_memory_limit())?;
         if let Some([w, h]) = args.size {
             (scene.film.width, scene.film.height) = (w, h);
+        }
+        // As `kasumi render`: merged automatically unless a merge or a fixed level is asked for.
+        let mut settings = settings;
+        if args.row.merge.is_none() && args.row.level.is_none() {
+            settings.merge = merge::auto_merge(&scene, [scene.film.width, scene.film.height]);
+        }
+        let voxels = pipeline::drawn_voxel_estimate(&scene, &settings);
+        let needed = super::render::splat_memory_needed(&scene, &settings, voxels, compositor.gpu_renderer().is_some());
+        if let Some(limit) = file::default_memory_limit()
+            && needed > limit
+        {
+            bail!(
+                "{}{}: the render needs an estimated {} of memory, above {} (80% of this machine's memory); bench fewer --particles, or draw them coarser (--level 3, --merge 256)",
+                args.scene.display(),
+                count.map_or_else(String::new, |n| format!(" with {n} particles")),
+                bytes_text(needed),
+                bytes_text(limit)
+            );
         }
         let camera = scene.camera;
         let memory = kasumi_scenes::cloud::Memory::of(&scene);

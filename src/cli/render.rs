@@ -563,16 +563,24 @@ const REFERENCE_SECONDS_PER_SAMPLE: f64 = 100e-9;
 /// CPU compositor (docs/lod.md measures the passes; docs/cli.md).
 const SPLAT_SECONDS_PER_VOXEL: f64 = 400e-9;
 
+/// Instance merging: seconds on one thread per cell of a merged grid (its accumulators made,
+/// added up and turned into density: 30–36 ns a cell on two threads for grids of 5–42 M cells)
+/// and per source cell deposited on it.
+const MERGE_SECONDS_PER_CELL: f64 = 100e-9;
+const MERGE_SECONDS_PER_DEPOSIT: f64 = 50e-9;
+
 /// The estimated seconds of the render `args` ask for, and how the estimate was made;
-/// `voxels` is [`pipeline::drawn_voxel_estimate`] (splat only).
+/// `voxels` is [`pipeline::drawn_voxel_estimate`] and `merges` the groups instance merging
+/// would merge (splat only).
 ///
 /// Reference: spp² rays per pixel, each sampling every volume it crosses at the finest eye step
 /// (`step × finest cell`), summed over the volumes as their pixels on screen times their
 /// diagonal over that step, times [`REFERENCE_SECONDS_PER_SAMPLE`] per light. Splat: the voxels level of detail draws
-/// ([`pipeline::drawn_voxel_estimate`]) times [`SPLAT_SECONDS_PER_VOXEL`]. Both divided by the
-/// worker threads. Empty space, early ray termination and culling make renders faster, never
+/// ([`pipeline::drawn_voxel_estimate`]) times [`SPLAT_SECONDS_PER_VOXEL`], plus the merged
+/// grids' cells and deposits ([`merge::planned`]) at [`MERGE_SECONDS_PER_CELL`] and
+/// [`MERGE_SECONDS_PER_DEPOSIT`]. Both divided by the worker threads. Empty space, early ray termination and culling make renders faster, never
 /// slower: the estimate is an upper bound within the per-unit costs.
-pub fn work_estimate(scene: &Scene, args: &Args, voxels: u64) -> (f64, String) {
+pub fn work_estimate(scene: &Scene, args: &Args, voxels: u64, merges: &[merge::Plan]) -> (f64, String) {
     let threads = rayon::current_num_threads().max(1) as f64;
     let lights = scene.lights.len().max(1) as f64;
     match args.method {
@@ -610,9 +618,21 @@ pub fn work_estimate(scene: &Scene, args: &Args, voxels: u64) -> (f64, String) {
         }
         Method::Splat => {
             let voxels = voxels as f64;
-            let seconds = voxels * SPLAT_SECONDS_PER_VOXEL / threads;
-            let how =
+            let cells: f64 = merges.iter().map(|p| p.dims.as_dvec3().element_product()).sum();
+            let deposits: f64 = merges.iter().map(|p| p.deposits as f64).sum();
+            let seconds = (voxels * SPLAT_SECONDS_PER_VOXEL
+                + cells * MERGE_SECONDS_PER_CELL
+                + deposits * MERGE_SECONDS_PER_DEPOSIT)
+                / threads;
+            let mut how =
                 format!("{voxels:.3e} voxels drawn × {:.0} ns on {threads} threads", SPLAT_SECONDS_PER_VOXEL * 1e9);
+            if !merges.is_empty() {
+                how += &format!(
+                    ", merging {cells:.3e} cells × {:.0} ns and {deposits:.3e} deposits × {:.0} ns",
+                    MERGE_SECONDS_PER_CELL * 1e9,
+                    MERGE_SECONDS_PER_DEPOSIT * 1e9
+                );
+            }
             (seconds, how)
         }
     }
@@ -645,10 +665,7 @@ fn footprint_pixels(view: &View, corners: [Vec3; 8]) -> f64 {
 pub fn memory_needed(scene: &Scene, args: &Args, settings: &SplatSettings, voxels: u64) -> Result<u64> {
     let pixels = u64::from(scene.film.width) * u64::from(scene.film.height);
     Ok(match args.method {
-        Method::Splat => {
-            let core = pipeline::memory_estimate(scene, settings);
-            if args.backend == Some(Backend::Cpu) { core } else { core + 32 * voxels + 32 * pixels }
-        }
+        Method::Splat => splat_memory_needed(scene, settings, voxels, args.backend != Some(Backend::Cpu)),
         Method::Reference => {
             let grids: u64 = scene.grids.iter().map(|g| g.channel_bytes()).sum();
             // Measuring the hierarchy reads every instance's grid once (its largest density),
@@ -664,6 +681,15 @@ pub fn memory_needed(scene: &Scene, args: &Args, settings: &SplatSettings, voxel
             grids + acceleration + REFERENCE_BYTES_PER_VOLUME * volumes + 16 * pixels
         }
     })
+}
+
+/// Bytes of a splat render of `scene` with `settings`, `voxels` its
+/// [`pipeline::drawn_voxel_estimate`]: [`pipeline::memory_estimate`], plus the stream's upload
+/// and the target's read-back when the GPU may composite (`gpu`).
+pub fn splat_memory_needed(scene: &Scene, settings: &SplatSettings, voxels: u64, gpu: bool) -> u64 {
+    let pixels = u64::from(scene.film.width) * u64::from(scene.film.height);
+    let core = pipeline::memory_estimate(scene, settings);
+    if gpu { core + 32 * voxels + 32 * pixels } else { core }
 }
 
 /// Reference: bytes of the marcher's per-volume data besides the hierarchy (grid, material and
@@ -722,7 +748,8 @@ fn check_cost(scene: &Scene, args: &Args, settings: &SplatSettings) -> Result<()
             needed.div_ceil(1 << 30)
         );
     }
-    let (seconds, how) = work_estimate(scene, args, voxels);
+    let merges = settings.merge.map(|m| merge::planned(scene, &m)).unwrap_or_default();
+    let (seconds, how) = work_estimate(scene, args, voxels, &merges);
     if seconds > MAX_SECONDS && !args.force {
         bail!(
             "{}: the {} render would take an estimated {} ({how}), above the limit of {}; lower --spp, raise --step or make --size smaller, or pass --force to render anyway",

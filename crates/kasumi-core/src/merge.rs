@@ -129,7 +129,7 @@ pub fn merge_instances(scene: &Scene, settings: &MergeSettings) -> Result<(Scene
         for &i in group {
             let g = scene.volumes[i].grid;
             if chains[g].is_none() {
-                chains[g] = Some(MipChain::build(scene.grids[g].clone(), 8).map_err(|e| {
+                chains[g] = Some(MipChain::build(scene.grids[g].clone(), MERGE_LEVELS).map_err(|e| {
                     ModelError::new(format!("grids[{g}] (mip level for merging) {}", e.path), e.reason)
                 })?);
             }
@@ -236,6 +236,54 @@ pub fn auto_merge(scene: &Scene, size: [u32; 2]) -> Option<MergeSettings> {
     })
 }
 
+/// The merged grid of the instances `group` at `cells` cells along its longest axis: its
+/// dims, its cell edge and its lower corner. A cell of padding on every side, so that every
+/// deposit lands inside.
+fn merged_lattice(scene: &Scene, group: &[usize], cells: u32) -> (UVec3, f32, Vec3) {
+    let bounds = group.iter().fold(Aabb::EMPTY, |b, &i| b.union(scene.volume_bounds(i)));
+    let extent = (bounds.max - bounds.min).max(Vec3::splat(f32::MIN_POSITIVE));
+    let h = extent.max_element() / cells as f32;
+    let dims = ((extent / h).ceil().as_uvec3() + 2).max(UVec3::splat(2));
+    (dims, h, bounds.min - h)
+}
+
+/// A group that [`merge_instances`] would merge, found without merging ([`planned`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    /// The instances, by index.
+    pub instances: Vec<usize>,
+    /// The merged grid's dims.
+    pub dims: UVec3,
+    /// Source cells deposited on it: each instance's at the mip level it is read from.
+    pub deposits: u64,
+}
+
+/// The groups [`merge_instances`] would merge with `settings`, for estimates (a group refused
+/// for its clumping is among them).
+#[must_use]
+pub fn planned(scene: &Scene, settings: &MergeSettings) -> Vec<Plan> {
+    groups(scene, settings.min_instances)
+        .into_iter()
+        .map(|instances| {
+            let (dims, h, _) = merged_lattice(scene, &instances, settings.cells);
+            let deposits = instances
+                .iter()
+                .map(|&i| {
+                    let v = &scene.volumes[i];
+                    let fine = scene.grid_of(v).dims();
+                    // The level `deposit` reads: the coarsest whose cells are at most `h`.
+                    let level = lod::view_level(h, v.transform.cell_size(fine).max_element(), 1.0, MERGE_LEVELS);
+                    (0..level).fold(fine, |d, _| (d + 1) / 2).as_u64vec3().element_product()
+                })
+                .sum();
+            Plan { instances, dims, deposits }
+        })
+        .collect()
+}
+
+/// The finest-to-coarsest levels the mip chains of merged grids hold beyond level 0.
+const MERGE_LEVELS: u32 = 8;
+
 /// One group's merged grid and what it measured.
 struct MergedGroup {
     grid: Arc<Grid>,
@@ -251,12 +299,7 @@ fn merge_group(
     chains: &[Option<MipChain>],
     cells: u32,
 ) -> Result<MergedGroup, ModelError> {
-    let bounds = group.iter().fold(Aabb::EMPTY, |b, &i| b.union(scene.volume_bounds(i)));
-    let extent = (bounds.max - bounds.min).max(Vec3::splat(f32::MIN_POSITIVE));
-    let h = extent.max_element() / cells as f32;
-    // A cell of padding on every side: every deposit lands inside.
-    let dims = ((extent / h).ceil().as_uvec3() + 2).max(UVec3::splat(2));
-    let lo = bounds.min - h;
+    let (dims, h, lo) = merged_lattice(scene, group, cells);
     let n = (dims.x * dims.y * dims.z) as usize;
     // Per merged cell: the mass Σ ρ·V and the second moment Σ ρ²·V of the source cells
     // deposited on it, which give the clumping estimate.

@@ -17,7 +17,7 @@ use crate::image::Image;
 use crate::light_pass::{self, LightPassSettings};
 use crate::lit::LitScene;
 use crate::lod::{LightLevels, Lod, LodSettings};
-use crate::merge::{MergeSettings, MergeStats};
+use crate::merge::{self, MergeSettings, MergeStats};
 use crate::occlusion::OcclusionSettings;
 use crate::progress::{NoProgress, Progress};
 use crate::refine::{RefineSettings, RefineStats};
@@ -422,18 +422,28 @@ const BYTES_PER_TI: u64 = 2;
 /// - one shadow buffer per light (six faces for a point light) and its copy, 4 B a texel;
 /// - the film (16 B a pixel).
 ///
-/// Frustum and occlusion culling and instance merging only lower the peak, and are not counted;
-/// refinement below level 0 ([`crate::refine`]) is.
+/// With `settings.merge`, each group that instance merging would merge counts as its merged
+/// grid ([`merge::planned`]): 4 B a cell of density and 8 B a cell per thread while it is
+/// built, every cell drawn at level 0, in place of the group's instances (a group that the
+/// merge then refuses for its clumping is drawn as instances, which this does not count).
+/// Frustum and occlusion culling only lower the peak, and are not counted; refinement below
+/// level 0 ([`crate::refine`]) is.
 #[must_use]
 pub fn memory_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
     let lights = scene.lights.len() as u64;
     let mip = |bytes: u64| if settings.lod.is_some() { bytes + bytes / 7 } else { bytes };
+    let threads = rayon::current_num_threads().max(1) as u64;
+    let merged: u64 = settings
+        .merge
+        .map_or(0, |m| merge::planned(scene, &m).iter().map(|p| p.dims.as_u64vec3().element_product()).sum());
     let grids: u64 = scene
         .grids
         .iter()
         // The channels and a 4-byte occupancy per cell.
         .map(|g| mip(g.channel_bytes() + 4 * g.len() as u64))
-        .sum();
+        .sum::<u64>()
+        + mip(8 * merged)
+        + 8 * threads * merged;
     let voxels = drawn_voxel_estimate(scene, settings);
     let extent = {
         let b = scene.bounds();
@@ -462,11 +472,19 @@ pub fn memory_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
 /// instance at the level of detail its screen footprint and optical depth per cell allow
 /// (level 0 without level of detail), its non-empty cells at level 0 and every cell at coarser
 /// levels, or every cell of its refined grid where it is refined ([`crate::refine`]), before
-/// culling and merging.
+/// culling; with `settings.merge`, every cell of each merged grid in place of its group.
 #[must_use]
 pub fn drawn_voxel_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
     let view = scene.view();
     let lod = settings.lod;
+    let mut in_group = vec![false; scene.volumes.len()];
+    let mut merged = 0;
+    for plan in settings.merge.map(|m| merge::planned(scene, &m)).unwrap_or_default() {
+        merged += plan.dims.as_u64vec3().element_product();
+        for i in plan.instances {
+            in_group[i] = true;
+        }
+    }
     // Per grid, in one pass: the largest density (for the optical depth) and the share of
     // non-empty cells (empty ones are never drawn).
     let (max_density, filled): (Vec<f32>, Vec<f64>) = scene
@@ -483,38 +501,58 @@ pub fn drawn_voxel_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
     let refined = settings
         .refine
         .map(|rs| crate::refine::choose(scene, &view, &rs, &mut crate::refine::RefineCache::default(), |_| true).0);
-    (0..scene.volumes.len())
-        .map(|i| {
-            let v = &scene.volumes[i];
-            let dims = scene.grid_of(v).dims();
-            if let Some(l) = refined.as_ref().map(|r| r[i]).filter(|&l| l > 0) {
-                // A refined instance is drawn at its refined cells, which are wider than a pixel.
-                return ((dims.as_u64vec3() + 1) * (1 << l) - 1).element_product();
-            }
-            let level = lod.map_or(0, |ls| {
-                // What `Lod::level` decides, without building the mip chains: the footprint at
-                // the nearest depth, and the optical depth of a cell at the grid's peak density
-                // (a coarser cell of the chain is at most as dense, twice as long).
-                let bounds = scene.volume_bounds(i);
-                let radius = 0.5 * (bounds.max - bounds.min).length();
-                let nearest = (bounds.centre() - view.position).dot(view.forward) - radius;
-                let pixel = if view.orthographic || nearest > 0.0 { view.pixel_world_size(nearest) } else { 0.0 };
-                let cell = v.transform.cell_size(dims).max_element();
-                let tau0 = scene.material_of(v).gamma * v.density_scale * max_density[v.grid] * cell;
-                let by_tau = (0..ls.max_level).take_while(|&l| tau0 * (2u32 << l) as f32 <= ls.max_tau).count();
-                crate::lod::view_level(pixel, cell, ls.bias, ls.max_level).min(by_tau as u32)
-            });
-            let cells = (dims.as_u64vec3() >> u64::from(level)).max(glam::U64Vec3::ONE).element_product();
-            // Coarser levels fill in (a coarse cell is non-empty when any of its fine ones is):
-            // only level 0 is known to keep the grid's share of empty cells.
-            if level == 0 { (cells as f64 * filled[v.grid]).ceil() as u64 } else { cells }
-        })
-        .sum()
+    merged
+        + (0..scene.volumes.len())
+            .filter(|&i| !in_group[i])
+            .map(|i| {
+                let v = &scene.volumes[i];
+                let dims = scene.grid_of(v).dims();
+                if let Some(l) = refined.as_ref().map(|r| r[i]).filter(|&l| l > 0) {
+                    // A refined instance is drawn at its refined cells, which are wider than a pixel.
+                    return ((dims.as_u64vec3() + 1) * (1 << l) - 1).element_product();
+                }
+                let level = lod.map_or(0, |ls| {
+                    // What `Lod::level` decides, without building the mip chains: the footprint at
+                    // the nearest depth, and the optical depth of a cell at the grid's peak density
+                    // (a coarser cell of the chain is at most as dense, twice as long).
+                    let bounds = scene.volume_bounds(i);
+                    let radius = 0.5 * (bounds.max - bounds.min).length();
+                    let nearest = (bounds.centre() - view.position).dot(view.forward) - radius;
+                    let pixel = if view.orthographic || nearest > 0.0 { view.pixel_world_size(nearest) } else { 0.0 };
+                    let cell = v.transform.cell_size(dims).max_element();
+                    let tau0 = scene.material_of(v).gamma * v.density_scale * max_density[v.grid] * cell;
+                    let by_tau = (0..ls.max_level).take_while(|&l| tau0 * (2u32 << l) as f32 <= ls.max_tau).count();
+                    crate::lod::view_level(pixel, cell, ls.bias, ls.max_level).min(by_tau as u32)
+                });
+                let cells = (dims.as_u64vec3() >> u64::from(level)).max(glam::U64Vec3::ONE).element_product();
+                // Coarser levels fill in (a coarse cell is non-empty when any of its fine ones is):
+                // only level 0 is known to keep the grid's share of empty cells.
+                if level == 0 { (cells as f64 * filled[v.grid]).ceil() as u64 } else { cells }
+            })
+            .sum::<u64>()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// With merging, a group counts as its merged grid: every cell of it, in place of the
+    /// instances, and the estimate falls where the merged grid is smaller than the instances.
+    #[test]
+    fn estimates_count_a_merged_group_as_its_grid() {
+        let scene = crate::test_scenes::many_boxes(3000, 96, 72);
+        let unmerged = SplatSettings { merge: None, ..SplatSettings::default() };
+        let merged = SplatSettings { merge: Some(MergeSettings::with_cells(64)), ..unmerged };
+        let plan = merge::planned(&scene, &merged.merge.unwrap());
+        assert_eq!(plan.len(), 1, "one material, one group");
+        assert_eq!(plan[0].instances.len(), 3000);
+        let cells = plan[0].dims.as_u64vec3().element_product();
+        let (built, _) = merge::merge_instances(&scene, &merged.merge.unwrap()).unwrap();
+        assert_eq!(built.grids.last().unwrap().dims(), plan[0].dims, "the plan is the merge's grid");
+        assert_eq!(drawn_voxel_estimate(&scene, &merged), cells);
+        assert!(drawn_voxel_estimate(&scene, &unmerged) > cells);
+        assert!(memory_estimate(&scene, &merged) < memory_estimate(&scene, &unmerged));
+    }
 
     /// Linux `/proc/self/status` field `key` (`VmHWM:`, `VmRSS:`) in bytes.
     fn status(key: &str) -> u64 {
