@@ -565,7 +565,7 @@ const SPLAT_SECONDS_PER_VOXEL: f64 = 400e-9;
 
 /// Instance merging: seconds on one thread per cell of a merged grid (its accumulators made,
 /// added up and turned into density: 30–36 ns a cell on two threads for grids of 5–42 M cells)
-/// and per source cell deposited on it.
+/// and per source cell deposited on it (12.5 ns: the million-particle cloud's 351 M deposits).
 const MERGE_SECONDS_PER_CELL: f64 = 100e-9;
 const MERGE_SECONDS_PER_DEPOSIT: f64 = 50e-9;
 
@@ -578,8 +578,9 @@ const MERGE_SECONDS_PER_DEPOSIT: f64 = 50e-9;
 /// diagonal over that step, times [`REFERENCE_SECONDS_PER_SAMPLE`] per light. Splat: the voxels level of detail draws
 /// ([`pipeline::drawn_voxel_estimate`]) times [`SPLAT_SECONDS_PER_VOXEL`], plus the merged
 /// grids' cells and deposits ([`merge::planned`]) at [`MERGE_SECONDS_PER_CELL`] and
-/// [`MERGE_SECONDS_PER_DEPOSIT`]. Both divided by the worker threads. Empty space, early ray termination and culling make renders faster, never
-/// slower: the estimate is an upper bound within the per-unit costs.
+/// [`MERGE_SECONDS_PER_DEPOSIT`]. Both divided by the worker threads. Empty space, early ray
+/// termination and culling make renders faster, never slower: the estimate is an upper bound
+/// within the per-unit costs.
 pub fn work_estimate(scene: &Scene, args: &Args, voxels: u64, merges: &[merge::Plan]) -> (f64, String) {
     let threads = rayon::current_num_threads().max(1) as f64;
     let lights = scene.lights.len().max(1) as f64;

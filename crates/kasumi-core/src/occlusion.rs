@@ -47,15 +47,14 @@
 //! what it saves in docs/lod.md §2.
 //!
 //! **Whole bricks, before shading.** The voxel walk needs the voxels shaded and sorted first,
-//! and on a dense medium most of them are hidden: the paper's explosion keeps 1.8 M of 27.6 M
-//! non-empty voxels. So [`Occlusion::hide_bricks`] runs the same test on bricks of `2³`–`8³`
+//! and on an opaque medium seen from outside most of them are then dropped. So [`Occlusion::hide_bricks`] runs the same test on bricks of `2³`–`8³`
 //! cells ([`Bricks`]) before the view pass shades anything. A brick's test uses the pixel
 //! rectangle and the nearest depth of its voxels' kernel support; its occluder is its dual
 //! block, the block of [`Bricks::edge_for`] cells starting at its first cell. Bricks are tested
 //! in order of nearest depth, and a block is added once the brick being tested starts behind
 //! the block's farthest corner, so everything said above holds with "voxel" read as "every
-//! voxel of the brick": a hidden brick's voxels would each pass the voxel test against the
-//! same blocks. The bands run in parallel, each over every brick that reaches its rows; a
+//! voxel of the brick": each voxel of a hidden brick would be dropped by the voxel test against
+//! the same blocks. The bands run in parallel, each over every brick that reaches its rows; a
 //! brick is hidden when no band keeps it. The voxels of visible bricks then go through the
 //! voxel walk as before. Only volumes whose splats are not dilated and that absorb occlude,
 //! so scenes of sub-pixel cells (a cloud seen whole) skip this step.
@@ -449,7 +448,7 @@ impl Occlusion {
         self.hidden.resize(total, false);
         let k = settings.texel_px.max(1);
         let (tw, th) = (view.width.div_ceil(k), view.height.div_ceil(k));
-        if candidates.iter().all(|c| !c) || tw > u32::from(u16::MAX) || th > u32::from(u16::MAX) {
+        if candidates.iter().all(|c| !c) {
             return (&self.hidden, &self.brick_start);
         }
         self.rays.clear();

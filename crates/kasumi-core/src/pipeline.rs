@@ -423,8 +423,8 @@ const BYTES_PER_TI: u64 = 2;
 /// - the film (16 B a pixel).
 ///
 /// With `settings.merge`, each group that instance merging would merge counts as its merged
-/// grid ([`merge::planned`]): 4 B a cell of density and 8 B a cell per thread while it is
-/// built, every cell drawn at level 0, in place of the group's instances (a group that the
+/// grid ([`merge::planned`]): 8 B a cell of density and occupancy and 8 B a cell per thread
+/// while it is built, every cell drawn at level 0, in place of the group's instances (a group that the
 /// merge then refuses for its clumping is drawn as instances, which this does not count).
 /// Frustum and occlusion culling only lower the peak, and are not counted; refinement below
 /// level 0 ([`crate::refine`]) is.
@@ -496,8 +496,7 @@ pub fn drawn_voxel_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
         })
         .unzip();
     // Refinement below level 0 is chosen as the stages will (cheap: a loop over the instances
-    // and one over each candidate grid's faces); instances that merging would replace count as
-    // refined too, which over-states the estimate.
+    // and one over each candidate grid's faces).
     let refined = settings
         .refine
         .map(|rs| crate::refine::choose(scene, &view, &rs, &mut crate::refine::RefineCache::default(), |_| true).0);
