@@ -366,13 +366,7 @@ impl Occlusion {
             // Texel coordinates are packed in 16 bits.
             return;
         }
-        // One-pixel texels of a perspective view compute their rays as they go.
-        self.rays.clear();
-        if k > 1 || view.orthographic {
-            self.prepare_rays(view, k, tw, th);
-        } else {
-            self.per_texel = 1;
-        }
+        self.prepare_rays(view, k, tw, th);
         Self::prepare_volumes(&mut self.info, &mut self.minima, scene, view, &stream.bases, k, |_, b| b);
         let n = stream.splats.len();
         let [rect_lo, rect_hi, reach] = scratch;
@@ -451,12 +445,7 @@ impl Occlusion {
         if candidates.iter().all(|c| !c) {
             return (&self.hidden, &self.brick_start);
         }
-        self.rays.clear();
-        if k > 1 || view.orthographic {
-            self.prepare_rays(view, k, tw, th);
-        } else {
-            self.per_texel = 1;
-        }
+        self.prepare_rays(view, k, tw, th);
         let edge = |g: &Grid, _| Bricks::edge_for(g.dims());
         Self::prepare_volumes(&mut self.brick_info, &mut self.brick_minima, scene, view, bases, k, edge);
         let sh = Shared {
@@ -490,8 +479,14 @@ impl Occlusion {
     }
 
     /// Per texel, the rays through its four corner pixel centres and its centre (the one
-    /// pixel centre of a one-pixel texel).
+    /// pixel centre of a one-pixel texel); none for one-pixel texels of a perspective view,
+    /// which compute their rays as they go.
     fn prepare_rays(&mut self, view: &View, k: u32, tw: u32, th: u32) {
+        self.rays.clear();
+        if k == 1 && !view.orthographic {
+            self.per_texel = 1;
+            return;
+        }
         if k == 1 {
             self.per_texel = 1;
             for y in 0..view.height {
