@@ -3,7 +3,7 @@
 //! 10000,100000,1000000`: scaling), the camera orbited about its target (`--views 12`: time
 //! against the viewpoint), at the automatic level of detail or one fixed voxel level
 //! (`--level`), merged automatically as `kasumi render` merges unless `--merge` or `--level`
-//! says otherwise, on the GPU compositor when an adapter exists (the same choice as
+//! says otherwise (`--merge off`: instance by instance), on the GPU compositor when an adapter exists (the same choice as
 //! `kasumi table`). A count whose estimated memory is above 80% of the machine's is refused
 //! before it is rendered. Each frame is timed end to end and per stage (light pass, view pass,
 //! composite = upload + draw + readback on the GPU) with the voxels the chosen levels place,
@@ -20,15 +20,14 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail, ensure};
 use glam::{Quat, Vec3};
 use kasumi_core::NoProgress;
-use kasumi_core::merge;
-use kasumi_core::pipeline;
+use kasumi_core::pipeline::{self, SplatSettings};
 use kasumi_scenes::file::{self, bytes_text};
 use kasumi_scenes::generator::Generator;
 use serde::Serialize;
 
 use super::compositing;
 use super::compositing::Backend;
-use super::render::parse_size;
+use super::render::{MergeArg, parse_size};
 use super::row::RowSettings;
 use super::stats::peak_memory_bytes;
 use super::{Subcommand, subcommand};
@@ -96,8 +95,9 @@ fn run(args: Args) -> Result<()> {
     ensure!(args.views >= 1, "--views must be ≥ 1");
     let outputs: Vec<_> = args.json.as_deref().map(|p| ("--json", p)).into_iter().collect();
     super::paths::check_outputs(&[("--scene", &args.scene)], &outputs)?;
-    let settings = args.row.settings();
-    let mut compositor = compositing::compositor(args.backend, settings.tile)?;
+    let mut compositor = compositing::compositor(args.backend, SplatSettings::default().tile)?;
+    // As `kasumi render`: merged automatically unless a fixed level is asked for.
+    let default_merge = if args.row.level.is_some() { MergeArg::Off } else { MergeArg::Auto };
     let counts: Vec<Option<u32>> =
         if args.particles.is_empty() { vec![None] } else { args.particles.iter().copied().map(Some).collect() };
     let mut frames = Vec::new();
@@ -117,11 +117,7 @@ fn run(args: Args) -> Result<()> {
         if let Some([w, h]) = args.size {
             (scene.film.width, scene.film.height) = (w, h);
         }
-        // As `kasumi render`: merged automatically unless a merge or a fixed level is asked for.
-        let mut settings = settings;
-        if args.row.merge.is_none() && args.row.level.is_none() {
-            settings.merge = merge::auto_merge(&scene, [scene.film.width, scene.film.height]);
-        }
+        let settings = args.row.settings(&scene, default_merge);
         let voxels = pipeline::drawn_voxel_estimate(&scene, &settings);
         let needed = super::render::splat_memory_needed(&scene, &settings, voxels, compositor.gpu_renderer().is_some());
         if let Some(limit) = file::default_memory_limit()

@@ -1,8 +1,12 @@
 //! The splat settings a row of `kasumi table` or a frame of `kasumi bench` is measured at: the
 //! automatic level of detail or one fixed level, merging and culling.
 
+use kasumi_core::Scene;
 use kasumi_core::lod::{LightLevels, LodSettings};
+use kasumi_core::merge::{self, MergeSettings};
 use kasumi_core::pipeline::SplatSettings;
+
+use super::render::MergeArg;
 
 /// The splat settings a row (of `table`) or a frame (of `bench`) is measured at.
 #[derive(Clone, Debug, clap::Args)]
@@ -14,21 +18,32 @@ pub struct RowSettings {
     /// Occlusion culling, `off` or its ε (default: on at 0.001, as `kasumi render`).
     #[arg(long, value_parser = super::render::parse_occlusion, value_name = "off|ε")]
     pub occlusion: Option<super::render::Culling>,
-    /// Merge each group of many instances of one absorbing material into one grid of this many
-    /// cells along its longest axis (as `kasumi render --merge`).
-    #[arg(long, value_name = "CELLS")]
-    pub merge: Option<u32>,
+    /// Instance merging, `auto`, `off` or the cells along each group's longest axis (as
+    /// `kasumi render --merge`); without it `bench` merges as `kasumi render` does (unless
+    /// `--level` is given) and `table` does not merge.
+    #[arg(long, value_parser = super::render::parse_merge, value_name = "auto|off|CELLS")]
+    pub merge: Option<MergeArg>,
 }
 
 impl RowSettings {
-    /// [`splat_settings`] at the level, with the merging and culling asked for.
-    pub fn settings(&self) -> SplatSettings {
+    /// [`splat_settings`] at the level, with the culling asked for and the merging
+    /// [`Self::merge_for`] gives `scene` when no `--merge` means `default`.
+    pub fn settings(&self, scene: &Scene, default: MergeArg) -> SplatSettings {
         let mut settings = splat_settings(self.level);
         if let Some(c) = self.occlusion {
             c.apply(&mut settings);
         }
-        settings.merge = self.merge.map(kasumi_core::merge::MergeSettings::with_cells);
+        settings.merge = self.merge_for(scene, default);
         settings
+    }
+
+    /// The merge `--merge` asks for on `scene` at its film size, `default` without it.
+    pub fn merge_for(&self, scene: &Scene, default: MergeArg) -> Option<MergeSettings> {
+        match self.merge.unwrap_or(default) {
+            MergeArg::Cells(cells) => Some(MergeSettings::with_cells(cells)),
+            MergeArg::Auto => merge::auto_merge(scene, [scene.film.width, scene.film.height]),
+            MergeArg::Off => None,
+        }
     }
 }
 

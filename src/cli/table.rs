@@ -56,7 +56,7 @@ use serde::{Deserialize, Serialize};
 
 use super::compositing::{self, Backend};
 use super::progress::Bar;
-use super::render::parse_size;
+use super::render::{MergeArg, parse_size};
 use super::row::RowSettings;
 use super::stats::timed;
 use super::tiles::{covered_rect, emitter_tiles, strip, tiles};
@@ -266,8 +266,7 @@ fn run(args: Args) -> Result<()> {
     report.reference_spp = settings.spp;
     report.reference_step = settings.step;
     report.flip_pixels_per_degree = FlipSettings::default().pixels_per_degree;
-    let splat_settings = args.row.settings();
-    let mut compositor = compositing::compositor(args.backend, splat_settings.tile)?;
+    let mut compositor = compositing::compositor(args.backend, SplatSettings::default().tile)?;
     eprintln!("kasumi table: compositing on {} ({})", compositor.kind().name(), compositor.adapter());
     for name in &args.scenes {
         let path = args.assets.join(format!("{name}.ron"));
@@ -285,6 +284,7 @@ fn run(args: Args) -> Result<()> {
                 scene.voxel_count()
             );
             let row_name = RowName { scene: name, quick: args.quick };
+            let splat_settings = args.row.settings(&scene, MergeArg::Off);
             let (row, splat) = measure(row_name, &scene, &args, &settings, &splat_settings, &mut compositor)
                 .with_context(|| format!("{name} at {w}×{h}"))?;
             if let (0, Some(dir)) = (k, &args.previews) {
