@@ -222,11 +222,13 @@ impl LightFrame {
 
     /// A frame for a point light at `position` that covers `boxes`: one perspective face when
     /// they all lie within 60° of the axis towards their centre, else a cube. Texels subtend
-    /// `texel` world units at the distance of the nearest box (or `resolution` per side).
+    /// `texel` world units at the distance of the nearest box or at `near`, the distance to the
+    /// nearest density inside them, whichever is farther (or `resolution` per side).
     #[must_use]
     pub fn point(
         position: Vec3,
         boxes: &[(Vec3, [Vec3; 3])],
+        near: f32,
         texel: f32,
         resolution: Option<u32>,
         max_side: u32,
@@ -247,6 +249,7 @@ impl LightFrame {
                 ((position - *c).abs() - half).max(Vec3::ZERO).length()
             })
             .fold(f32::INFINITY, f32::min)
+            .max(near)
             .max(texel);
         let angular = texel / near;
         let centre = corners().fold(Vec3::ZERO, |s, x| s + x) / (8 * boxes.len()).max(1) as f32;
@@ -339,12 +342,30 @@ mod tests {
     use crate::kernel::tent3_line_integral;
     use crate::test_scenes::SplitMix64;
 
+    /// A light inside the boxes gets texels `texel` wide at `near`, the nearest density's
+    /// distance, however far that is inside them; the boxes' distance (0) alone would size them
+    /// at one texel from the light.
+    #[test]
+    fn texels_inside_the_boxes_are_sized_at_the_nearest_density() {
+        let boxes = [(Vec3::ZERO, [Vec3::X, Vec3::Y, Vec3::Z])];
+        let light = Vec3::new(0.1, -0.2, 0.3);
+        for near in [0.2, 0.5, 1.5] {
+            let frame = LightFrame::point(light, &boxes, near, 0.05, None, 4096);
+            let face = &frame.faces[0];
+            assert!(
+                frame.faces.len() == 6 && (face.texel * near / 0.05 - 1.0).abs() < 1e-5,
+                "near {near}: {}",
+                face.texel
+            );
+        }
+    }
+
     /// A cube face that `may_touch` rules out holds nothing of the voxel: every texel ray of
     /// its footprint misses the kernel. And it rules some out, or it would save nothing.
     #[test]
     fn faces_ruled_out_receive_nothing() {
         let light = Vec3::new(0.1, -0.2, 0.3);
-        let frame = LightFrame::point(light, &[(Vec3::ZERO, [Vec3::X, Vec3::Y, Vec3::Z])], 0.05, Some(256), 4096);
+        let frame = LightFrame::point(light, &[(Vec3::ZERO, [Vec3::X, Vec3::Y, Vec3::Z])], 0.0, 0.05, Some(256), 4096);
         assert_eq!(frame.faces.len(), 6, "a light inside the box gets a cube");
         let mut rng = SplitMix64(0x5eed_0004);
         let (mut ruled_out, mut touched) = (0, 0);

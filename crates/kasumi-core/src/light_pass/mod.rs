@@ -49,7 +49,8 @@
 //! the volumes' supports. Point lights: one perspective buffer when the scene lies within 60°
 //! of the axis towards it, else a cube of six faces; `Li = I/r²` is applied by the view pass.
 //! The texel is the smallest cell edge divided by [`BufferResolution::Auto`]'s
-//! `texels_per_cell` (at the nearest box's distance for point lights), or a fixed count per
+//! `texels_per_cell` (for point lights at the distance of the nearest non-empty cell, and at
+//! least `POINT_NEAR_CELLS` cells), or a fixed count per
 //! side; at most `max_side` texels per side, growing the texel beyond.
 //!
 //! Materials whose `J` does not depend on lights (emissive, absorbing-emissive, temperature)
@@ -92,8 +93,8 @@ pub enum LightPassMode {
 /// Shadow buffer resolution.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum BufferResolution {
-    /// Texel = smallest cell edge / `texels_per_cell` (projected to the nearest box for point
-    /// lights).
+    /// Texel = smallest cell edge / `texels_per_cell` (for point lights, at the distance of the
+    /// nearest non-empty cell).
     Auto {
         /// Texels per cell edge (1 by default).
         texels_per_cell: f32,
@@ -234,6 +235,13 @@ fn min_cell(sources: &[Source], active: &[usize]) -> f32 {
     active.iter().flat_map(|&i| sources[i].cell.map(Vec3::length)).fold(f32::INFINITY, f32::min)
 }
 
+/// A point light's texels are `texel` wide at the distance of the nearest density, or at this
+/// many of the finest cells where the density is nearer: at the light itself they would
+/// subtend a radian (a cube of 6×6 texels a face). On a cloud lit from 2 cells of its density
+/// (`crates/kasumi-core/tests/predict.rs`, 2026-12-22): 52% relL2 without this bound, 27% with
+/// it, as from 8 cells.
+const POINT_NEAR_CELLS: f32 = 4.0;
+
 /// The frame of every light of `scene` covering the volumes `active`.
 fn frames(scene: &Scene, settings: &LightPassSettings, sources: &[Source], active: &[usize]) -> Vec<LightFrame> {
     let min_cell = min_cell(sources, active);
@@ -249,9 +257,52 @@ fn frames(scene: &Scene, settings: &LightPassSettings, sources: &[Source], activ
             Light::Directional { direction, .. } => {
                 LightFrame::directional(direction, &boxes, texel, fixed, settings.max_side)
             }
-            Light::Point { position, .. } => LightFrame::point(position, &boxes, texel, fixed, settings.max_side),
+            Light::Point { position, .. } => {
+                let near = nearest_cell(scene, active, position).max(POINT_NEAR_CELLS * min_cell);
+                LightFrame::point(position, &boxes, near, texel, fixed, settings.max_side)
+            }
         })
         .collect()
+}
+
+/// The distance from `p` to the kernel support of the nearest non-empty cell of the volumes
+/// `active` (0 when `p` lies in one): where a point light's texels must be `texel` wide. The
+/// volumes are visited by the distance to their support boxes, so only those nearer than the
+/// best cell so far are read.
+fn nearest_cell(scene: &Scene, active: &[usize], p: Vec3) -> f32 {
+    let mut near: Vec<(f32, usize)> = active
+        .iter()
+        .map(|&i| {
+            let b = scene.volume_bounds(i);
+            ((b.min - p).max(p - b.max).max(Vec3::ZERO).length(), i)
+        })
+        .collect();
+    near.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut best = f32::INFINITY;
+    for (bound, i) in near {
+        if bound >= best {
+            break;
+        }
+        let v = &scene.volumes[i];
+        let grid = scene.grid_of(v);
+        let dims = grid.dims();
+        // A cell's kernel reaches one cell from its centre along each axis.
+        let reach = v.transform.cell_size(dims).length();
+        let to_local = v.transform.linear().inverse();
+        let q = to_local * (p - v.transform.translation);
+        let nearest = grid
+            .density()
+            .par_iter()
+            .enumerate()
+            .filter(|(_, d)| **d > 0.0)
+            .map(|(j, _)| {
+                let u = cell_centre(dims, cell_coords(dims, j as u32));
+                (v.transform.linear() * (u - q)).length()
+            })
+            .reduce(|| f32::INFINITY, f32::min);
+        best = best.min((nearest - reach).max(0.0));
+    }
+    best
 }
 
 impl LightPassSettings {
