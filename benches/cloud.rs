@@ -19,6 +19,9 @@
 //! - `cloud_75k_merged/merge`: `merge::merge_instances` alone;
 //! - `cloud_75k_merged/stream`: merge, level of detail, light pass, view pass and culling.
 //!
+//! And the camera inside a medium (`assets/haze.ron`, 128³ cells at 320×240) against the same
+//! haze seen from outside, end to end with each compositor (`haze_128/{inside,outside}_{cpu,gpu}`).
+//!
 //! docs/benchmarks.md has the measured numbers and the error of the same images against the
 //! reference.
 
@@ -27,6 +30,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use glam::Vec3;
 use kasumi_core::compositor::CpuCompositor;
 use kasumi_core::merge::{MergeSettings, merge_instances};
 use kasumi_core::pipeline::{self, SplatSettings};
@@ -97,5 +101,41 @@ fn merged(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, cloud, merged);
+fn haze(c: &mut Criterion) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/haze.ron");
+    let inside = kasumi_scenes::file::load(&path).expect("assets/haze.ron builds");
+    let mut outside = inside.clone();
+    outside.camera.position = Vec3::new(0.0, 0.0, 3.5);
+    let settings = SplatSettings::default();
+    let mut group = c.benchmark_group("haze_128");
+    group.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(10));
+    let mut gpu = GpuContext::new(&AdapterRequest::from_env()).map(HeadlessRenderer::new);
+    if let Err(e) = &gpu {
+        eprintln!("haze_128/*_gpu skipped: {e}");
+    }
+    for (name, scene) in [("inside", &inside), ("outside", &outside)] {
+        group.bench_function(format!("{name}_cpu"), |b| {
+            let mut compositor = CpuCompositor::new(settings.tile);
+            b.iter(|| {
+                let pipeline::StreamReport { view, stream, .. } =
+                    pipeline::splat_stream(scene, &settings).expect("renders");
+                let mut image = Image::new(view.width, view.height);
+                compositor.composite(&view, &stream, settings.compositing, &mut image);
+                black_box(image)
+            });
+        });
+        if let Ok(renderer) = &mut gpu {
+            group.bench_function(format!("{name}_gpu"), |b| {
+                b.iter(|| {
+                    let pipeline::StreamReport { view, stream, .. } =
+                        pipeline::splat_stream(scene, &settings).expect("renders");
+                    black_box(renderer.render(&view, &stream, settings.compositing).expect("composites"))
+                });
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, cloud, merged, haze);
 criterion_main!(benches);

@@ -5,8 +5,9 @@
 // - the vertex stage emits the polygon of `kasumi_gpu::splat_polygon` as a 6-vertex strip: the
 //   silhouette of the support of the tent³ kernel (the parallelepiped centre ± the three cell
 //   axes; a hexagon or parallelogram), scaled about the projected centre for sub-pixel dilation
-//   (`dilate`); supports straddling the eye plane get the whole image, and the rasteriser clips
-//   to the image. Outside it every fragment is exactly zero, so it may be (and is) much tighter
+//   (`dilate`); supports straddling the eye plane or reaching far off the image get the
+//   rectangle of `box_rect` (the whole image when dilated), and the rasteriser clips to the
+//   image. Outside it every fragment is exactly zero, so it may be (and is) much tighter
 //   than the CPU's `splat_pixel_bounds` for rotated cells;
 // - the fragment stage evaluates `splat_fragment` at the pixel centre: the exact line integral
 //   F of the tent³ kernel along the pixel's ray (`kernel::tent3_line_integral`), α = 1 − exp(−σF)
@@ -241,7 +242,8 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
     let reach = (vec2<f32>(abs(dot(d, view.right)), abs(dot(d, view.up))) + radius) / select(z_min, 1.0, ortho);
     let half_image = vec2<f32>(view.half_extent * view.width / view.height, view.half_extent);
     // Straddling the eye plane, or reaching so far out that f32 clip coordinates would lose
-    // sub-pixel precision: the whole image (every fragment off the support is exactly zero).
+    // sub-pixel precision: a rectangle (every fragment off the support is exactly zero), the
+    // whole image when dilated.
     let whole = (!ortho && z_min <= 0.0) || any(reach > GUARD_IMAGES * half_image);
 
     var dilation = vec3<f32>(0.0, 0.0, 1.0);
@@ -270,7 +272,16 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
     let l = select((6u - vid / 2u) % 6u, (vid + 1u) / 2u, (vid & 1u) != 0u);
     var pixel: vec2<f32>;
     if whole {
-        pixel = vec2<f32>(select(0.0, view.width, l >= 1u && l <= 3u), select(0.0, view.height, l >= 2u));
+        var rect = vec4<f32>(0.0, 0.0, view.width, view.height);
+        if dilation.z == 1.0 {
+            let half = vec3<f32>(
+                abs(dot(a0, view.right)) + abs(dot(a1, view.right)) + abs(dot(a2, view.right)),
+                abs(dot(a0, view.up)) + abs(dot(a1, view.up)) + abs(dot(a2, view.up)),
+                depth_reach,
+            );
+            rect = box_rect(d, half);
+        }
+        pixel = select(rect.xy, rect.zw, vec2<bool>(l >= 1u && l <= 3u, l >= 2u));
     } else {
         let e = select(out.p0, -out.m_forward, ortho);
         let edge_on = select(abs(e) <= vec3<f32>(1.0), e == vec3<f32>(0.0), ortho);
@@ -286,6 +297,40 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
     let local = pixel - view.tile.xy;
     out.position = vec4<f32>(2.0 * local.x / view.tile.z - 1.0, 1.0 - 2.0 * local.y / view.tile.w, 0.5, 1.0);
     return out;
+}
+
+// `kasumi_gpu::box_rect`: the image-pixel rectangle (x0, y0, x1, y1), clamped to the image, of
+// the camera-space box of half-extents `half` about the centre at `d` from the eye, for the
+// supports the polygon does not draw. A box straddling the eye plane is cut there: a side
+// holding the eye's axis runs to the image's edge, the other is bounded over the far depth.
+// Empty when the box lies wholly behind the eye.
+fn box_rect(d: vec3<f32>, half: vec3<f32>) -> vec4<f32> {
+    let c = vec3<f32>(dot(d, view.right), dot(d, view.up), dot(d, view.forward));
+    let half_image = vec2<f32>(view.half_extent * view.width / view.height, view.half_extent);
+    let lo = c.xy - half.xy;
+    let hi = c.xy + half.xy;
+    var s_lo = lo;
+    var s_hi = hi;
+    if view.orthographic == 0u {
+        if c.z + half.z <= 0.0 {
+            return vec4<f32>(0.0);
+        }
+        let far = 1.0 / (c.z + half.z);
+        if c.z - half.z > 0.0 {
+            let near = 1.0 / (c.z - half.z);
+            s_lo = min(lo * near, lo * far);
+            s_hi = max(hi * near, hi * far);
+        } else {
+            s_lo = select(-half_image, lo * far, lo > vec2<f32>(0.0));
+            s_hi = select(half_image, hi * far, hi < vec2<f32>(0.0));
+        }
+    }
+    s_lo = clamp(s_lo, -half_image, half_image);
+    s_hi = clamp(s_hi, -half_image, half_image);
+    let size = vec2<f32>(view.width, view.height);
+    let p_lo = (vec2<f32>(s_lo.x, -s_hi.y) / half_image + 1.0) * 0.5 * size;
+    let p_hi = (vec2<f32>(s_hi.x, -s_lo.y) / half_image + 1.0) * 0.5 * size;
+    return vec4<f32>(max(p_lo - 0.5, vec2<f32>(0.0)), min(p_hi + 0.5, size));
 }
 
 // The fragment's pixel centre in image pixels (the tile's origin is whole pixels, so this is

@@ -108,8 +108,9 @@ struct Pending {
 struct VolumeInfo {
     /// Depth extent of one cell's edge vectors along the view: `aᵢ·forward`.
     along: Vec3,
-    /// Camera-space half-extents of a voxel's kernel support.
+    /// Camera-space half-extents of a voxel's kernel support, and its cell's smallest edge.
     half: Vec3,
+    min_edge: f32,
     /// True when the volume's splats are not dilated (cells of at least a pixel) and absorb.
     occludes: bool,
     /// True when they are not dilated ([`sharp`]).
@@ -191,7 +192,7 @@ impl Probes<'_> {
                     let s = &splats[n - 1 - (c * chunk + j)];
                     let info = &info[s.basis as usize];
                     let centre = Vec3::from(s.centre);
-                    let Some(r) = box_pixel_bounds(view, centre, info.half) else {
+                    let Some(r) = box_pixel_bounds(view, centre, info.half, info.min_edge) else {
                         *lo = OFF_SCREEN;
                         continue;
                     };
@@ -203,7 +204,12 @@ impl Probes<'_> {
                     if info.occludes
                         && info.block > 1
                         && block_corner(info, centre).is_some()
-                        && let Some(r) = box_pixel_bounds(view, centre, info.half * info.block as f32)
+                        && let Some(r) = box_pixel_bounds(
+                            view,
+                            centre,
+                            info.half * info.block as f32,
+                            info.min_edge * info.block as f32,
+                        )
                     {
                         ry0 = ry0.min(r[1] / k);
                         ry1 = ry1.max((r[3] - 1) / k);
@@ -550,6 +556,7 @@ impl Occlusion {
             info.push(VolumeInfo {
                 along: Vec3::from(axes.map(|a| a.dot(view.forward))),
                 half: basis.view_half_extent(view),
+                min_edge: basis.min_edge(),
                 occludes,
                 sharp,
                 to_local: lin.inverse(),

@@ -194,31 +194,47 @@ fn dilation(view: &View, basis: &CellBasis, centre: Vec3) -> (Vec2, f32) {
 }
 
 /// Conservative pixel rectangle `[x0, x1) × [y0, y1)` a splat can touch (after dilation),
-/// clipped to the image; `None` when it is off screen. Splats straddling the eye plane of a
-/// perspective camera get the whole image.
+/// clipped to the image; `None` when it is off screen or wholly behind a perspective camera.
 #[must_use]
 pub fn splat_pixel_bounds(view: &View, basis: &CellBasis, splat: &Splat) -> Option<[u32; 4]> {
-    box_pixel_bounds(view, Vec3::from(splat.centre), basis.view_half_extent(view))
+    box_pixel_bounds(view, Vec3::from(splat.centre), basis.view_half_extent(view), basis.min_edge())
 }
 
 /// [`splat_pixel_bounds`] of a splat at `centre` whose support lies in the camera-space box of
-/// half-extents `half` ([`CellBasis::view_half_extent`]). Over a box with `z > 0`, `x/z` and
-/// `y/z` are monotone in each coordinate, so their extremes are at the corners: four
-/// divisions instead of eight projections.
+/// half-extents `half` ([`CellBasis::view_half_extent`]) and smallest cell edge `min_edge`
+/// (which decides its dilation). Over the part of the box in front of the eye, `x/z` and `y/z`
+/// are monotone in each coordinate, so their extremes are at the corners: four divisions
+/// instead of eight projections. A box straddling the eye plane is cut there: a side that does
+/// not contain the eye's axis keeps its finite bound, the far corner over `z + half.z`, so a
+/// near cell beside the eye covers the part of the image on its side instead of all of it. A
+/// dilated one gets the whole image: scaling an unbounded footprint about its centre moves its
+/// finite side too.
 #[must_use]
-pub(crate) fn box_pixel_bounds(view: &View, centre: Vec3, half: Vec3) -> Option<[u32; 4]> {
+pub(crate) fn box_pixel_bounds(view: &View, centre: Vec3, half: Vec3, min_edge: f32) -> Option<[u32; 4]> {
     let d = centre - view.position;
     let (x, y, z) = (d.dot(view.right), d.dot(view.up), d.dot(view.forward));
     let (w, h) = (view.width as f32, view.height as f32);
     let (lo, hi) = if view.orthographic {
         (Vec2::new(x - half.x, y - half.y), Vec2::new(x + half.x, y + half.y))
-    } else if z - half.z <= 0.0 {
-        (Vec2::splat(f32::NEG_INFINITY), Vec2::splat(f32::INFINITY))
+    } else if z + half.z <= 0.0 {
+        return None;
     } else {
-        let (near, far) = (1.0 / (z - half.z), 1.0 / (z + half.z));
         let lo = Vec2::new(x - half.x, y - half.y);
         let hi = Vec2::new(x + half.x, y + half.y);
-        ((lo * near).min(lo * far), (hi * near).max(hi * far))
+        let far = 1.0 / (z + half.z);
+        if z - half.z > 0.0 {
+            let near = 1.0 / (z - half.z);
+            ((lo * near).min(lo * far), (hi * near).max(hi * far))
+        } else if z > 0.0 && min_edge < MIN_FOOTPRINT_PX * view.pixel_world_size(z) {
+            (Vec2::splat(f32::NEG_INFINITY), Vec2::splat(f32::INFINITY))
+        } else {
+            // Depths reach 0+, where a side that holds the eye's axis runs to infinity.
+            let cut = |v: f32, inf: f32| if v * inf < 0.0 { v * far } else { inf };
+            (
+                Vec2::new(cut(lo.x, f32::NEG_INFINITY), cut(lo.y, f32::NEG_INFINITY)),
+                Vec2::new(cut(hi.x, f32::INFINITY), cut(hi.y, f32::INFINITY)),
+            )
+        }
     };
     // Image-plane units → pixels (y down), as `View::project`.
     let sx = 0.5 * w / (view.half_extent * view.aspect());
@@ -286,7 +302,17 @@ mod tests {
                             Vec3::new(0.0, 0.0, 1.3 * size),
                         );
                     let basis = CellBasis::from_cell_axes(cell);
-                    for centre in [Vec3::ZERO, Vec3::new(1.1, -0.6, 0.5), Vec3::new(-0.2, 0.1, 3.7 - i as f32 * 0.1)] {
+                    // The last three straddle a perspective eye plane beside the eye.
+                    let beside =
+                        |r: f32, u: f32, f: f32| view.position + r * view.right + u * view.up + f * view.forward;
+                    for centre in [
+                        Vec3::ZERO,
+                        Vec3::new(1.1, -0.6, 0.5),
+                        Vec3::new(-0.2, 0.1, 3.7 - i as f32 * 0.1),
+                        beside(0.5, 0.0, 0.05),
+                        beside(0.0, -0.4, -0.1),
+                        beside(0.3, 0.3, 0.0),
+                    ] {
                         let splat = Splat { centre: centre.to_array(), basis: 0, sigma: 1.0, colour: [1.0; 3] };
                         let bounds = splat_pixel_bounds(view, &basis, &splat);
                         for y in 0..h {
@@ -309,5 +335,34 @@ mod tests {
             }
         }
         assert!(checked > 1000, "the cases must touch pixels: {checked}");
+    }
+
+    /// A cell straddling the eye plane beside the eye is bounded on the side away from it: it
+    /// stays in the image's half on its side of the eye's axis instead of covering all of it.
+    #[test]
+    fn cells_beside_the_eye_are_bounded_on_its_far_side() {
+        let (w, h) = (64, 48);
+        let camera = Camera {
+            position: Vec3::new(0.0, 0.0, 4.0),
+            target: Vec3::ZERO,
+            up: Vec3::Y,
+            projection: Projection::Perspective { fov_y_deg: 50.0 },
+        };
+        let view = camera.view(w, h);
+        let basis = CellBasis::from_cell_axes(Mat3::from_diagonal(Vec3::splat(0.05)));
+        let bounds = |right: f32, forward: f32| {
+            let centre = view.position + right * view.right + forward * view.forward;
+            splat_pixel_bounds(
+                &view,
+                &basis,
+                &Splat { centre: centre.to_array(), basis: 0, sigma: 1.0, colour: [1.0; 3] },
+            )
+        };
+        for (right, forward) in [(0.1, 0.04), (0.06, -0.005)] {
+            let [x0, y0, x1, y1] = bounds(right, forward).expect("the cell reaches into the image");
+            assert!(x0 > w / 2 && [y0, x1, y1] == [0, w, h], "{right}, {forward}: {:?}", [x0, y0, x1, y1]);
+        }
+        assert_eq!(bounds(0.0, -0.06), None, "wholly behind the eye: nothing");
+        assert_eq!(bounds(0.0, 0.0), Some([0, 0, w, h]), "around the eye: the whole image");
     }
 }

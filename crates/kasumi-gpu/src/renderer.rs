@@ -543,8 +543,9 @@ const GUARD_IMAGES: f32 = 8.0;
 /// one coordinate: `near` with the flips {0}, {0,1}, {1}, {1,2}, {2}, {2,0}. A corner whose
 /// unflipped axes are all edge-on is `near` itself instead, which yields the silhouette of two
 /// seen faces, and of one (its four corners; repeated corners span empty triangles). Supports
-/// straddling the eye plane, or reaching beyond 8 image half-sizes, get the whole image.
-/// `None` for a cell without area.
+/// straddling the eye plane or reaching beyond 8 image half-sizes get the rectangle of
+/// [`box_rect`], or the whole image when dilated. `None` for a cell without area or wholly
+/// behind the eye.
 #[must_use]
 pub fn splat_polygon(view: &View, basis: &CellBasis, splat: &Splat) -> Option<[Vec2; 6]> {
     let centre = Vec3::from(splat.centre);
@@ -571,14 +572,10 @@ pub fn splat_polygon(view: &View, basis: &CellBasis, splat: &Splat) -> Option<[V
     }
     let (w, h) = (view.width as f32, view.height as f32);
     if whole {
-        return Some([
-            Vec2::ZERO,
-            Vec2::new(w, 0.0),
-            Vec2::new(w, h),
-            Vec2::new(w, h),
-            Vec2::new(0.0, h),
-            Vec2::new(0.0, h),
-        ]);
+        let along = |u: Vec3| a.iter().map(|a| a.dot(u).abs()).sum::<f32>();
+        let half = Vec3::new(along(view.right), along(view.up), along(view.forward));
+        let [lo, hi] = if scale == 1.0 { box_rect(view, centre, half)? } else { [Vec2::ZERO, Vec2::new(w, h)] };
+        return Some([lo, Vec2::new(hi.x, lo.y), hi, hi, Vec2::new(lo.x, hi.y), Vec2::new(lo.x, hi.y)]);
     }
     let e = if view.orthographic { -(m * view.forward) } else { m * (view.position - centre) };
     let edge_on = if view.orthographic { e.cmpeq(Vec3::ZERO) } else { e.abs().cmple(Vec3::ONE) };
@@ -591,6 +588,42 @@ pub fn splat_polygon(view: &View, basis: &CellBasis, splat: &Splat) -> Option<[V
         Some(c + (p - c) * ((1.0 + MARGIN) / scale))
     };
     Some([corner(0)?, corner(1)?, corner(2)?, corner(3)?, corner(4)?, corner(5)?])
+}
+
+/// The image-pixel rectangle `[lo, hi]`, clamped to the image, of the camera-space box of
+/// half-extents `half` about `centre`: what the GPU draws for supports its polygon does not
+/// (straddling the eye plane, or reaching beyond 8 image half-sizes). A box straddling the eye
+/// plane is cut there: a side holding the eye's axis runs to the image's edge and the other is
+/// bounded over the far depth `z + half.z` (`kasumi_core::splat::splat_pixel_bounds` in
+/// floating point, grown by half a pixel against rounding). `None` when the box lies wholly
+/// behind the eye.
+fn box_rect(view: &View, centre: Vec3, half: Vec3) -> Option<[Vec2; 2]> {
+    let d = centre - view.position;
+    let (x, y, z) = (d.dot(view.right), d.dot(view.up), d.dot(view.forward));
+    let half_image = Vec2::new(view.half_extent * view.aspect(), view.half_extent);
+    let (lo, hi) = (Vec2::new(x, y) - half.truncate(), Vec2::new(x, y) + half.truncate());
+    let (s_lo, s_hi) = if view.orthographic {
+        (lo, hi)
+    } else if z + half.z <= 0.0 {
+        return None;
+    } else {
+        let far = 1.0 / (z + half.z);
+        if z - half.z > 0.0 {
+            let near = 1.0 / (z - half.z);
+            ((lo * near).min(lo * far), (hi * near).max(hi * far))
+        } else {
+            (
+                Vec2::select(lo.cmpgt(Vec2::ZERO), lo * far, -half_image),
+                Vec2::select(hi.cmplt(Vec2::ZERO), hi * far, half_image),
+            )
+        }
+    };
+    let (s_lo, s_hi) = (s_lo.clamp(-half_image, half_image), s_hi.clamp(-half_image, half_image));
+    let size = Vec2::new(view.width as f32, view.height as f32);
+    // Image plane → pixels, y down (`View::project`).
+    let pixel = |s: Vec2| (Vec2::new(s.x, -s.y) / half_image + 1.0) * 0.5 * size;
+    let (p_lo, p_hi) = (pixel(Vec2::new(s_lo.x, s_hi.y)), pixel(Vec2::new(s_hi.x, s_lo.y)));
+    Some([(p_lo - 0.5).max(Vec2::ZERO), (p_hi + 0.5).min(size)])
 }
 
 /// The pixel rectangle `[x0, x1) × [y0, y1)` that holds every pixel centre the GPU draws for
@@ -658,7 +691,7 @@ mod tests {
     /// add up to the area of the convex hull of the 8 projected corners (grown by the margin),
     /// so they also never overlap (an overlap would blend a pixel twice). Rotated, sheared and
     /// axis-aligned cells (whose faces are edge-on), perspective and orthographic, dilated and
-    /// eye-straddling supports.
+    /// eye-straddling supports (those beside the eye drawn over part of the image only).
     #[test]
     fn polygon_drops_only_zero_fragments() {
         let perspective = |position: Vec3| {
@@ -681,7 +714,7 @@ mod tests {
             orthographic(Vec3::new(1.0, 2.0, 2.5)),
         ];
         let shear = Mat3::from_cols(Vec3::X, Vec3::new(0.6, 1.0, 0.0), Vec3::new(-0.3, 0.4, 0.8));
-        let (mut polygon_px, mut rect_px, mut whole, mut dilated) = (0u64, 0u64, 0, 0);
+        let (mut polygon_px, mut rect_px, mut whole, mut cut, mut dilated) = (0u64, 0u64, 0, 0, 0);
         for view in &views {
             for (k, cell) in [0.3f32, 0.05, 0.004].into_iter().enumerate() {
                 let rot = Mat3::from_quat(Quat::from_euler(glam::EulerRot::XYZ, 0.4 * k as f32, 0.9, 0.2));
@@ -691,13 +724,28 @@ mod tests {
                         Vec3::ZERO,
                         Vec3::new(0.37, -0.21, 0.4),
                         Vec3::new(-0.9, 0.6, -0.3),
-                        // Straddling the eye plane of the perspective views.
+                        // Straddling the eye plane of the perspective views, around the eye and
+                        // beside it.
                         view.position + 0.5 * cell * view.forward,
+                        view.position + 0.5 * cell * view.forward + 1.5 * cell * view.right,
+                        view.position - 0.3 * cell * view.forward - 1.2 * cell * (view.up + view.right),
                     ];
                     for centre in centres {
                         let splat = Splat { centre: centre.into(), basis: 0, sigma: 5.0, colour: [1.0; 3] };
-                        let Some([x0, y0, x1, y1]) = splat_pixel_bounds(view, &basis, &splat) else { continue };
-                        let polygon = splat_polygon(view, &basis, &splat).expect("a cell with area");
+                        let depth = (centre - view.position).dot(view.forward);
+                        let straddles = !view.orthographic && depth < 2.0 * cell;
+                        // Straddling supports are checked over the whole image.
+                        let Some([x0, y0, x1, y1]) = (if straddles {
+                            Some([0, 0, view.width, view.height])
+                        } else {
+                            splat_pixel_bounds(view, &basis, &splat)
+                        }) else {
+                            continue;
+                        };
+                        let Some(polygon) = splat_polygon(view, &basis, &splat) else {
+                            assert!(straddles, "a cell with area in front of the eye draws a polygon");
+                            continue;
+                        };
                         let rect = splat_quad_bounds(view, &basis, &splat).unwrap_or([0; 4]);
                         let (mut in_polygon, mut in_rect) = (0, 0);
                         for y in y0..y1 {
@@ -724,6 +772,14 @@ mod tests {
                             whole += 1;
                             continue;
                         }
+                        if straddles {
+                            cut += 1;
+                            assert!(
+                                fan < 0.75 * image,
+                                "a cell beside the eye draws part of the image: {fan} of {image}"
+                            );
+                            continue;
+                        }
                         if shape != Mat3::IDENTITY {
                             (polygon_px, rect_px) = (polygon_px + in_polygon, rect_px + in_rect);
                         }
@@ -748,7 +804,7 @@ mod tests {
                 }
             }
         }
-        assert!(whole >= 3 && dilated >= 3, "{whole} whole-image and {dilated} dilated cases");
+        assert!(whole >= 3 && cut >= 3 && dilated >= 3, "{whole} whole-image, {cut} cut and {dilated} dilated cases");
         eprintln!("rotated cells' pixels drawn: {polygon_px} polygon vs {rect_px} bounding rectangle");
         assert!(polygon_px * 10 < rect_px * 8, "the polygon should be tighter ({polygon_px} vs {rect_px} pixels)");
     }

@@ -65,6 +65,18 @@ fn test_scenes_of_sub_pixel_voxels() {
     compare_scene("many_boxes_40px", &ts::many_boxes(2000, 40, 30));
 }
 
+/// The camera inside a medium: the cells around the eye straddle its plane and are drawn over
+/// their cut box rectangles (`box_rect` on the GPU, `splat_pixel_bounds` on the CPU), those
+/// beside it over part of the image only.
+#[test]
+fn camera_inside_the_medium() {
+    let mut scene = kasumi_core::test_scenes::hg_medium(96, 72);
+    let b = scene.volume_bounds(0);
+    scene.camera.position = b.min + (b.max - b.min) * Vec3::new(0.4, 0.55, 0.6);
+    scene.camera.target = scene.camera.position + Vec3::new(0.3, -0.1, -1.0);
+    compare_scene("camera_inside", &scene);
+}
+
 #[test]
 fn rotated_cloud_in_perspective() {
     let (view, stream) = cloud_ball();

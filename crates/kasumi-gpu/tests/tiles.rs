@@ -47,8 +47,9 @@ fn at_pixel(view: &View, pixel: Vec2, depth: f32) -> Vec3 {
     }
 }
 
-/// A rotated cloud of ≈ 2,100 splats of ≈ 3 px, an emissive core, and a faint splat straddling
-/// the eye plane (drawn over the whole image, so into every tile).
+/// A rotated cloud of ≈ 2,100 splats of ≈ 3 px, an emissive core, and two faint splats
+/// straddling the eye plane: one around the eye's axis (drawn over the whole image, so into
+/// every tile) and one beside it (drawn over the tiles of the image's right part).
 fn cloud(width: u32, height: u32) -> (View, SplatStream) {
     let view = perspective(Vec3::new(1.5, 1.0, 3.0), 40.0, width, height);
     let mut s = SplatStream::default();
@@ -74,6 +75,8 @@ fn cloud(width: u32, height: u32) -> (View, SplatStream) {
     s.bases.push(CellBasis::from_cell_axes(Mat3::from_diagonal(Vec3::splat(0.3))));
     let centre = view.position + 0.15 * view.forward;
     s.splats.push(Splat { centre: centre.into(), basis, sigma: 0.05, colour: [0.3, 0.4, 0.5] });
+    let beside = centre + 0.4 * view.right;
+    s.splats.push(Splat { centre: beside.into(), basis, sigma: 0.08, colour: [0.5, 0.3, 0.2] });
     sort_back_to_front(&view, &mut s);
     (view, s)
 }
