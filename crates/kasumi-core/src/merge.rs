@@ -9,9 +9,9 @@
 //! pixel. What the image needs at that distance is the *sum* of the particles' densities on a
 //! grid whose cells are about a pixel: one layer of splats per cell of depth, no overdraw from
 //! the overlap. So every group of instances that share an absorbing material (and carry no
-//! per-voxel temperature, emission or normals, which a sum does not keep) becomes one
-//! axis-aligned grid over the group's bounds, with [`MergeSettings::cells`] cells along its
-//! longest axis. Pure emitters are never merged: they are thin (a lightning channel).
+//! per-voxel normals, which a sum does not keep) becomes one axis-aligned grid over the group's
+//! bounds, with [`MergeSettings::cells`] cells along its longest axis. Pure emitters are never
+//! merged: they are thin (a lightning channel).
 //!
 //! ## What it keeps
 //!
@@ -21,6 +21,16 @@
 //! is mass over merged cell volume. The total mass, hence the optical depth integrated over any
 //! family of parallel rays, is kept exactly (`merging_keeps_the_mass`). The merged grid has a
 //! cell of padding on every side, so nothing is clipped.
+//!
+//! **Emitted power.** Where the sources emit per cell (a temperature or emission channel: the
+//! explosion's particles), each also deposits `mass · Ie` (its cell's emission factor,
+//! [`crate::shading::cell_emission`], the temperature map applied at the source), and the
+//! merged grid carries the emission channel `Σ mass·Ie / Σ mass`: the power `γ·ρ·Ie` it emits
+//! is the sum of the sources'. Averaging the temperature instead would let thick cool soot
+//! dim the thin hot flame that overlaps it, since the map is far from linear (Stefan–Boltzmann
+//! above ignition). A merged [`MaterialKind::Temperature`] group is drawn with the same
+//! material as [`MaterialKind::AbsorbingEmissive`], whose `J = Ie` it already was
+//! ([`derived_materials`], appended to the merged scene's materials).
 //!
 //! **What it loses** is detail below the merged cell: each particle's own soft edge and noise,
 //! and, in sparse media, the clumping that makes a clump more transparent than its mass spread
@@ -44,7 +54,8 @@ use rayon::prelude::*;
 
 use crate::lod::MipChain;
 use crate::scene::volume::cell_centre;
-use crate::scene::{Aabb, Grid, Scene, Transform, Volume};
+use crate::scene::{Aabb, Grid, Material, MaterialKind, Scene, Transform, Volume};
+use crate::shading::cell_emission;
 use crate::{ModelError, lod};
 
 /// How instances are merged.
@@ -93,7 +104,7 @@ pub struct MergeStats {
 }
 
 /// `scene` with every group of at least `settings.min_instances` instances of one material
-/// (their grids holding density only) replaced by one merged grid, unless its clumping exceeds
+/// (their grids holding no normals) replaced by one merged grid, unless its clumping exceeds
 /// `settings.max_clumping`; the other instances are kept, in order, then each group left
 /// unmerged, then the merged grids.
 pub fn merge_instances(scene: &Scene, settings: &MergeSettings) -> Result<(Scene, MergeStats), ModelError> {
@@ -110,7 +121,7 @@ pub fn merge_instances(scene: &Scene, settings: &MergeSettings) -> Result<(Scene
     }
     let mut out = Scene {
         grids: Vec::new(),
-        materials: scene.materials.clone(),
+        materials: scene.materials.iter().cloned().chain(derived_materials(&scene.materials)).collect(),
         volumes: Vec::new(),
         lights: scene.lights.clone(),
         ambient: scene.ambient,
@@ -134,7 +145,10 @@ pub fn merge_instances(scene: &Scene, settings: &MergeSettings) -> Result<(Scene
                 })?);
             }
         }
-        let merged = merge_group(scene, group, &chains, settings.cells)?;
+        let material = scene.volumes[group[0]].material;
+        let emits = emits(scene, group);
+        let source_material = emits.then(|| &scene.materials[material]);
+        let merged = merge_group(scene, group, &chains, settings.cells, source_material)?;
         stats.clumping = stats.clumping.max(merged.clumping);
         if settings.max_clumping.is_some_and(|limit| merged.clumping > limit) {
             stats.refused += 1;
@@ -144,9 +158,14 @@ pub fn merge_instances(scene: &Scene, settings: &MergeSettings) -> Result<(Scene
             continue;
         }
         out.grids.push(merged.grid);
-        let material = scene.volumes[group[0]].material;
+        // The emission channel holds the temperature map's colours.
+        let material = derived_material_index(&scene.materials, material).unwrap_or(material);
         out.volumes.push(Volume {
-            name: format!("merged {} ({} instances)", scene.materials[material].name, group.len()),
+            name: format!(
+                "merged {} ({} instances)",
+                scene.materials[scene.volumes[group[0]].material].name,
+                group.len()
+            ),
             grid: out.grids.len() - 1,
             material,
             transform: merged.transform,
@@ -171,13 +190,10 @@ fn keep(scene: &Scene, v: &Volume, out: &mut Scene, grid_slot: &mut [Option<usiz
 
 /// The groups of at least `min_instances` (and 2) mergeable instances, one per material. Pure
 /// emitters (a lightning bolt's segments) are thin: a sum over coarse cells would spread the
-/// channel, so they keep their own grids and levels; so do grids with temperature, emission or
-/// normals, which a sum does not keep.
+/// channel, so they keep their own grids and levels; so do grids with normals, which a sum
+/// does not keep.
 fn groups(scene: &Scene, min_instances: usize) -> Vec<Vec<usize>> {
-    let mergeable = |v: &Volume| {
-        let g = scene.grid_of(v);
-        scene.material_of(v).absorbs() && g.temperature().is_none() && g.emission().is_none() && g.normals().is_none()
-    };
+    let mergeable = |v: &Volume| scene.material_of(v).absorbs() && scene.grid_of(v).normals().is_none();
     let mut groups: Vec<Vec<usize>> = vec![Vec::new(); scene.materials.len()];
     for (i, v) in scene.volumes.iter().enumerate() {
         if mergeable(v) {
@@ -188,13 +204,44 @@ fn groups(scene: &Scene, min_instances: usize) -> Vec<Vec<usize>> {
     groups
 }
 
+/// The materials a merged scene appends to its source's: for each [`MaterialKind::Temperature`]
+/// material, in order, the same material as [`MaterialKind::AbsorbingEmissive`], which draws the
+/// merged grids whose emission channel holds its map's colours. Derived from `materials`
+/// alone, so that edits to the source's materials can be carried over.
+#[must_use]
+pub fn derived_materials(materials: &[Material]) -> Vec<Material> {
+    materials
+        .iter()
+        .filter(|m| matches!(m.kind, MaterialKind::Temperature { .. }))
+        .map(|m| Material { name: format!("{} (merged)", m.name), kind: MaterialKind::AbsorbingEmissive, ..m.clone() })
+        .collect()
+}
+
+/// Where [`derived_materials`] puts material `k`'s derived material in a merged scene; `None`
+/// for a material that is not a temperature map.
+fn derived_material_index(materials: &[Material], k: usize) -> Option<usize> {
+    let is_map = |m: &Material| matches!(m.kind, MaterialKind::Temperature { .. });
+    is_map(&materials[k]).then(|| materials.len() + materials[..k].iter().filter(|m| is_map(m)).count())
+}
+
+/// True when the instances `group` emit per cell (a temperature material, or an emission
+/// channel), so that their merged grid carries an emission channel.
+fn emits(scene: &Scene, group: &[usize]) -> bool {
+    group.iter().any(|&i| {
+        let v = &scene.volumes[i];
+        matches!(scene.material_of(v).kind, MaterialKind::Temperature { .. }) || scene.grid_of(v).emission().is_some()
+    })
+}
+
 /// The most cells along a group's longest axis that [`auto_merge`] picks: a 512-cell grid over
 /// the paper's cloud is 512 × 300 × 300 cells, 0.2 GB of density.
 pub const AUTO_MAX_CELLS: u32 = 512;
 
 /// The merge a one-shot render of `scene` at `size` pixels should use, or `None` when merging
 /// would not draw less. For the group of the most instances (groups of at least 16 instances,
-/// as [`MergeSettings::with_cells`]), the merged cells are about one pixel where the group is
+/// as [`MergeSettings::with_cells`], that emit nothing per cell: merged, the explosion is 6.5–6.9%
+/// from the reference on its Table 1 tiles at 160×120 and 500×424, against 3.7% and 2.9%
+/// unmerged), the merged cells are about one pixel where the group is
 /// nearest the camera (the finest the view resolves), no finer than the instances' own cells
 /// and at most [`AUTO_MAX_CELLS`] along its longest axis. It merges only if the merged grid has
 /// fewer than half the group's level-0 cells, and leaves groups clumped above
@@ -202,7 +249,7 @@ pub const AUTO_MAX_CELLS: u32 = 512;
 #[must_use]
 pub fn auto_merge(scene: &Scene, size: [u32; 2]) -> Option<MergeSettings> {
     let min_instances = 16;
-    let group = groups(scene, min_instances).into_iter().max_by_key(Vec::len)?;
+    let group = groups(scene, min_instances).into_iter().filter(|g| !emits(scene, g)).max_by_key(Vec::len)?;
     let bounds = group.iter().fold(Aabb::EMPTY, |b, &i| b.union(scene.volume_bounds(i)));
     let extent = (bounds.max - bounds.min).max_element();
     let finest = group
@@ -256,6 +303,9 @@ pub struct Plan {
     pub dims: UVec3,
     /// Source cells deposited on it: each instance's at the mip level it is read from.
     pub deposits: u64,
+    /// True when it carries an emission channel (12 B a cell more, and as much a thread while
+    /// it is built).
+    pub emits: bool,
 }
 
 /// The groups [`merge_instances`] would merge with `settings`, for estimates (a group refused
@@ -266,17 +316,19 @@ pub fn planned(scene: &Scene, settings: &MergeSettings) -> Vec<Plan> {
         .into_iter()
         .map(|instances| {
             let (dims, h, _) = merged_lattice(scene, &instances, settings.cells);
+            let emits = emits(scene, &instances);
             let deposits = instances
                 .iter()
                 .map(|&i| {
                     let v = &scene.volumes[i];
                     let fine = scene.grid_of(v).dims();
                     // The level `deposit` reads: the coarsest whose cells are at most `h`.
-                    let level = lod::view_level(h, v.transform.cell_size(fine).max_element(), 1.0, MERGE_LEVELS);
+                    let coarsest = if emits { 0 } else { MERGE_LEVELS };
+                    let level = lod::view_level(h, v.transform.cell_size(fine).max_element(), 1.0, coarsest);
                     (0..level).fold(fine, |d, _| (d + 1) / 2).as_u64vec3().element_product()
                 })
                 .sum();
-            Plan { instances, dims, deposits }
+            Plan { instances, dims, deposits, emits }
         })
         .collect()
 }
@@ -292,12 +344,14 @@ struct MergedGroup {
     clumping: f32,
 }
 
-/// The merged grid and transform of the instances `group`, its non-empty cells and its clumping.
+/// The merged grid and transform of the instances `group`, its non-empty cells and its clumping;
+/// with `emission`, the sources' material, its emission channel too.
 fn merge_group(
     scene: &Scene,
     group: &[usize],
     chains: &[Option<MipChain>],
     cells: u32,
+    emission: Option<&Material>,
 ) -> Result<MergedGroup, ModelError> {
     let (dims, h, lo) = merged_lattice(scene, group, cells);
     let n = (dims.x * dims.y * dims.z) as usize;
@@ -322,30 +376,42 @@ fn merge_group(
     };
     order.sort_by_cached_key(|&i| morton(i));
     let per_thread = order.len().div_ceil(rayon::current_num_threads().max(1)).max(1);
-    let moments = order
+    let emitted_len = if emission.is_some() { n } else { 0 };
+    let (moments, emitted) = order
         .par_chunks(per_thread)
         .map(|chunk| {
-            let mut acc = vec![[0.0f32; 2]; n];
+            let mut acc = (vec![[0.0f32; 2]; n], vec![Vec3::ZERO; emitted_len]);
             for &i in chunk {
                 let v = &scene.volumes[i];
                 let chain = chains[v.grid].as_ref().expect("chains are built for every merged grid");
-                deposit(v, chain, lo, h, dims, &mut acc);
+                deposit(v, chain, lo, h, dims, &mut acc.0, emission.map(|m| (m, acc.1.as_mut_slice())));
             }
             acc
         })
         .reduce_with(|mut a, b| {
-            a.iter_mut().zip(&b).for_each(|(x, y)| {
+            a.0.iter_mut().zip(&b.0).for_each(|(x, y)| {
                 x[0] += y[0];
                 x[1] += y[1];
             });
+            a.1.iter_mut().zip(&b.1).for_each(|(x, y)| *x += *y);
             a
         })
-        .unwrap_or_else(|| vec![[0.0f32; 2]; n]);
+        .unwrap_or_else(|| (vec![[0.0f32; 2]; n], vec![Vec3::ZERO; emitted_len]));
     let cell_volume = h * h * h;
     let clumping = clumping(&moments, cell_volume);
-    let density: Vec<f32> = moments.into_iter().map(|[m, _]| (m / cell_volume).max(0.0)).collect();
+    let density: Vec<f32> = moments.iter().map(|&[m, _]| (m / cell_volume).max(0.0)).collect();
     let non_empty = density.iter().filter(|&&d| d > 0.0).count();
-    let grid = Grid::try_new(dims, density).map_err(|e| ModelError::new(format!("merge {}", e.path), e.reason))?;
+    let at = |e: ModelError| ModelError::new(format!("merge {}", e.path), e.reason);
+    let mut grid = Grid::try_new(dims, density).map_err(at)?;
+    if emission.is_some() {
+        // Power over mass: the mass-weighted emission factor (0 where nothing landed).
+        let e = emitted
+            .into_iter()
+            .zip(&moments)
+            .map(|(p, &[m, _])| if m > 0.0 { (p / m).max(Vec3::ZERO) } else { Vec3::ZERO })
+            .collect();
+        grid = grid.with_emission(e).map_err(at)?;
+    }
     let size = dims.as_vec3() * h;
     let transform = Transform::centred(lo + 0.5 * size, size, glam::Quat::IDENTITY);
     Ok(MergedGroup { grid: Arc::new(grid), transform, non_empty, clumping })
@@ -376,10 +442,22 @@ fn clumping(moments: &[[f32; 2]], cell_volume: f32) -> f32 {
 
 /// Adds volume `v`'s mass and second moment (`[Σ ρV, Σ ρ²V]`), from the coarsest level of
 /// `chain` whose cells are at most one merged cell `h`, trilinearly onto the merged cells
-/// (`dims`, corner `lo`).
-fn deposit(v: &Volume, chain: &MipChain, lo: Vec3, h: f32, dims: UVec3, acc: &mut [[f32; 2]]) {
+/// (`dims`, corner `lo`); with `emitted`, its material and power accumulators, from level 0 and
+/// the mass times each source cell's emission factor too.
+fn deposit(
+    v: &Volume,
+    chain: &MipChain,
+    lo: Vec3,
+    h: f32,
+    dims: UVec3,
+    acc: &mut [[f32; 2]],
+    mut emitted: Option<(&Material, &mut [Vec3])>,
+) {
     let fine = v.transform.cell_size(chain.levels()[0].dims());
-    let level = lod::view_level(h, fine.max_element(), 1.0, chain.levels().len() as u32 - 1) as usize;
+    // Emitters from level 0: a coarser level averages the temperature, and the map of the
+    // average is not the average of the map.
+    let coarsest = if emitted.is_some() { 0 } else { chain.levels().len() as u32 - 1 };
+    let level = lod::view_level(h, fine.max_element(), 1.0, coarsest) as usize;
     let grid = &chain.levels()[level];
     let gd = grid.dims();
     let cell_volume = v.transform.cell_size(gd).element_product();
@@ -405,6 +483,7 @@ fn deposit(v: &Volume, chain: &MipChain, lo: Vec3, h: f32, dims: UVec3, acc: &mu
                 }
                 let m = k * rho;
                 let m2 = m * v.density_scale * rho;
+                let power = emitted.as_ref().map(|(material, _)| m * cell_emission(material, grid, i - 1));
                 // Source centres lie inside the bounds, at least half a merged cell from the
                 // padded corner, so `g > 0` and truncation is the floor (and no libm call).
                 let g = start + x as f32 * sx;
@@ -421,6 +500,9 @@ fn deposit(v: &Volume, chain: &MipChain, lo: Vec3, h: f32, dims: UVec3, acc: &mu
                             let cell = &mut acc[j + dx];
                             cell[0] += m * w * wx;
                             cell[1] += m2 * w * wx;
+                            if let (Some(p), Some((_, e))) = (power, emitted.as_mut()) {
+                                e[j + dx] += p * (w * wx);
+                            }
                         }
                     }
                 }
@@ -457,6 +539,37 @@ mod tests {
             assert!((a - b).abs() < 1e-4 * a, "{cells} cells: mass {b} vs {a}");
             m.validate().unwrap();
         }
+    }
+
+    /// Temperature-mapped instances merge into one grid whose emitted power `Σ ρ·Ie·V` is the
+    /// sources' (the map applied at the source cells), drawn with the derived absorbing-emissive
+    /// material; the automatic merge leaves them alone.
+    #[test]
+    fn merging_keeps_the_emitted_power() {
+        let s = test_scenes::glowing_boxes(300, 32, 32);
+        s.validate().unwrap();
+        let power = |scene: &Scene| -> f64 {
+            scene
+                .volumes
+                .iter()
+                .map(|v| {
+                    let (g, m) = (scene.grid_of(v), scene.material_of(v));
+                    let cell = f64::from(v.transform.cell_size(g.dims()).element_product() * v.density_scale);
+                    (0..g.len())
+                        .map(|i| f64::from(g.density()[i] * cell_emission(m, g, i).element_sum()) * cell)
+                        .sum::<f64>()
+                })
+                .sum()
+        };
+        let (m, stats) = merge_instances(&s, &MergeSettings::with_cells(32)).unwrap();
+        assert_eq!((stats.groups, stats.instances, m.volumes.len()), (1, 300, 1));
+        m.validate().unwrap();
+        let merged = &m.volumes[0];
+        assert_eq!(m.material_of(merged).kind, MaterialKind::AbsorbingEmissive);
+        assert!(m.grid_of(merged).emission().is_some() && m.grid_of(merged).temperature().is_none());
+        let (a, b) = (power(&s), power(&m));
+        assert!(a > 0.0 && (a - b).abs() < 1e-4 * a, "power {b} vs {a}");
+        assert_eq!(auto_merge(&s, [32, 32]), None, "the automatic merge leaves emitters alone");
     }
 
     #[test]

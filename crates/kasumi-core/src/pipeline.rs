@@ -424,7 +424,7 @@ const BYTES_PER_TI: u64 = 2;
 ///
 /// With `settings.merge`, each group that instance merging would merge counts as its merged
 /// grid ([`merge::planned`]): 8 B a cell of density and occupancy and 8 B a cell per thread
-/// while it is built, every cell drawn at level 0, in place of the group's instances (a group that the
+/// while it is built (20 B and 20 B with an emission channel), every cell drawn at level 0, in place of the group's instances (a group that the
 /// merge then refuses for its clumping is drawn as instances, which this does not count).
 /// Frustum and occlusion culling only lower the peak, and are not counted; refinement below
 /// level 0 ([`crate::refine`]) is.
@@ -433,9 +433,13 @@ pub fn memory_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
     let lights = scene.lights.len() as u64;
     let mip = |bytes: u64| if settings.lod.is_some() { bytes + bytes / 7 } else { bytes };
     let threads = rayon::current_num_threads().max(1) as u64;
-    let merged: u64 = settings
-        .merge
-        .map_or(0, |m| merge::planned(scene, &m).iter().map(|p| p.dims.as_u64vec3().element_product()).sum());
+    // Merged cells, weighted by their bytes over 8 (density and occupancy; an emission channel).
+    let merged: u64 = settings.merge.map_or(0, |m| {
+        merge::planned(scene, &m)
+            .iter()
+            .map(|p| p.dims.as_u64vec3().element_product() * if p.emits { 20 } else { 8 } / 8)
+            .sum()
+    });
     let grids: u64 = scene
         .grids
         .iter()

@@ -35,18 +35,23 @@ pub fn emission_at(material: &Material, grid: &Grid, u: Vec3) -> Vec3 {
         return material.emission;
     }
     let rho = grid.density();
-    let cell_ie = |i: usize| {
-        let e = grid.emission().map_or(Vec3::ONE, |e| e[i]);
-        match &material.kind {
-            MaterialKind::Temperature { map } => e * map.eval(grid.temperature().map_or(0.0, |t| t[i])),
-            _ => e,
-        }
-    };
     let weight = trilinear(grid.dims(), u, |i| rho[i]);
     if weight <= 0.0 {
         return Vec3::ZERO;
     }
-    material.emission * trilinear(grid.dims(), u, |i| cell_ie(i) * rho[i]) / weight
+    material.emission * trilinear(grid.dims(), u, |i| cell_emission(material, grid, i) * rho[i]) / weight
+}
+
+/// Cell `i`'s per-voxel emission factor, before the material's `emission`: the grid's emission
+/// channel (or 1) times, for [`MaterialKind::Temperature`], the temperature map of its
+/// temperature channel.
+#[must_use]
+pub fn cell_emission(material: &Material, grid: &Grid, i: usize) -> Vec3 {
+    let e = grid.emission().map_or(Vec3::ONE, |e| e[i]);
+    match &material.kind {
+        MaterialKind::Temperature { map } => e * map.eval(grid.temperature().map_or(0.0, |t| t[i])),
+        _ => e,
+    }
 }
 
 /// The source per unit extinction `J` (for absorbing materials) given the emission `ie`,

@@ -48,12 +48,12 @@ use crate::error::ModelError;
 use crate::light_pass::{self, LightPassSettings};
 use crate::lit::LitScene;
 use crate::lod::{LightLevels, Lod, LodSettings};
-use crate::merge::{MergeSettings, MergeStats, merge_instances};
+use crate::merge::{MergeSettings, MergeStats, derived_materials, merge_instances};
 use crate::occlusion::OcclusionSettings;
 use crate::pipeline::{SplatSettings, StageTimes};
 use crate::progress::{NoProgress, Progress};
 use crate::refine::{self, RefineCache, RefineSettings, RefineStats};
-use crate::scene::{AttenuationCurve, Camera, Light, Material, Scene, View};
+use crate::scene::{AttenuationCurve, Camera, Light, Material, MaterialKind, Scene, View};
 use crate::splat::{Compositing, SplatStream};
 use crate::view_pass::{SourcePart, ViewPass};
 
@@ -241,16 +241,20 @@ impl Instances {
     }
 }
 
-/// What a merged scene depends on: the instances and the merge settings.
+/// What a merged scene depends on: the instances, the merge settings and the temperature maps
+/// (whose colours merged grids hold).
 #[derive(Clone, Debug, PartialEq)]
 struct MergeKey {
     settings: MergeSettings,
     instances: Instances,
+    maps: Vec<Material>,
 }
 
 impl MergeKey {
     fn of(scene: &Scene, settings: MergeSettings) -> Self {
-        Self { settings, instances: Instances::of(scene) }
+        let maps =
+            scene.materials.iter().filter(|m| matches!(m.kind, MaterialKind::Temperature { .. })).cloned().collect();
+        Self { settings, instances: Instances::of(scene), maps }
     }
 }
 
@@ -364,6 +368,7 @@ impl Stages {
             }
         };
         copy_edits(&mut merged.1, scene);
+        merged.1.materials.extend(derived_materials(&scene.materials));
         // The merged grids are the last volumes of the merged scene.
         let merged_grids = self.merge_stats.groups;
         let ran = self.update_refined(&merged.1, size, settings, hold_levels, progress, merged_grids);

@@ -25,7 +25,8 @@ use glam::{Quat, UVec3, Vec3};
 
 use crate::procedural;
 use crate::scene::{
-    AttenuationCurve, Camera, Film, Grid, Light, Material, MaterialKind, Phase, Projection, Scene, Transform, Volume,
+    AttenuationCurve, Camera, Film, Grid, Light, Material, MaterialKind, Phase, Projection, Scene, TemperatureMap,
+    Transform, Volume,
 };
 
 /// The eight validation scenes of the module table, by name, at `width × height`: the set the
@@ -270,6 +271,20 @@ pub fn asymmetric_two_lights(width: u32, height: u32) -> Scene {
         irradiance: Vec3::new(2.0, 1.6, 1.1),
     });
     s.lights.push(Light::Point { position: Vec3::new(0.9, -0.7, 0.9), intensity: Vec3::new(0.4, 0.6, 1.0) });
+    s
+}
+
+/// [`many_boxes`] glowing: the spheres' cells carry temperatures of 1200–2400 K under a
+/// temperature-mapped material (an explosion's particles in miniature).
+#[must_use]
+pub fn glowing_boxes(count: usize, width: u32, height: u32) -> Scene {
+    let mut s = many_boxes(count, width, height);
+    let g = &s.grids[0];
+    let kelvin = (0..g.len()).map(|i| 1200.0 + 150.0 * (i % 9) as f32).collect();
+    s.grids[0] = Arc::new(Grid::clone(g).with_temperature(kelvin).expect("valid temperatures"));
+    let map = TemperatureMap { ignition_kelvin: 1000.0, peak_kelvin: 2000.0, intensity: 3.0 };
+    s.materials[0].kind = MaterialKind::Temperature { map };
+    s.materials[0].emission = Vec3::ONE;
     s
 }
 

@@ -547,6 +547,26 @@ fn merged_stages_match_a_direct_render_and_keep_the_merge() {
     assert_matches_direct(&s, &mut stages, &s.settings);
 }
 
+/// Merged glowing particles keep their derived absorbing-emissive material through the stages'
+/// edits, and an edit of the temperature map (whose colours the merged grid holds) merges anew.
+#[test]
+fn merged_emitters_follow_edits_of_their_temperature_map() {
+    let mut s = ViewerState::new(test_scenes::glowing_boxes(200, 96, 72), None).expect("valid");
+    let merged = SplatSettings { merge: Some(kasumi_core::merge::MergeSettings::with_cells(24)), ..s.settings };
+    let mut stages = cpu_stages();
+    stages.update(&s.scene, [96, 72], &merged, false).unwrap();
+    assert_matches_direct(&s, &mut stages, &merged);
+    let before = stages.composite().expect("composites").clone();
+    if let kasumi_core::scene::MaterialKind::Temperature { map } = &mut s.scene.materials[0].kind {
+        map.intensity *= 2.0;
+    }
+    let ran = stages.update(&s.scene, [96, 72], &merged, false).unwrap();
+    assert!(ran.view, "{ran:?}");
+    assert_matches_direct(&s, &mut stages, &merged);
+    let e = rel_l2(stages.composite().expect("composites"), &before).expect("comparable");
+    assert!(e > 0.1, "a brighter map brightens the merged glow: relL2 {e}");
+}
+
 /// The viewer opens on the paper's cloud, merged (its 308 M voxels would be 150 M splats).
 #[test]
 fn the_default_scene_is_the_papers_cloud_and_opens_merged() {
