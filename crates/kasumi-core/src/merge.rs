@@ -239,40 +239,53 @@ pub const AUTO_MAX_CELLS: u32 = 512;
 
 /// The merge a one-shot render of `scene` at `size` pixels should use, or `None` when merging
 /// would not draw less. For the group of the most instances (groups of at least 16 instances,
-/// as [`MergeSettings::with_cells`], that emit nothing per cell: merged, the explosion is 6.5–6.9%
-/// from the reference on its Table 1 tiles at 160×120 and 500×424, against 3.7% and 2.9%
-/// unmerged), the merged cells are about one pixel where the group is
+/// as [`MergeSettings::with_cells`]), the merged cells are about one pixel where the group is
 /// nearest the camera (the finest the view resolves), no finer than the instances' own cells
 /// and at most [`AUTO_MAX_CELLS`] along its longest axis. It merges only if the merged grid has
 /// fewer than half the group's level-0 cells, and leaves groups clumped above
-/// [`AUTO_MAX_CLUMPING`] alone (decided when merging, [`MergeStats::refused`]).
+/// [`AUTO_MAX_CLUMPING`] alone (decided when merging, [`MergeStats::refused`]). A group that
+/// emits per cell is a candidate only where the view does not resolve its cells (a pixel at
+/// least as wide as them where it is nearest): merged at its own cells, the explosion at
+/// 500×424 is 3.34% from the reference on its Table 1 tiles against 2.92% unmerged (its cells
+/// wider than the pixels there), and at 160×120 1.40% against 3.68%; both views resolve its
+/// nearest cells, so neither merges by itself.
 #[must_use]
 pub fn auto_merge(scene: &Scene, size: [u32; 2]) -> Option<MergeSettings> {
     let min_instances = 16;
-    let group = groups(scene, min_instances).into_iter().filter(|g| !emits(scene, g)).max_by_key(Vec::len)?;
-    let bounds = group.iter().fold(Aabb::EMPTY, |b, &i| b.union(scene.volume_bounds(i)));
-    let extent = (bounds.max - bounds.min).max_element();
-    let finest = group
-        .iter()
-        .map(|&i| {
-            let v = &scene.volumes[i];
-            v.transform.cell_size(scene.grid_of(v).dims()).min_element()
-        })
-        .fold(f32::INFINITY, f32::min);
     let view = scene.camera.view(size[0], size[1]);
-    // The world size of a pixel at the group's nearest depth (the eye inside or behind the
-    // bounds: as fine as the instances' cells).
-    let pixel = if view.orthographic {
-        2.0 * view.half_extent / view.height as f32
-    } else {
-        let near =
-            bounds.corners().map(|c| (c - view.position).dot(view.forward)).into_iter().fold(f32::INFINITY, f32::min);
-        2.0 * view.half_extent * near.max(0.0) / view.height as f32
-    };
-    let source_cells = (extent / finest).ceil();
-    let wanted = if pixel > 0.0 { (extent / pixel).ceil() } else { source_cells };
-    let cells = wanted.min(source_cells).clamp(16.0, AUTO_MAX_CELLS as f32) as u32;
-    let h = extent / cells as f32;
+    let mut groups = groups(scene, min_instances);
+    groups.sort_by_key(|g| std::cmp::Reverse(g.len()));
+    let (group, cells, h) = groups.iter().find_map(|group| {
+        let bounds = group.iter().fold(Aabb::EMPTY, |b, &i| b.union(scene.volume_bounds(i)));
+        let extent = (bounds.max - bounds.min).max_element();
+        let finest = group
+            .iter()
+            .map(|&i| {
+                let v = &scene.volumes[i];
+                v.transform.cell_size(scene.grid_of(v).dims()).min_element()
+            })
+            .fold(f32::INFINITY, f32::min);
+        // The world size of a pixel at the group's nearest depth (the eye inside or behind the
+        // bounds: as fine as the instances' cells).
+        let pixel = if view.orthographic {
+            2.0 * view.half_extent / view.height as f32
+        } else {
+            let near = bounds
+                .corners()
+                .map(|c| (c - view.position).dot(view.forward))
+                .into_iter()
+                .fold(f32::INFINITY, f32::min);
+            2.0 * view.half_extent * near.max(0.0) / view.height as f32
+        };
+        let source_cells = (extent / finest).ceil();
+        let wanted = if pixel > 0.0 { (extent / pixel).ceil() } else { source_cells };
+        if wanted > source_cells && emits(scene, group) {
+            return None;
+        }
+        let cells = wanted.min(source_cells).clamp(16.0, AUTO_MAX_CELLS as f32) as u32;
+        Some((group, cells, extent / cells as f32))
+    })?;
+    let bounds = group.iter().fold(Aabb::EMPTY, |b, &i| b.union(scene.volume_bounds(i)));
     let merged_cells = ((bounds.max - bounds.min) / h + 2.0).ceil().element_product();
     let instance_cells: f64 =
         group.iter().map(|&i| scene.grid_of(&scene.volumes[i]).dims().element_product() as f64).sum();
@@ -451,7 +464,7 @@ fn deposit(
     h: f32,
     dims: UVec3,
     acc: &mut [[f32; 2]],
-    mut emitted: Option<(&Material, &mut [Vec3])>,
+    emitted: Option<(&Material, &mut [Vec3])>,
 ) {
     let fine = v.transform.cell_size(chain.levels()[0].dims());
     // Emitters from level 0: a coarser level averages the temperature, and the map of the
@@ -471,6 +484,46 @@ fn deposit(
     // The padding keeps every corner inside; the clamp only guards rounding at the edges.
     let last = (dims.as_ivec3() - 2).max(glam::IVec3::ZERO);
     let (row, slab) = (dims.x as usize, (dims.x * dims.y) as usize);
+    // Adds mass `m`, second moment `m2` and power at merged-cell coordinates `g`, trilinearly.
+    // Points lie inside the bounds, at least half a merged cell from the padded corner, so
+    // `g > 0` and truncation is the floor (and no libm call).
+    let (material, mut powers) = emitted.map_or((None, None), |(m, e)| (Some(m), Some(e)));
+    let mut add_point = |g: Vec3, m: f32, m2: f32, power: Option<Vec3>| {
+        let base = g.as_ivec3();
+        let f = g - base.as_vec3();
+        let b = base.clamp(glam::IVec3::ZERO, last).as_uvec3();
+        let i0 = (b.z as usize * dims.y as usize + b.y as usize) * row + b.x as usize;
+        let (wx, wy, wz) = ([1.0 - f.x, f.x], [1.0 - f.y, f.y], [1.0 - f.z, f.z]);
+        for (dz, wz) in wz.into_iter().enumerate() {
+            for (dy, wy) in wy.into_iter().enumerate() {
+                let j = i0 + dz * slab + dy * row;
+                let w = wz * wy;
+                for (dx, wx) in wx.into_iter().enumerate() {
+                    let cell = &mut acc[j + dx];
+                    cell[0] += m * w * wx;
+                    cell[1] += m2 * w * wx;
+                    if let (Some(p), Some(e)) = (power, powers.as_mut()) {
+                        e[j + dx] += p * (w * wx);
+                    }
+                }
+            }
+        }
+    };
+    // A source cell wider than a merged cell would put its mass on the merged cells around its
+    // centre only, leaving the ones between source centres empty (a comb of holes): it is
+    // spread over its own extent instead, as `k` points a side at the centres of its `k³`
+    // sub-cells (`k` = its extent in merged cells, rounded up, at most 8).
+    let points = |a: Vec3| (a.length().ceil() as i32).clamp(1, 8);
+    let (kx, ky, kz) = (points(sx), points(sy), points(sz));
+    let sub: Vec<Vec3> = if kx * ky * kz == 1 {
+        Vec::new()
+    } else {
+        let at = |j: i32, k: i32| (j as f32 + 0.5) / k as f32 - 0.5;
+        (0..kz)
+            .flat_map(|z| (0..ky).flat_map(move |y| (0..kx).map(move |x| (x, y, z))))
+            .map(|(x, y, z)| at(x, kx) * sx + at(y, ky) * sy + at(z, kz) * sz)
+            .collect()
+    };
     let mut i = 0;
     for z in 0..gd.z {
         for y in 0..gd.y {
@@ -483,27 +536,14 @@ fn deposit(
                 }
                 let m = k * rho;
                 let m2 = m * v.density_scale * rho;
-                let power = emitted.as_ref().map(|(material, _)| m * cell_emission(material, grid, i - 1));
-                // Source centres lie inside the bounds, at least half a merged cell from the
-                // padded corner, so `g > 0` and truncation is the floor (and no libm call).
-                let g = start + x as f32 * sx;
-                let base = g.as_ivec3();
-                let f = g - base.as_vec3();
-                let b = base.clamp(glam::IVec3::ZERO, last).as_uvec3();
-                let i0 = (b.z as usize * dims.y as usize + b.y as usize) * row + b.x as usize;
-                let (wx, wy, wz) = ([1.0 - f.x, f.x], [1.0 - f.y, f.y], [1.0 - f.z, f.z]);
-                for (dz, wz) in wz.into_iter().enumerate() {
-                    for (dy, wy) in wy.into_iter().enumerate() {
-                        let j = i0 + dz * slab + dy * row;
-                        let w = wz * wy;
-                        for (dx, wx) in wx.into_iter().enumerate() {
-                            let cell = &mut acc[j + dx];
-                            cell[0] += m * w * wx;
-                            cell[1] += m2 * w * wx;
-                            if let (Some(p), Some((_, e))) = (power, emitted.as_mut()) {
-                                e[j + dx] += p * (w * wx);
-                            }
-                        }
+                let power = material.map(|material| m * cell_emission(material, grid, i - 1));
+                let centre = start + x as f32 * sx;
+                if sub.is_empty() {
+                    add_point(centre, m, m2, power);
+                } else {
+                    let n = sub.len() as f32;
+                    for &o in &sub {
+                        add_point(centre + o, m / n, m2 / n, power.map(|p| p / n));
                     }
                 }
             }
@@ -543,7 +583,7 @@ mod tests {
 
     /// Temperature-mapped instances merge into one grid whose emitted power `Σ ρ·Ie·V` is the
     /// sources' (the map applied at the source cells), drawn with the derived absorbing-emissive
-    /// material; the automatic merge leaves them alone.
+    /// material; the automatic merge merges them only where the view does not resolve their cells.
     #[test]
     fn merging_keeps_the_emitted_power() {
         let s = test_scenes::glowing_boxes(300, 32, 32);
@@ -569,7 +609,8 @@ mod tests {
         assert!(m.grid_of(merged).emission().is_some() && m.grid_of(merged).temperature().is_none());
         let (a, b) = (power(&s), power(&m));
         assert!(a > 0.0 && (a - b).abs() < 1e-4 * a, "power {b} vs {a}");
-        assert_eq!(auto_merge(&s, [32, 32]), None, "the automatic merge leaves emitters alone");
+        assert_eq!(auto_merge(&s, [4096, 4096]), None, "a view that resolves the glowing cells: not merged");
+        assert!(auto_merge(&s, [32, 32]).is_some(), "one that does not: merged");
     }
 
     #[test]
