@@ -314,7 +314,8 @@ pub struct Plan {
     pub instances: Vec<usize>,
     /// The merged grid's dims.
     pub dims: UVec3,
-    /// Source cells deposited on it: each instance's at the mip level it is read from.
+    /// Points deposited on it: each instance's cells at the mip level it is read from, `k³` a
+    /// cell for cells `k` merged cells wide.
     pub deposits: u64,
     /// True when it carries an emission channel (12 B a cell more, and as much a thread while
     /// it is built).
@@ -338,7 +339,10 @@ pub fn planned(scene: &Scene, settings: &MergeSettings) -> Vec<Plan> {
                     // The level `deposit` reads: the coarsest whose cells are at most `h`.
                     let coarsest = if emits { 0 } else { MERGE_LEVELS };
                     let level = lod::view_level(h, v.transform.cell_size(fine).max_element(), 1.0, coarsest);
-                    (0..level).fold(fine, |d, _| (d + 1) / 2).as_u64vec3().element_product()
+                    let dims = (0..level).fold(fine, |d, _| (d + 1) / 2);
+                    // Cells wider than `h` deposit `k³` points (`deposit`).
+                    let k = (v.transform.cell_size(dims) / h).ceil().clamp(Vec3::ONE, Vec3::splat(8.0));
+                    dims.as_u64vec3().element_product() * k.element_product() as u64
                 })
                 .sum();
             Plan { instances, dims, deposits, emits }
