@@ -863,7 +863,7 @@ fn render_splat(
     let voxels = scene.voxel_count();
     if settings.merge.is_none() && voxels > LARGE_SCENE_VOXELS {
         eprintln!(
-            "kasumi: {}: {:.0} M voxels at level 0 drawn one by one (nothing the automatic merge merges, or --merge off): this can take many minutes; --quality low draws them coarser, and --merge CELLS merges emitting particles too (faster, less accurate: docs/lod.md §5)",
+            "kasumi: {}: {:.0} M voxels at level 0 drawn one by one (nothing to merge, or --merge off): this can take many minutes; --quality low draws them coarser",
             args.scene.display(),
             voxels as f64 / 1e6
         );

@@ -243,49 +243,34 @@ pub const AUTO_MAX_CELLS: u32 = 512;
 /// nearest the camera (the finest the view resolves), no finer than the instances' own cells
 /// and at most [`AUTO_MAX_CELLS`] along its longest axis. It merges only if the merged grid has
 /// fewer than half the group's level-0 cells, and leaves groups clumped above
-/// [`AUTO_MAX_CLUMPING`] alone (decided when merging, [`MergeStats::refused`]). A group that
-/// emits per cell is a candidate only where the view does not resolve its cells (a pixel at
-/// least as wide as them where it is nearest): merged at its own cells, the explosion at
-/// 500×424 is 3.34% from the reference on its Table 1 tiles against 2.92% unmerged (its cells
-/// wider than the pixels there), and at 160×120 1.40% against 3.68%; both views resolve its
-/// nearest cells, so neither merges by itself.
+/// [`AUTO_MAX_CLUMPING`] alone (decided when merging, [`MergeStats::refused`]).
 #[must_use]
 pub fn auto_merge(scene: &Scene, size: [u32; 2]) -> Option<MergeSettings> {
     let min_instances = 16;
-    let view = scene.camera.view(size[0], size[1]);
-    let mut groups = groups(scene, min_instances);
-    groups.sort_by_key(|g| std::cmp::Reverse(g.len()));
-    let (group, cells, h) = groups.iter().find_map(|group| {
-        let bounds = group.iter().fold(Aabb::EMPTY, |b, &i| b.union(scene.volume_bounds(i)));
-        let extent = (bounds.max - bounds.min).max_element();
-        let finest = group
-            .iter()
-            .map(|&i| {
-                let v = &scene.volumes[i];
-                v.transform.cell_size(scene.grid_of(v).dims()).min_element()
-            })
-            .fold(f32::INFINITY, f32::min);
-        // The world size of a pixel at the group's nearest depth (the eye inside or behind the
-        // bounds: as fine as the instances' cells).
-        let pixel = if view.orthographic {
-            2.0 * view.half_extent / view.height as f32
-        } else {
-            let near = bounds
-                .corners()
-                .map(|c| (c - view.position).dot(view.forward))
-                .into_iter()
-                .fold(f32::INFINITY, f32::min);
-            2.0 * view.half_extent * near.max(0.0) / view.height as f32
-        };
-        let source_cells = (extent / finest).ceil();
-        let wanted = if pixel > 0.0 { (extent / pixel).ceil() } else { source_cells };
-        if wanted > source_cells && emits(scene, group) {
-            return None;
-        }
-        let cells = wanted.min(source_cells).clamp(16.0, AUTO_MAX_CELLS as f32) as u32;
-        Some((group, cells, extent / cells as f32))
-    })?;
+    let group = groups(scene, min_instances).into_iter().max_by_key(Vec::len)?;
     let bounds = group.iter().fold(Aabb::EMPTY, |b, &i| b.union(scene.volume_bounds(i)));
+    let extent = (bounds.max - bounds.min).max_element();
+    let finest = group
+        .iter()
+        .map(|&i| {
+            let v = &scene.volumes[i];
+            v.transform.cell_size(scene.grid_of(v).dims()).min_element()
+        })
+        .fold(f32::INFINITY, f32::min);
+    let view = scene.camera.view(size[0], size[1]);
+    // The world size of a pixel at the group's nearest depth (the eye inside or behind the
+    // bounds: as fine as the instances' cells).
+    let pixel = if view.orthographic {
+        2.0 * view.half_extent / view.height as f32
+    } else {
+        let near =
+            bounds.corners().map(|c| (c - view.position).dot(view.forward)).into_iter().fold(f32::INFINITY, f32::min);
+        2.0 * view.half_extent * near.max(0.0) / view.height as f32
+    };
+    let source_cells = (extent / finest).ceil();
+    let wanted = if pixel > 0.0 { (extent / pixel).ceil() } else { source_cells };
+    let cells = wanted.min(source_cells).clamp(16.0, AUTO_MAX_CELLS as f32) as u32;
+    let h = extent / cells as f32;
     let merged_cells = ((bounds.max - bounds.min) / h + 2.0).ceil().element_product();
     let instance_cells: f64 =
         group.iter().map(|&i| scene.grid_of(&scene.volumes[i]).dims().element_product() as f64).sum();
@@ -516,18 +501,43 @@ fn deposit(
     // A source cell wider than a merged cell would put its mass on the merged cells around its
     // centre only, leaving the ones between source centres empty (a comb of holes): it is
     // spread over its own extent instead, as `k` points a side at the centres of its `k³`
-    // sub-cells (`k` = its extent in merged cells, rounded up, at most 8).
+    // sub-cells (`k` = its extent in merged cells, rounded up, at most 8), each weighted by the
+    // source's trilinear field there (what its splats draw), so that the cell's mass keeps the
+    // field's slope across it rather than a box.
     let points = |a: Vec3| (a.length().ceil() as i32).clamp(1, 8);
     let (kx, ky, kz) = (points(sx), points(sy), points(sz));
-    let sub: Vec<Vec3> = if kx * ky * kz == 1 {
+    let sub: Vec<(Vec3, Vec3)> = if kx * ky * kz == 1 {
         Vec::new()
     } else {
         let at = |j: i32, k: i32| (j as f32 + 0.5) / k as f32 - 0.5;
         (0..kz)
             .flat_map(|z| (0..ky).flat_map(move |y| (0..kx).map(move |x| (x, y, z))))
-            .map(|(x, y, z)| at(x, kx) * sx + at(y, ky) * sy + at(z, kz) * sz)
+            .map(|(x, y, z)| {
+                let o = Vec3::new(at(x, kx), at(y, ky), at(z, kz));
+                (o.x * sx + o.y * sy + o.z * sz, o)
+            })
             .collect()
     };
+    // The source's trilinear field at cell `c` offset by `o` (cell units, |o| < ½), 0 outside.
+    let rho_at = |c: glam::IVec3| {
+        if c.cmplt(glam::IVec3::ZERO).any() || c.cmpge(gd.as_ivec3()).any() {
+            0.0
+        } else {
+            d[((c.z as u32 * gd.y + c.y as u32) * gd.x + c.x as u32) as usize]
+        }
+    };
+    let field = |c: glam::IVec3, o: Vec3| {
+        let step = glam::IVec3::new(o.x.signum() as i32, o.y.signum() as i32, o.z.signum() as i32);
+        let a = o.abs();
+        let mut sum = 0.0;
+        for corner in 0..8 {
+            let pick = glam::IVec3::new(corner & 1, (corner >> 1) & 1, corner >> 2);
+            let w = Vec3::select(pick.cmpeq(glam::IVec3::ZERO), Vec3::ONE - a, a).element_product();
+            sum += w * rho_at(c + pick * step);
+        }
+        sum
+    };
+    let mut weights = vec![0.0f32; sub.len()];
     let mut i = 0;
     for z in 0..gd.z {
         for y in 0..gd.y {
@@ -545,9 +555,16 @@ fn deposit(
                 if sub.is_empty() {
                     add_point(centre, m, m2, power);
                 } else {
+                    // The cell's mass, shaped within it by the trilinear field the splats draw.
+                    let c = glam::IVec3::new(x as i32, y as i32, z as i32);
+                    for (w, &(_, o)) in weights.iter_mut().zip(&sub) {
+                        *w = field(c, o).max(0.0);
+                    }
+                    let total: f32 = weights.iter().sum();
                     let n = sub.len() as f32;
-                    for &o in &sub {
-                        add_point(centre + o, m / n, m2 / n, power.map(|p| p / n));
+                    for (&w, &(g, _)) in weights.iter().zip(&sub) {
+                        let w = if total > 0.0 { w / total } else { 1.0 / n };
+                        add_point(centre + g, m * w, m2 * w, power.map(|p| p * w));
                     }
                 }
             }
@@ -587,7 +604,7 @@ mod tests {
 
     /// Temperature-mapped instances merge into one grid whose emitted power `Σ ρ·Ie·V` is the
     /// sources' (the map applied at the source cells), drawn with the derived absorbing-emissive
-    /// material; the automatic merge merges them only where the view does not resolve their cells.
+    /// material, also by the automatic merge.
     #[test]
     fn merging_keeps_the_emitted_power() {
         let s = test_scenes::glowing_boxes(300, 32, 32);
@@ -613,8 +630,35 @@ mod tests {
         assert!(m.grid_of(merged).emission().is_some() && m.grid_of(merged).temperature().is_none());
         let (a, b) = (power(&s), power(&m));
         assert!(a > 0.0 && (a - b).abs() < 1e-4 * a, "power {b} vs {a}");
-        assert_eq!(auto_merge(&s, [4096, 4096]), None, "a view that resolves the glowing cells: not merged");
-        assert!(auto_merge(&s, [32, 32]).is_some(), "one that does not: merged");
+        assert!(auto_merge(&s, [32, 32]).is_some(), "the automatic merge takes emitters too");
+    }
+
+    /// Source cells about 2.4 merged cells wide are spread over their extent: every merged
+    /// cell well inside the boxes holds density (deposited at the source centres alone, the
+    /// merged cells between them stay empty), and the mass is kept.
+    #[test]
+    fn wide_source_cells_leave_no_holes() {
+        let mut s = test_scenes::many_boxes(16, 32, 32);
+        s.grids[0] = Arc::new(Grid::try_new(UVec3::splat(4), vec![1.0; 64]).unwrap());
+        for v in &mut s.volumes {
+            v.transform = Transform::centred(Vec3::ZERO, Vec3::ONE, glam::Quat::IDENTITY);
+        }
+        let (m, stats) = merge_instances(&s, &MergeSettings::with_cells(12)).unwrap();
+        assert_eq!(stats.groups, 1);
+        let (a, b) = (mass(&s), mass(&m));
+        assert!((a - b).abs() < 1e-4 * a, "mass {b} vs {a}");
+        let v = &m.volumes[0];
+        let g = m.grid_of(v);
+        let mut inside = 0;
+        for (i, &d) in g.density().iter().enumerate() {
+            let c = crate::lit::cell_coords(g.dims(), i as u32);
+            let x = v.transform.to_world(cell_centre(g.dims(), c));
+            if x.abs().max_element() < 0.4 {
+                inside += 1;
+                assert!(d > 0.0, "an empty merged cell at {x} inside the boxes");
+            }
+        }
+        assert!(inside > 200, "{inside} merged cells inside");
     }
 
     #[test]
