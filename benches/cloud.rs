@@ -53,6 +53,20 @@ fn reduced_cloud() -> Scene {
     scene
 }
 
+/// One end-to-end frame of `scene`: the stream, then the CPU compositor.
+fn frame_cpu(scene: &Scene, settings: &SplatSettings, compositor: &mut CpuCompositor) -> Image {
+    let pipeline::StreamReport { view, stream, .. } = pipeline::splat_stream(scene, settings).expect("renders");
+    let mut image = Image::new(view.width, view.height);
+    compositor.composite(&view, &stream, settings.compositing, &mut image);
+    image
+}
+
+/// One end-to-end frame of `scene`: the stream, then kasumi-gpu's headless compositor.
+fn frame_gpu(scene: &Scene, settings: &SplatSettings, renderer: &mut HeadlessRenderer) -> Image {
+    let pipeline::StreamReport { view, stream, .. } = pipeline::splat_stream(scene, settings).expect("renders");
+    renderer.render(&view, &stream, settings.compositing).expect("composites")
+}
+
 fn cloud(c: &mut Criterion) {
     let scene = reduced_cloud();
     let settings = SplatSettings::default();
@@ -63,23 +77,13 @@ fn cloud(c: &mut Criterion) {
     });
     group.bench_function("end_to_end_cpu", |b| {
         let mut compositor = CpuCompositor::new(settings.tile);
-        b.iter(|| {
-            let pipeline::StreamReport { view, stream, .. } =
-                pipeline::splat_stream(&scene, &settings).expect("renders");
-            let mut image = Image::new(view.width, view.height);
-            compositor.composite(&view, &stream, settings.compositing, &mut image);
-            black_box(image)
-        });
+        b.iter(|| black_box(frame_cpu(&scene, &settings, &mut compositor)));
     });
     match GpuContext::new(&AdapterRequest::from_env()) {
         Ok(gpu) => {
             let mut renderer = HeadlessRenderer::new(gpu);
             group.bench_function("end_to_end_gpu", |b| {
-                b.iter(|| {
-                    let pipeline::StreamReport { view, stream, .. } =
-                        pipeline::splat_stream(&scene, &settings).expect("renders");
-                    black_box(renderer.render(&view, &stream, settings.compositing).expect("composites"))
-                });
+                b.iter(|| black_box(frame_gpu(&scene, &settings, &mut renderer)));
             });
         }
         Err(e) => eprintln!("cloud_301/end_to_end_gpu skipped: {e}"),
@@ -116,22 +120,11 @@ fn haze(c: &mut Criterion) {
     for (name, scene) in [("inside", &inside), ("outside", &outside)] {
         group.bench_function(format!("{name}_cpu"), |b| {
             let mut compositor = CpuCompositor::new(settings.tile);
-            b.iter(|| {
-                let pipeline::StreamReport { view, stream, .. } =
-                    pipeline::splat_stream(scene, &settings).expect("renders");
-                let mut image = Image::new(view.width, view.height);
-                compositor.composite(&view, &stream, settings.compositing, &mut image);
-                black_box(image)
-            });
+            b.iter(|| black_box(frame_cpu(scene, &settings, &mut compositor)));
         });
         if let Ok(renderer) = &mut gpu {
-            group.bench_function(format!("{name}_gpu"), |b| {
-                b.iter(|| {
-                    let pipeline::StreamReport { view, stream, .. } =
-                        pipeline::splat_stream(scene, &settings).expect("renders");
-                    black_box(renderer.render(&view, &stream, settings.compositing).expect("composites"))
-                });
-            });
+            group
+                .bench_function(format!("{name}_gpu"), |b| b.iter(|| black_box(frame_gpu(scene, &settings, renderer))));
         }
     }
     group.finish();

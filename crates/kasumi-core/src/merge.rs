@@ -518,7 +518,9 @@ fn deposit(
             })
             .collect()
     };
-    // The source's trilinear field at cell `c` offset by `o` (cell units, |o| < ½), 0 outside.
+    // The source's trilinear field at cell `c` offset by `o` (cell units, |o| < ½), 0 outside:
+    // `scene::volume::trilinear` with its neighbours known from the offset's signs, which here,
+    // at k³ points a cell, keeps the merge 1.5× faster (the explosion's: 6.2 s against 9.0–9.5 s).
     let rho_at = |c: glam::IVec3| {
         if c.cmplt(glam::IVec3::ZERO).any() || c.cmpge(gd.as_ivec3()).any() {
             0.0

@@ -200,41 +200,50 @@ pub fn splat_pixel_bounds(view: &View, basis: &CellBasis, splat: &Splat) -> Opti
     box_pixel_bounds(view, Vec3::from(splat.centre), basis.view_half_extent(view), basis.min_edge())
 }
 
+/// The image-plane rectangle `(lo, hi)` (`View::project`'s coordinates before pixels) of the
+/// part in front of the eye of the camera-space box of half-extents `half` about `c` (camera
+/// coordinates: right, up, forward). Over it `x/z` and `y/z` are monotone in each coordinate,
+/// so their extremes are at the corners: four divisions instead of eight projections. A box
+/// straddling the eye plane is cut there: a side that does not hold the eye's axis keeps its
+/// finite bound, over the far depth `z + half.z`, and one that does runs to infinity. `None`
+/// when the box lies wholly behind a perspective eye.
+#[must_use]
+pub fn camera_box_bounds(view: &View, c: Vec3, half: Vec3) -> Option<(Vec2, Vec2)> {
+    let (lo, hi) = (c.truncate() - half.truncate(), c.truncate() + half.truncate());
+    if view.orthographic {
+        return Some((lo, hi));
+    }
+    if c.z + half.z <= 0.0 {
+        return None;
+    }
+    let far = 1.0 / (c.z + half.z);
+    if c.z - half.z > 0.0 {
+        let near = 1.0 / (c.z - half.z);
+        return Some(((lo * near).min(lo * far), (hi * near).max(hi * far)));
+    }
+    let cut = |v: f32, inf: f32| if v * inf < 0.0 { v * far } else { inf };
+    Some((
+        Vec2::new(cut(lo.x, f32::NEG_INFINITY), cut(lo.y, f32::NEG_INFINITY)),
+        Vec2::new(cut(hi.x, f32::INFINITY), cut(hi.y, f32::INFINITY)),
+    ))
+}
+
 /// [`splat_pixel_bounds`] of a splat at `centre` whose support lies in the camera-space box of
 /// half-extents `half` ([`CellBasis::view_half_extent`]) and smallest cell edge `min_edge`
-/// (which decides its dilation). Over the part of the box in front of the eye, `x/z` and `y/z`
-/// are monotone in each coordinate, so their extremes are at the corners: four divisions
-/// instead of eight projections. A box straddling the eye plane is cut there: a side that does
-/// not contain the eye's axis keeps its finite bound, the far corner over `z + half.z`, so a
-/// near cell beside the eye covers the part of the image on its side instead of all of it. A
-/// dilated one gets the whole image: scaling an unbounded footprint about its centre moves its
-/// finite side too.
+/// (which decides its dilation): [`camera_box_bounds`] in pixels. A near cell beside the eye
+/// covers the part of the image on its side instead of all of it; a dilated one straddling
+/// the eye plane gets the whole image, since scaling an unbounded footprint about its centre
+/// moves its finite side too.
 #[must_use]
 pub(crate) fn box_pixel_bounds(view: &View, centre: Vec3, half: Vec3, min_edge: f32) -> Option<[u32; 4]> {
     let d = centre - view.position;
     let (x, y, z) = (d.dot(view.right), d.dot(view.up), d.dot(view.forward));
     let (w, h) = (view.width as f32, view.height as f32);
-    let (lo, hi) = if view.orthographic {
-        (Vec2::new(x - half.x, y - half.y), Vec2::new(x + half.x, y + half.y))
-    } else if z + half.z <= 0.0 {
-        return None;
+    let straddles = !view.orthographic && z - half.z <= 0.0;
+    let (lo, hi) = if straddles && z > 0.0 && min_edge < MIN_FOOTPRINT_PX * view.pixel_world_size(z) {
+        (Vec2::splat(f32::NEG_INFINITY), Vec2::splat(f32::INFINITY))
     } else {
-        let lo = Vec2::new(x - half.x, y - half.y);
-        let hi = Vec2::new(x + half.x, y + half.y);
-        let far = 1.0 / (z + half.z);
-        if z - half.z > 0.0 {
-            let near = 1.0 / (z - half.z);
-            ((lo * near).min(lo * far), (hi * near).max(hi * far))
-        } else if z > 0.0 && min_edge < MIN_FOOTPRINT_PX * view.pixel_world_size(z) {
-            (Vec2::splat(f32::NEG_INFINITY), Vec2::splat(f32::INFINITY))
-        } else {
-            // Depths reach 0+, where a side that holds the eye's axis runs to infinity.
-            let cut = |v: f32, inf: f32| if v * inf < 0.0 { v * far } else { inf };
-            (
-                Vec2::new(cut(lo.x, f32::NEG_INFINITY), cut(lo.y, f32::NEG_INFINITY)),
-                Vec2::new(cut(hi.x, f32::INFINITY), cut(hi.y, f32::INFINITY)),
-            )
-        }
+        camera_box_bounds(view, Vec3::new(x, y, z), half)?
     };
     // Image-plane units → pixels (y down), as `View::project`.
     let sx = 0.5 * w / (view.half_extent * view.aspect());

@@ -29,7 +29,7 @@ use std::num::NonZeroU64;
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec2, Vec3};
 use kasumi_core::scene::View;
-use kasumi_core::splat::{CellBasis, Compositing, MIN_FOOTPRINT_PX, Splat, SplatStream};
+use kasumi_core::splat::{CellBasis, Compositing, MIN_FOOTPRINT_PX, Splat, SplatStream, camera_box_bounds};
 
 use crate::error::{GpuError, checked};
 use crate::passes::{ShaderPipeline, colour_pass};
@@ -594,31 +594,15 @@ pub fn splat_polygon(view: &View, basis: &CellBasis, splat: &Splat) -> Option<[V
 /// half-extents `half` about `centre`: what the GPU draws for supports its polygon does not
 /// (straddling the eye plane, or reaching beyond 8 image half-sizes). A box straddling the eye
 /// plane is cut there: a side holding the eye's axis runs to the image's edge and the other is
-/// bounded over the far depth `z + half.z` (`kasumi_core::splat::splat_pixel_bounds` in
-/// floating point, grown by half a pixel against rounding). `None` when the box lies wholly
-/// behind the eye.
+/// bounded over the far depth `z + half.z` ([`camera_box_bounds`], as the CPU's
+/// `splat_pixel_bounds`, grown by half a pixel against rounding). `None` when the box lies
+/// wholly behind the eye.
 fn box_rect(view: &View, centre: Vec3, half: Vec3) -> Option<[Vec2; 2]> {
     let d = centre - view.position;
-    let (x, y, z) = (d.dot(view.right), d.dot(view.up), d.dot(view.forward));
+    let c = Vec3::new(d.dot(view.right), d.dot(view.up), d.dot(view.forward));
+    let (lo, hi) = camera_box_bounds(view, c, half)?;
     let half_image = Vec2::new(view.half_extent * view.aspect(), view.half_extent);
-    let (lo, hi) = (Vec2::new(x, y) - half.truncate(), Vec2::new(x, y) + half.truncate());
-    let (s_lo, s_hi) = if view.orthographic {
-        (lo, hi)
-    } else if z + half.z <= 0.0 {
-        return None;
-    } else {
-        let far = 1.0 / (z + half.z);
-        if z - half.z > 0.0 {
-            let near = 1.0 / (z - half.z);
-            ((lo * near).min(lo * far), (hi * near).max(hi * far))
-        } else {
-            (
-                Vec2::select(lo.cmpgt(Vec2::ZERO), lo * far, -half_image),
-                Vec2::select(hi.cmplt(Vec2::ZERO), hi * far, half_image),
-            )
-        }
-    };
-    let (s_lo, s_hi) = (s_lo.clamp(-half_image, half_image), s_hi.clamp(-half_image, half_image));
+    let (s_lo, s_hi) = (lo.clamp(-half_image, half_image), hi.clamp(-half_image, half_image));
     let size = Vec2::new(view.width as f32, view.height as f32);
     // Image plane → pixels, y down (`View::project`).
     let pixel = |s: Vec2| (Vec2::new(s.x, -s.y) / half_image + 1.0) * 0.5 * size;
