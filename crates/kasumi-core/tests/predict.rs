@@ -33,8 +33,9 @@ fn the_prediction_never_under_estimates_by_more_than_one_and_a_half() {
         ("camera in the blob".to_owned(), Param::CameraDistance.apply(&test_scenes::gaussian_blob(n, n), 0.1).unwrap()),
     ]);
     // A cloud of 400 spheres lit by a point light inside its bounds, in the gaps 2 and 8 cells
-    // from the nearest dense cell: surrounded by density, the light's error is far above the
-    // map's at the same distance from a single blob.
+    // from the nearest dense cell. Its spheres are a pixel or two across here, so most of its
+    // error is sub-pixel (under its directional light it is 24% off at 64×48);
+    // `splat_reference.rs` holds it at a film that resolves them.
     let cloud = test_scenes::many_boxes(400, n, 3 * n / 4);
     let b = cloud.bounds();
     for (at, cells) in

@@ -15,11 +15,14 @@ fn exact_transmittance(scene: &Scene, x: Vec3, light: &Light) -> f32 {
     let n = 2000;
     let dt = len / n as f32;
     let mut tau = 0.0f64;
+    // Each volume's support (its box grown by a cell), to skip the volumes a sample misses.
+    let supports: Vec<_> =
+        scene.volumes.iter().map(|v| v.transform.world_bounds(scene.grid_of(v).dims().as_vec3().recip())).collect();
     for k in 0..n {
         let p = x + dir * ((k as f32 + 0.5) * dt);
-        for v in &scene.volumes {
+        for (v, support) in scene.volumes.iter().zip(&supports) {
             let m = scene.material_of(v);
-            if !m.absorbs() {
+            if !m.absorbs() || p.cmplt(support.min).any() || p.cmpgt(support.max).any() {
                 continue;
             }
             let u = v.transform.to_local(p);
@@ -100,6 +103,20 @@ fn oblique_and_point_lights_match_the_model() {
         println!("{name}: mean |ΔT| {mean:.4}, max {max:.4}");
         assert!(mean < bound, "{name}: mean {mean}");
     }
+}
+
+/// A point light inside a cloud of 400 spheres, in a gap 2 cells from the nearest density (the
+/// cloud of `tests/predict.rs`): its texels must resolve the spheres across the whole cloud,
+/// not only next to the light, or the shadows alias.
+#[test]
+fn a_point_light_inside_a_cloud_matches_the_model() {
+    let mut s = test_scenes::many_boxes(400, 64, 48);
+    let b = s.bounds();
+    let p = b.min + (b.max - b.min) * Vec3::new(0.305_211, 0.587_581, 0.507_361);
+    s.lights = vec![Light::Point { position: p, intensity: Vec3::ONE }];
+    let (mean, max) = errors(&s, &LightPassSettings::default(), 41);
+    println!("cloud lit from inside: mean |ΔT| {mean:.4}, max {max:.4}");
+    assert!(mean < 0.02, "mean {mean}");
 }
 
 #[test]

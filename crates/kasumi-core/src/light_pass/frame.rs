@@ -342,9 +342,9 @@ mod tests {
     use crate::kernel::tent3_line_integral;
     use crate::test_scenes::SplitMix64;
 
-    /// A light inside the boxes gets texels `texel` wide at `near`, the nearest density's
-    /// distance, however far that is inside them; the boxes' distance (0) alone would size them
-    /// at one texel from the light.
+    /// A light inside the boxes gets texels `texel` wide at `near` (where the pass wants them:
+    /// at a quantile of the density's distances), however far that is inside them; the boxes'
+    /// distance (0) alone would size them at one texel from the light.
     #[test]
     fn texels_inside_the_boxes_are_sized_at_the_nearest_density() {
         let boxes = [(Vec3::ZERO, [Vec3::X, Vec3::Y, Vec3::Z])];

@@ -49,9 +49,10 @@
 //! the volumes' supports. Point lights: one perspective buffer when the scene lies within 60°
 //! of the axis towards it, else a cube of six faces; `Li = I/r²` is applied by the view pass.
 //! The texel is the smallest cell edge divided by [`BufferResolution::Auto`]'s
-//! `texels_per_cell` (for point lights at the distance of the nearest non-empty cell, and at
-//! least `POINT_NEAR_CELLS` cells), or a fixed count per
-//! side; at most `max_side` texels per side, growing the texel beyond.
+//! `texels_per_cell` (for point lights, whose texels widen with the distance, at the distance
+//! within which `POINT_TEXEL_QUANTILE` of the non-empty cells lie, and at least
+//! `POINT_NEAR_CELLS` cells), or a fixed count per side; at most `max_side` texels per side,
+//! growing the texel beyond.
 //!
 //! Materials whose `J` does not depend on lights (emissive, absorbing-emissive, temperature)
 //! are not shaded here but, if absorbing, still cast shadows; non-absorbing emissive volumes
@@ -93,8 +94,8 @@ pub enum LightPassMode {
 /// Shadow buffer resolution.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum BufferResolution {
-    /// Texel = smallest cell edge / `texels_per_cell` (for point lights, at the distance of the
-    /// nearest non-empty cell).
+    /// Texel = smallest cell edge / `texels_per_cell` (for point lights, at the distance within
+    /// which a tenth of the non-empty cells lie).
     Auto {
         /// Texels per cell edge (1 by default).
         texels_per_cell: f32,
@@ -235,12 +236,24 @@ fn min_cell(sources: &[Source], active: &[usize]) -> f32 {
     active.iter().flat_map(|&i| sources[i].cell.map(Vec3::length)).fold(f32::INFINITY, f32::min)
 }
 
-/// A point light's texels are `texel` wide at the distance of the nearest density, or at this
-/// many of the finest cells where the density is nearer: at the light itself they would
-/// subtend a radian (a cube of 6×6 texels a face). On a cloud lit from 2 cells of its density
-/// (`crates/kasumi-core/tests/predict.rs`, 2026-12-22): 52% relL2 without this bound, 27% with
-/// it, as from 8 cells.
+/// A point light's texels are `texel` wide at the distance within which this share of the
+/// non-empty cells lie. A perspective texel widens with the distance, so sized at the nearest
+/// density it undersamples everything farther: from inside a cloud the cloud's middle is seen
+/// through texels tens of cells wide and its shadows alias into errors of both signs. On the
+/// 400-sphere cloud of `tests/predict.rs` at 256×192, lit 2 cells from its density
+/// (2026-12-23): sized at the nearest density, `Ti` weighted by `Li` 9.8% above the model and
+/// 11.0% relL2; at this quantile 0.3% and 7.6%, the directional light's error on the same
+/// cloud (5.1%) plus what lies near the light. The 2% quantile gives the same, the median too
+/// at 1.6× this one's splat time.
+const POINT_TEXEL_QUANTILE: f32 = 0.1;
+
+/// The least distance, in the finest cells, at which a point light's texels are `texel` wide:
+/// nearer, at the light itself, they would subtend a radian (a cube of 6×6 texels a face).
 const POINT_NEAR_CELLS: f32 = 4.0;
+
+/// Cells sampled for [`distance_quantile`]: enough for a quantile to within a fraction of a
+/// percent, and a bounded cost for hundreds of millions of instanced voxels.
+const QUANTILE_SAMPLES: usize = 1 << 20;
 
 /// The frame of every light of `scene` covering the volumes `active`.
 fn frames(scene: &Scene, settings: &LightPassSettings, sources: &[Source], active: &[usize]) -> Vec<LightFrame> {
@@ -258,51 +271,45 @@ fn frames(scene: &Scene, settings: &LightPassSettings, sources: &[Source], activ
                 LightFrame::directional(direction, &boxes, texel, fixed, settings.max_side)
             }
             Light::Point { position, .. } => {
-                let near = nearest_cell(scene, active, position).max(POINT_NEAR_CELLS * min_cell);
+                let near =
+                    distance_quantile(scene, active, position, POINT_TEXEL_QUANTILE).max(POINT_NEAR_CELLS * min_cell);
                 LightFrame::point(position, &boxes, near, texel, fixed, settings.max_side)
             }
         })
         .collect()
 }
 
-/// The distance from `p` to the kernel support of the nearest non-empty cell of the volumes
-/// `active` (0 when `p` lies in one): where a point light's texels must be `texel` wide. The
-/// volumes are visited by the distance to their support boxes, so only those nearer than the
-/// best cell so far are read.
-fn nearest_cell(scene: &Scene, active: &[usize], p: Vec3) -> f32 {
-    let mut near: Vec<(f32, usize)> = active
-        .iter()
-        .map(|&i| {
-            let b = scene.volume_bounds(i);
-            ((b.min - p).max(p - b.max).max(Vec3::ZERO).length(), i)
+/// The `q` quantile of the distances from `p` to the centres of the non-empty cells of the
+/// volumes `active`, from at most about [`QUANTILE_SAMPLES`] cells: every `stride`-th of the
+/// volumes' cells in turn, `stride` odd so that instances of one power-of-two template are
+/// sampled at different cells.
+fn distance_quantile(scene: &Scene, active: &[usize], p: Vec3, q: f32) -> f32 {
+    let cells = |i: usize| scene.grid_of(&scene.volumes[i]).density().len();
+    let stride = active.iter().map(|&i| cells(i)).sum::<usize>().div_ceil(QUANTILE_SAMPLES) | 1;
+    let mut first = Vec::with_capacity(active.len());
+    let mut offset = 0;
+    for &i in active {
+        first.push((stride - offset % stride) % stride);
+        offset += cells(i);
+    }
+    let mut d: Vec<f32> = active
+        .par_iter()
+        .zip(first)
+        .flat_map_iter(|(&i, first)| {
+            let v = &scene.volumes[i];
+            let grid = scene.grid_of(v);
+            let (dims, density) = (grid.dims(), grid.density());
+            (first..density.len())
+                .step_by(stride)
+                .filter(|&j| density[j] > 0.0)
+                .map(move |j| (v.transform.to_world(cell_centre(dims, cell_coords(dims, j as u32))) - p).length())
         })
         .collect();
-    near.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut best = f32::INFINITY;
-    for (bound, i) in near {
-        if bound >= best {
-            break;
-        }
-        let v = &scene.volumes[i];
-        let grid = scene.grid_of(v);
-        let dims = grid.dims();
-        // A cell's kernel reaches one cell from its centre along each axis.
-        let reach = v.transform.cell_size(dims).length();
-        let to_local = v.transform.linear().inverse();
-        let q = to_local * (p - v.transform.translation);
-        let nearest = grid
-            .density()
-            .par_iter()
-            .enumerate()
-            .filter(|(_, d)| **d > 0.0)
-            .map(|(j, _)| {
-                let u = cell_centre(dims, cell_coords(dims, j as u32));
-                (v.transform.linear() * (u - q)).length()
-            })
-            .reduce(|| f32::INFINITY, f32::min);
-        best = best.min((nearest - reach).max(0.0));
+    if d.is_empty() {
+        return 0.0;
     }
-    best
+    let k = ((d.len() - 1) as f32 * q) as usize;
+    *d.select_nth_unstable_by(k, f32::total_cmp).1
 }
 
 impl LightPassSettings {
