@@ -91,9 +91,10 @@ const TAU_REFINED: &[(f64, f64)] = &[
 const POINT_LIGHT: &[(f64, f64)] =
     &[(-4.0, 0.4611), (2.0, 0.0328), (8.0, 0.0107), (14.0, 0.0071), (20.0, 0.006), (26.0, 0.0053), (32.0, 0.005)];
 
-/// [`POINT_LIGHT`] with refinement below level 0 (2026-12-17).
+/// [`POINT_LIGHT`] at the defaults: refinement below level 0, the light's texels at a tenth of
+/// the density's distances, `Li` averaged over the kernels near the light (2026-12-23).
 const POINT_LIGHT_REFINED: &[(f64, f64)] =
-    &[(-4.0, 0.3791), (2.0, 0.0105), (8.0, 0.0028), (14.0, 0.0071), (20.0, 0.006), (26.0, 0.0053), (32.0, 0.005)];
+    &[(-4.0, 0.3323), (2.0, 0.0050), (8.0, 0.0019), (14.0, 0.0057), (20.0, 0.0050), (26.0, 0.0046), (32.0, 0.0043)];
 
 /// relL2 against the camera's distance to the bounds' centre over their half-diagonal
 /// (`core:gaussian_blob`, `camera_distance=1..0.05:6`, whose camera starts 3.89 half-diagonals

@@ -427,6 +427,68 @@ fn gather_in_place<T: Copy>(a: &mut [T], order: &mut [u32]) {
     }
 }
 
+/// Point lights nearer than this many cells (the longest edge) to a cell centre are averaged
+/// over the cell's kernel: beyond, `Li(x)` at the centre is within about 0.5% of the average.
+const NEAR_LIGHT_CELLS: f32 = 8.0;
+
+/// Gauss quadrature for the kernel's density `1 − |t|` along one axis, (node, weight): exact
+/// for polynomials up to degree 7, no node at the centre (where a light may sit), and within
+/// 0.1% of the average for a light just outside a cell's support.
+const TENT_GAUSS: [(f32, f32); 4] =
+    [(-0.750_925_1, 0.098_866_3), (-0.262_229_8, 0.401_133_7), (0.262_229_8, 0.401_133_7), (0.750_925_1, 0.098_866_3)];
+
+/// Within this many kernel units of a cell's centre (along every axis of the cell) a point light
+/// lies in or next to the support, where `I/r²` is singular or nearly so and no polynomial rule
+/// averages it: there the average is taken along the light's own rays ([`radial_average`]).
+const RADIAL_REACH: f32 = 1.5;
+
+/// Directions of [`radial_average`]: the average to about 0.1%.
+const RADIAL_DIRECTIONS: usize = 1024;
+
+/// `Li` of `light` averaged over the tent³ kernel of the cell centred at `x` with edges `axes`
+/// (columns), `∫ K·Li / ∫ K`: the power the cell's density receives, which the centre's `Li`
+/// misses where `I/r²` changes across the cell (a point light within [`NEAR_LIGHT_CELLS`]);
+/// `Li(x)` elsewhere.
+fn incident_over_kernel(light: &crate::scene::Light, x: Vec3, axes: glam::Mat3) -> Vec3 {
+    let crate::scene::Light::Point { position, intensity } = *light else { return light.incident(x) };
+    let cell = axes.x_axis.length().max(axes.y_axis.length()).max(axes.z_axis.length());
+    if (position - x).length_squared() >= (NEAR_LIGHT_CELLS * cell).powi(2) {
+        return light.incident(x);
+    }
+    let to_kernel = axes.inverse();
+    if (to_kernel * (position - x)).abs().max_element() < RADIAL_REACH {
+        return intensity * radial_average(position - x, axes, RADIAL_DIRECTIONS);
+    }
+    let mut sum = 0.0f32;
+    for (a, wa) in TENT_GAUSS {
+        for (b, wb) in TENT_GAUSS {
+            for (c, wc) in TENT_GAUSS {
+                sum += wa * wb * wc / (position - x - axes * Vec3::new(a, b, c)).length_squared().max(1e-12);
+            }
+        }
+    }
+    intensity * sum
+}
+
+/// `∫ K/r² dV / ∫ K dV` for a light at `offset` from the centre of a cell with edges `axes`, in
+/// polar coordinates about the light: `r² dr dω` cancels `1/r²`, leaving `∫ dω ∫ K(L + rω) dr`,
+/// the kernel's exact line integral along each of `n` of the light's rays (a Fibonacci sphere),
+/// which is finite and smooth however near the light lies.
+fn radial_average(offset: Vec3, axes: glam::Mat3, n: usize) -> f32 {
+    let to_kernel = axes.inverse();
+    let k = to_kernel * offset;
+    let golden = core::f32::consts::PI * (3.0 - 5.0f32.sqrt());
+    let sum: f32 = (0..n)
+        .map(|i| {
+            let z = 1.0 - (2 * i + 1) as f32 / n as f32;
+            let (s, c) = (golden * i as f32).sin_cos();
+            let w = Vec3::new(c, s, 0.0) * (1.0 - z * z).max(0.0).sqrt() + Vec3::Z * z;
+            crate::kernel::tent3_line_integral(k, to_kernel * w, 0.0)
+        })
+        .sum();
+    4.0 * core::f32::consts::PI / n as f32 * sum / axes.determinant().abs()
+}
+
 /// What shading one voxel reads.
 struct Shading<'a> {
     scene: &'a Scene,
@@ -459,13 +521,10 @@ impl Shading<'_> {
         samples.clear();
         if self.lit.is_lit(vi) {
             self.transmittances(vi, rank, c, u, ti);
-            samples.extend(
-                scene
-                    .lights
-                    .iter()
-                    .zip(ti.iter())
-                    .map(|(light, &t)| LightSample { towards: light.towards(x).0, radiance: light.incident(x) * t }),
-            );
+            samples.extend(scene.lights.iter().zip(ti.iter()).map(|(light, &t)| LightSample {
+                towards: light.towards(x).0,
+                radiance: incident_over_kernel(light, x, v.transform.cell_axes(dims)) * t,
+            }));
         }
         let normal = if matches!(m.kind, crate::scene::MaterialKind::Phong { .. }) {
             v.transform.normal_to_world(grid.normal_local(u))
@@ -505,7 +564,52 @@ impl Shading<'_> {
 
 #[cfg(test)]
 mod tests {
-    use super::gather_in_place;
+    use glam::{Mat3, Quat, Vec3};
+
+    use super::{NEAR_LIGHT_CELLS, RADIAL_DIRECTIONS, gather_in_place, incident_over_kernel, radial_average};
+    use crate::scene::Light;
+
+    /// Near a point light the kernel-averaged `Li` is the tent³-weighted mean of `I/r²` (per axis
+    /// a tent as the sum of two boxes, each a 24-point midpoint rule, as the reference), not the
+    /// centre's value; beyond [`NEAR_LIGHT_CELLS`] it is the centre's.
+    #[test]
+    fn point_lights_near_a_cell_are_averaged_over_its_kernel() {
+        let axes = Mat3::from_quat(Quat::from_rotation_y(0.4)) * Mat3::from_diagonal(Vec3::new(0.1, 0.05, 0.08));
+        let x = Vec3::new(0.3, -0.2, 0.5);
+        let n = 24;
+        let box_nodes: Vec<f32> = (0..n).map(|k| (k as f32 + 0.5) / n as f32 - 0.5).collect();
+        let tent: Vec<f32> = box_nodes.iter().flat_map(|a| box_nodes.iter().map(move |b| a + b)).collect();
+        for (offset, bound) in [(Vec3::new(0.13, 0.02, -0.05), 0.002), (Vec3::new(0.5, 0.1, 0.3), 0.001)] {
+            let light = Light::Point { position: x + offset, intensity: Vec3::ONE };
+            let mut sum = 0.0f64;
+            for a in &tent {
+                for b in &tent {
+                    for c in &tent {
+                        let p = x + axes * Vec3::new(*a, *b, *c);
+                        sum += 1.0 / f64::from((x + offset - p).length_squared());
+                    }
+                }
+            }
+            let exact = sum / (tent.len() as f64).powi(3);
+            let averaged = f64::from(incident_over_kernel(&light, x, axes).x);
+            let centre = f64::from(light.incident(x).x);
+            println!("offset {offset}: averaged {averaged:.4}, exact {exact:.4}, centre {centre:.4}");
+            assert!((averaged / exact - 1.0).abs() < bound, "{averaged} vs {exact}");
+            assert!((centre / exact - 1.0).abs() > 2.0 * bound, "the centre's value would do: {centre} vs {exact}");
+        }
+        // In and beside the support the rays from the light average it: where the midpoint rule
+        // holds (just outside) they agree with it, and inside they converge with the directions.
+        let beside = radial_average(Vec3::new(0.13, 0.02, -0.05), axes, RADIAL_DIRECTIONS);
+        let midpoint = 60.9456;
+        assert!((f64::from(beside) / midpoint - 1.0).abs() < 0.003, "{beside} vs {midpoint}");
+        let inside = Vec3::new(0.02, 0.01, -0.01);
+        let (coarse, fine) = (radial_average(inside, axes, RADIAL_DIRECTIONS), radial_average(inside, axes, 1 << 16));
+        let centre = 1.0 / inside.length_squared();
+        println!("light inside: averaged {coarse:.3} ({fine:.3} with 2^16 rays), centre {centre:.3}");
+        assert!((coarse / fine - 1.0).abs() < 0.002 && (centre / fine - 1.0).abs() > 0.1, "{coarse} vs {fine}");
+        let far = Light::Point { position: x + Vec3::X * 0.1 * NEAR_LIGHT_CELLS * 1.01, intensity: Vec3::ONE };
+        assert_eq!(incident_over_kernel(&far, x, axes), far.incident(x));
+    }
 
     #[test]
     fn gathering_in_place_applies_the_permutation() {

@@ -8,7 +8,7 @@
 //! | class | benign end | worst end |
 //! |---|---|---|
 //! | dense media (`hg_medium`, τ per cell) | τ 0.05: 4.81% | τ 8: 98.8% |
-//! | point light in the bounds (`gaussian_blob`) | 32 cells out: 0.49% | 2 cells inside: 11.7% |
+//! | point light in the bounds (`gaussian_blob`) | 32 cells out: 0.42% | 2 cells inside: 13.2% (2026-12-23) |
 //! | sub-pixel, edge-on plates (`thin_voxels`) | 4 px a cell: 18.1% | 0.3 px: 25.1% |
 //! | back light (`gaussian_blob`) | front-lit: 0.42% | back-lit: 0.64% |
 //! | lights (`asymmetric_two_lights`) | 1: 1.27% | 8: 1.26% |
@@ -46,9 +46,12 @@ fn dense_media() {
     holds(&test_scenes::hg_medium(64, 64), Param::Tau, 0.05, 0.053, 8.0, 1.087);
 }
 
+/// 11.4% at 2 cells inside with `Li` taken at each cell's centre: its kernel average gives each
+/// cell its exact power and lowers the error at 128² (29.9% → 26.3% there), but at 64² spreads
+/// the light's peak over fewer, wider pixels.
 #[test]
 fn point_light_inside_the_bounds() {
-    holds(&test_scenes::gaussian_blob(64, 64), Param::PointLight, 32.0, 0.0059, -2.0, 0.129);
+    holds(&test_scenes::gaussian_blob(64, 64), Param::PointLight, 32.0, 0.0052, -2.0, 0.146);
 }
 
 #[test]
