@@ -50,7 +50,7 @@ use rayon::prelude::*;
 
 use crate::lit::{LitScene, Occupancy, cell_coords};
 use crate::occlusion::{Bricks, Occlusion, OcclusionSettings};
-use crate::scene::{Grid, Scene, View, volume::cell_centre};
+use crate::scene::{Grid, Scene, Transform, View, volume::cell_centre};
 use crate::shading::{LightSample, emission_at, source};
 use crate::splat::{CellBasis, Splat, SplatStream};
 
@@ -445,16 +445,19 @@ const RADIAL_REACH: f32 = 1.5;
 /// Directions of [`radial_average`]: the average to about 0.1%.
 const RADIAL_DIRECTIONS: usize = 1024;
 
-/// `Li` of `light` averaged over the tent³ kernel of the cell centred at `x` with edges `axes`
-/// (columns), `∫ K·Li / ∫ K`: the power the cell's density receives, which the centre's `Li`
-/// misses where `I/r²` changes across the cell (a point light within [`NEAR_LIGHT_CELLS`]);
-/// `Li(x)` elsewhere.
-fn incident_over_kernel(light: &crate::scene::Light, x: Vec3, axes: glam::Mat3) -> Vec3 {
+/// `Li` of `light` averaged over the tent³ kernel of the cell centred at `x` of a grid of `dims`
+/// cells placed by `cells`, `∫ K·Li / ∫ K`: the power the cell's density receives, which the
+/// centre's `Li` misses where `I/r²` changes across the cell (a point light within
+/// [`NEAR_LIGHT_CELLS`]); `Li(x)` elsewhere. `near` is that distance squared (the cell's longest
+/// edge times [`NEAR_LIGHT_CELLS`]): most cells are far from every light and pay one distance
+/// test a light.
+fn incident_over_kernel(light: &crate::scene::Light, x: Vec3, near: f32, cells: &Transform, dims: UVec3) -> Vec3 {
     let crate::scene::Light::Point { position, intensity } = *light else { return light.incident(x) };
-    let cell = axes.x_axis.length().max(axes.y_axis.length()).max(axes.z_axis.length());
-    if (position - x).length_squared() >= (NEAR_LIGHT_CELLS * cell).powi(2) {
-        return light.incident(x);
+    let r2 = (position - x).length_squared();
+    if r2 >= near {
+        return intensity / r2.max(1e-12);
     }
+    let axes = cells.cell_axes(dims);
     let to_kernel = axes.inverse();
     if (to_kernel * (position - x)).abs().max_element() < RADIAL_REACH {
         return intensity * radial_average(position - x, axes, RADIAL_DIRECTIONS);
@@ -521,9 +524,10 @@ impl Shading<'_> {
         samples.clear();
         if self.lit.is_lit(vi) {
             self.transmittances(vi, rank, c, u, ti);
+            let near = (NEAR_LIGHT_CELLS * v.transform.cell_size(dims).max_element()).powi(2);
             samples.extend(scene.lights.iter().zip(ti.iter()).map(|(light, &t)| LightSample {
                 towards: light.towards(x).0,
-                radiance: incident_over_kernel(light, x, v.transform.cell_axes(dims)) * t,
+                radiance: incident_over_kernel(light, x, near, &v.transform, dims) * t,
             }));
         }
         let normal = if matches!(m.kind, crate::scene::MaterialKind::Phong { .. }) {
@@ -564,51 +568,54 @@ impl Shading<'_> {
 
 #[cfg(test)]
 mod tests {
-    use glam::{Mat3, Quat, Vec3};
+    use glam::{Quat, UVec3, Vec3};
 
     use super::{NEAR_LIGHT_CELLS, RADIAL_DIRECTIONS, gather_in_place, incident_over_kernel, radial_average};
-    use crate::scene::Light;
+    use crate::scene::{Light, Transform};
 
     /// Near a point light the kernel-averaged `Li` is the tent³-weighted mean of `I/r²` (per axis
     /// a tent as the sum of two boxes, each a 24-point midpoint rule, as the reference), not the
     /// centre's value; beyond [`NEAR_LIGHT_CELLS`] it is the centre's.
     #[test]
     fn point_lights_near_a_cell_are_averaged_over_its_kernel() {
-        let axes = Mat3::from_quat(Quat::from_rotation_y(0.4)) * Mat3::from_diagonal(Vec3::new(0.1, 0.05, 0.08));
+        // One cell, its edges rotated and unequal.
         let x = Vec3::new(0.3, -0.2, 0.5);
+        let cells = Transform::centred(x, Vec3::new(0.1, 0.05, 0.08), Quat::from_rotation_y(0.4));
+        let (dims, axes) = (UVec3::ONE, cells.cell_axes(UVec3::ONE));
+        let near = (NEAR_LIGHT_CELLS * 0.1f32).powi(2);
         let n = 24;
         let box_nodes: Vec<f32> = (0..n).map(|k| (k as f32 + 0.5) / n as f32 - 0.5).collect();
         let tent: Vec<f32> = box_nodes.iter().flat_map(|a| box_nodes.iter().map(move |b| a + b)).collect();
-        for (offset, bound) in [(Vec3::new(0.13, 0.02, -0.05), 0.002), (Vec3::new(0.5, 0.1, 0.3), 0.001)] {
-            let light = Light::Point { position: x + offset, intensity: Vec3::ONE };
+        let midpoint = |offset: Vec3| {
             let mut sum = 0.0f64;
             for a in &tent {
                 for b in &tent {
                     for c in &tent {
-                        let p = x + axes * Vec3::new(*a, *b, *c);
-                        sum += 1.0 / f64::from((x + offset - p).length_squared());
+                        sum += 1.0 / f64::from((x + offset - (x + axes * Vec3::new(*a, *b, *c))).length_squared());
                     }
                 }
             }
-            let exact = sum / (tent.len() as f64).powi(3);
-            let averaged = f64::from(incident_over_kernel(&light, x, axes).x);
+            sum / (tent.len() as f64).powi(3)
+        };
+        // Beside the support (the light's rays) and 6 cells away (the Gauss rule).
+        for (offset, bound) in [(Vec3::new(0.13, 0.02, -0.05), 0.002), (Vec3::new(0.5, 0.1, 0.3), 0.001)] {
+            let light = Light::Point { position: x + offset, intensity: Vec3::ONE };
+            let exact = midpoint(offset);
+            let averaged = f64::from(incident_over_kernel(&light, x, near, &cells, dims).x);
             let centre = f64::from(light.incident(x).x);
             println!("offset {offset}: averaged {averaged:.4}, exact {exact:.4}, centre {centre:.4}");
             assert!((averaged / exact - 1.0).abs() < bound, "{averaged} vs {exact}");
             assert!((centre / exact - 1.0).abs() > 2.0 * bound, "the centre's value would do: {centre} vs {exact}");
         }
-        // In and beside the support the rays from the light average it: where the midpoint rule
-        // holds (just outside) they agree with it, and inside they converge with the directions.
-        let beside = radial_average(Vec3::new(0.13, 0.02, -0.05), axes, RADIAL_DIRECTIONS);
-        let midpoint = 60.9456;
-        assert!((f64::from(beside) / midpoint - 1.0).abs() < 0.003, "{beside} vs {midpoint}");
+        // Inside the support, where the midpoint rule does not hold, the light's rays converge
+        // with their number.
         let inside = Vec3::new(0.02, 0.01, -0.01);
         let (coarse, fine) = (radial_average(inside, axes, RADIAL_DIRECTIONS), radial_average(inside, axes, 1 << 16));
         let centre = 1.0 / inside.length_squared();
         println!("light inside: averaged {coarse:.3} ({fine:.3} with 2^16 rays), centre {centre:.3}");
         assert!((coarse / fine - 1.0).abs() < 0.002 && (centre / fine - 1.0).abs() > 0.1, "{coarse} vs {fine}");
         let far = Light::Point { position: x + Vec3::X * 0.1 * NEAR_LIGHT_CELLS * 1.01, intensity: Vec3::ONE };
-        assert_eq!(incident_over_kernel(&far, x, axes), far.incident(x));
+        assert_eq!(incident_over_kernel(&far, x, near, &cells, dims), far.incident(x));
     }
 
     #[test]
