@@ -320,6 +320,22 @@ pub fn many_boxes(count: usize, width: u32, height: u32) -> Scene {
     s
 }
 
+/// [`many_boxes`] of 400 spheres lit by one point light inside its bounds instead, in a gap
+/// about 2 finest cells from the nearest density (8 with `far`); the centre of the bounds gets
+/// about the directional light's irradiance. A light inside a cloud must see the whole cloud
+/// through texels that resolve its spheres, not only the spheres next to it.
+#[must_use]
+pub fn cloud_lit_from_inside(far: bool, width: u32, height: u32) -> Scene {
+    let mut s = many_boxes(400, width, height);
+    let b = s.bounds();
+    // Points in the cloud's gaps, about 2 and 8 finest cells from the nearest density.
+    let at = if far { Vec3::new(0.307_057, 0.695_354, 0.518_374) } else { Vec3::new(0.305_211, 0.587_581, 0.507_361) };
+    let p = b.min + (b.max - b.min) * at;
+    let r2 = (p - 0.5 * (b.min + b.max)).length_squared().max(0.25);
+    s.lights = vec![Light::Point { position: p, intensity: Vec3::splat(3.0 * r2) }];
+    s
+}
+
 fn phase_material(name: &str, gamma: f32, albedo: Vec3, phase: Phase) -> Material {
     Material {
         name: name.into(),

@@ -2,13 +2,11 @@
 //! splat method measures on every built-in scene: it may over-estimate (it is conservative by
 //! construction) but must never under-estimate by more than 1.5×.
 
-use glam::Vec3;
 use kasumi_core::NoProgress;
 use kasumi_core::metrics::rel_l2;
 use kasumi_core::pipeline::{SplatSettings, render_splat};
 use kasumi_core::predict::predict;
 use kasumi_core::reference::{self, ReferenceSettings};
-use kasumi_core::scene::Light;
 use kasumi_core::variation::Param;
 use kasumi_core::{Scene, test_scenes};
 
@@ -36,16 +34,8 @@ fn the_prediction_never_under_estimates_by_more_than_one_and_a_half() {
     // from the nearest dense cell. Its spheres are a pixel or two across here, so most of its
     // error is sub-pixel (under its directional light it is 24% off at 64×48);
     // `splat_reference.rs` holds it at a film that resolves them.
-    let cloud = test_scenes::many_boxes(400, n, 3 * n / 4);
-    let b = cloud.bounds();
-    for (at, cells) in
-        [(Vec3::new(0.305_211, 0.587_581, 0.507_361), 2), (Vec3::new(0.307_057, 0.695_354, 0.518_374), 8)]
-    {
-        let mut s = cloud.clone();
-        let p = b.min + (b.max - b.min) * at;
-        // The centre of the bounds gets about the sun's irradiance.
-        let r2 = (p - 0.5 * (b.min + b.max)).length_squared().max(0.25);
-        s.lights = vec![Light::Point { position: p, intensity: Vec3::splat(3.0 * r2) }];
+    for (far, cells) in [(false, 2), (true, 8)] {
+        let s = test_scenes::cloud_lit_from_inside(far, n, 3 * n / 4);
         scenes.push((format!("cloud lit from inside, {cells} cells from its density"), s));
     }
     // At 64² the refined cells of these would be sub-pixel; at 96² refinement below level 0

@@ -105,15 +105,12 @@ fn oblique_and_point_lights_match_the_model() {
     }
 }
 
-/// A point light inside a cloud of 400 spheres, in a gap 2 cells from the nearest density (the
-/// cloud of `tests/predict.rs`): its texels must resolve the spheres across the whole cloud,
-/// not only next to the light, or the shadows alias.
+/// A point light inside a cloud of 400 spheres, in a gap 2 cells from the nearest density
+/// (`test_scenes::cloud_lit_from_inside`): its texels must resolve the spheres across the whole
+/// cloud, not only next to the light, or the shadows alias.
 #[test]
 fn a_point_light_inside_a_cloud_matches_the_model() {
-    let mut s = test_scenes::many_boxes(400, 64, 48);
-    let b = s.bounds();
-    let p = b.min + (b.max - b.min) * Vec3::new(0.305_211, 0.587_581, 0.507_361);
-    s.lights = vec![Light::Point { position: p, intensity: Vec3::ONE }];
+    let s = test_scenes::cloud_lit_from_inside(false, 64, 48);
     let (mean, max) = errors(&s, &LightPassSettings::default(), 41);
     println!("cloud lit from inside: mean |ΔT| {mean:.4}, max {max:.4}");
     assert!(mean < 0.02, "mean {mean}");

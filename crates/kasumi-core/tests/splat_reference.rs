@@ -124,19 +124,16 @@ fn hard_edges_and_thick_cells_are_refined_within_the_goal() {
     assert_eq!(a, b, "a smooth field with thin cells is not refined");
 }
 
-/// A point light in a gap of a 400-sphere cloud, 2 cells from the nearest density (the cloud of
-/// `tests/predict.rs`, at a film where its spheres span 5–15 pixels): the light pass's texels
+/// A point light in a gap of a 400-sphere cloud, 2 cells from the nearest density
+/// (`test_scenes::cloud_lit_from_inside`, at a film where its spheres span 5–15 pixels): the
+/// light pass's texels
 /// must resolve the spheres across the cloud, not only next to the light, or their shadows
 /// alias and the cloud comes out too bright: against this 2×2-ray reference 11.6% relL2 and 18%
 /// too bright with texels sized at the nearest density, 8.6% and 2.7% too dark with them sized
 /// at a quantile of the density's distances (2026-12-23).
 #[test]
 fn a_point_light_inside_a_cloud() {
-    let mut s = test_scenes::many_boxes(400, 256, 192);
-    let b = s.bounds();
-    let p = b.min + (b.max - b.min) * Vec3::new(0.305_211, 0.587_581, 0.507_361);
-    let r2 = (p - 0.5 * (b.min + b.max)).length_squared().max(0.25);
-    s.lights = vec![kasumi_core::scene::Light::Point { position: p, intensity: Vec3::splat(3.0 * r2) }];
+    let s = test_scenes::cloud_lit_from_inside(false, 256, 192);
     let (r, _) = reference(&s);
     let (a, t) = splat(&s, &SplatSettings::default());
     let sum = |i: &Image| i.pixels().iter().map(|p| f64::from(p.x + p.y + p.z)).sum::<f64>();

@@ -240,7 +240,7 @@ fn min_cell(sources: &[Source], active: &[usize]) -> f32 {
 /// non-empty cells lie. A perspective texel widens with the distance, so sized at the nearest
 /// density it undersamples everything farther: from inside a cloud the cloud's middle is seen
 /// through texels tens of cells wide and its shadows alias into errors of both signs. On the
-/// 400-sphere cloud of `tests/predict.rs` at 256×192, lit 2 cells from its density
+/// 400-sphere cloud of `test_scenes::cloud_lit_from_inside` at 256×192, 2 cells from its density
 /// (2026-12-23): sized at the nearest density, `Ti` weighted by `Li` 9.8% above the model and
 /// 11.0% relL2; at this quantile 0.3% and 7.6%, the directional light's error on the same
 /// cloud (5.1%) plus what lies near the light. The 2% quantile gives the same, the median too
