@@ -453,14 +453,14 @@ const RADIAL_DIRECTIONS: usize = 1024;
 /// test a light.
 fn incident_over_kernel(light: &crate::scene::Light, x: Vec3, near: f32, cells: &Transform, dims: UVec3) -> Vec3 {
     let crate::scene::Light::Point { position, intensity } = *light else { return light.incident(x) };
-    let r2 = (position - x).length_squared();
-    if r2 >= near {
-        return intensity / r2.max(1e-12);
+    if (position - x).length_squared() >= near {
+        return light.incident(x);
     }
     let axes = cells.cell_axes(dims);
     let to_kernel = axes.inverse();
-    if (to_kernel * (position - x)).abs().max_element() < RADIAL_REACH {
-        return intensity * radial_average(position - x, axes, RADIAL_DIRECTIONS);
+    let k = to_kernel * (position - x);
+    if k.abs().max_element() < RADIAL_REACH {
+        return intensity * radial_average(k, to_kernel, RADIAL_DIRECTIONS);
     }
     let mut sum = 0.0f32;
     for (a, wa) in TENT_GAUSS {
@@ -473,13 +473,11 @@ fn incident_over_kernel(light: &crate::scene::Light, x: Vec3, near: f32, cells: 
     intensity * sum
 }
 
-/// `∫ K/r² dV / ∫ K dV` for a light at `offset` from the centre of a cell with edges `axes`, in
-/// polar coordinates about the light: `r² dr dω` cancels `1/r²`, leaving `∫ dω ∫ K(L + rω) dr`,
+/// `∫ K/r² dV / ∫ K dV` for a light at `k` from a cell's centre in its kernel coordinates
+/// (`to_kernel` maps world offsets there), in polar coordinates about the light: `r² dr dω` cancels `1/r²`, leaving `∫ dω ∫ K(L + rω) dr`,
 /// the kernel's exact line integral along each of `n` of the light's rays (a Fibonacci sphere),
 /// which is finite and smooth however near the light lies.
-fn radial_average(offset: Vec3, axes: glam::Mat3, n: usize) -> f32 {
-    let to_kernel = axes.inverse();
-    let k = to_kernel * offset;
+fn radial_average(k: Vec3, to_kernel: glam::Mat3, n: usize) -> f32 {
     let golden = core::f32::consts::PI * (3.0 - 5.0f32.sqrt());
     let sum: f32 = (0..n)
         .map(|i| {
@@ -489,7 +487,8 @@ fn radial_average(offset: Vec3, axes: glam::Mat3, n: usize) -> f32 {
             crate::kernel::tent3_line_integral(k, to_kernel * w, 0.0)
         })
         .sum();
-    4.0 * core::f32::consts::PI / n as f32 * sum / axes.determinant().abs()
+    // `∫ K dV` is the cell's volume, `1 / |det to_kernel|`.
+    4.0 * core::f32::consts::PI / n as f32 * sum * to_kernel.determinant().abs()
 }
 
 /// What shading one voxel reads.
@@ -610,7 +609,8 @@ mod tests {
         // Inside the support, where the midpoint rule does not hold, the light's rays converge
         // with their number.
         let inside = Vec3::new(0.02, 0.01, -0.01);
-        let (coarse, fine) = (radial_average(inside, axes, RADIAL_DIRECTIONS), radial_average(inside, axes, 1 << 16));
+        let (k, to_kernel) = (axes.inverse() * inside, axes.inverse());
+        let (coarse, fine) = (radial_average(k, to_kernel, RADIAL_DIRECTIONS), radial_average(k, to_kernel, 1 << 16));
         let centre = 1.0 / inside.length_squared();
         println!("light inside: averaged {coarse:.3} ({fine:.3} with 2^16 rays), centre {centre:.3}");
         assert!((coarse / fine - 1.0).abs() < 0.002 && (centre / fine - 1.0).abs() > 0.1, "{coarse} vs {fine}");
