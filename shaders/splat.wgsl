@@ -27,6 +27,8 @@ struct Splat {
     colour_r: f32,
     colour_g: f32,
     colour_b: f32,
+    // `ln J`'s change per kernel unit along each cell axis, 10-bit fixed point (`pack_slope`).
+    slope: u32,
 }
 
 struct CellBasis {
@@ -60,6 +62,8 @@ struct ViewUniform {
 @group(1) @binding(0) var engine_depth: texture_depth_2d;
 
 const MIN_FOOTPRINT_PX: f32 = 1.0;
+// `kasumi_core::splat::SLOPE_RANGE`.
+const SLOPE_RANGE: f32 = 4.0;
 // Stands in for +∞, which WGSL does not guarantee.
 const BIG: f32 = 3.0e38;
 const F32_MIN_POSITIVE: f32 = 1.17549435e-38;
@@ -195,6 +199,14 @@ struct VertexOut {
     // The image-plane offset (sx, sy) of `View::ray` at the kernel's pixel is affine in the
     // fragment position (dilation included): sx = x·a + b, sy = y·c + d for (a, b, c, d).
     @location(6) @interpolate(flat) image_plane: vec4<f32>,
+    // `ln J`'s slope per kernel unit (`unpack_slope`).
+    @location(7) @interpolate(flat) slope: vec3<f32>,
+}
+
+// `kasumi_core::splat::unpack_slope`: three 10-bit signed fields, x lowest.
+fn unpack_slope(bits: u32) -> vec3<f32> {
+    let shifted = vec3<u32>(bits << 22u, bits << 12u, bits << 2u);
+    return vec3<f32>(bitcast<vec3<i32>>(shifted) >> vec3<u32>(22u)) * (SLOPE_RANGE / 511.0);
 }
 
 // M·v for the basis's world → kernel rows.
@@ -231,6 +243,7 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
     out.m_right = to_kernel(basis, view.right);
     out.m_up = to_kernel(basis, view.up);
     out.colour_sigma = vec4<f32>(s.colour_r, s.colour_g, s.colour_b, s.sigma);
+    out.slope = unpack_slope(s.slope);
 
     let ortho = view.orthographic != 0u;
     let pc = project(centre);
@@ -356,10 +369,15 @@ fn shade(in: VertexOut, t_max: f32) -> vec4<f32> {
         q = (q + side) * inverseSqrt(1.0 + sx * sx + sy * sy);
     }
     let f = tent3_line_integral(p, q, 0.0, t_max) * dilation_area(in);
-    let colour = in.colour_sigma.xyz;
+    var colour = in.colour_sigma.xyz;
     let sigma = in.colour_sigma.w;
     if sigma > 0.0 {
         let a = 1.0 - exp(-sigma * f);
+        if any(in.slope != vec3<f32>(0.0)) {
+            // `J` at the ray's point nearest the centre (kernel units), from the eye on.
+            let t = max(-dot(p, q) / dot(q, q), 0.0);
+            colour *= exp(dot(in.slope, p + q * t));
+        }
         return vec4<f32>(a * colour, a);
     }
     return vec4<f32>(f * colour, 0.0);

@@ -659,7 +659,7 @@ fn footprint_pixels(view: &View, corners: [Vec3; 8]) -> f64 {
 /// [`pipeline::drawn_voxel_estimate`] (splat only).
 ///
 /// Splat: [`pipeline::memory_estimate`], plus, when the GPU may composite, the stream's upload
-/// (32 B per voxel; a CPU Vulkan driver such as lavapipe keeps more copies in host memory:
+/// (36 B per voxel; a CPU Vulkan driver such as lavapipe keeps more copies in host memory:
 /// docs/lod.md §4) and the target and its read-back (32 B per pixel). Reference: the grids
 /// (4 B per value), the per-volume data and its acceleration structure
 /// ([`reference::acceleration_memory_bytes`]) and the film (16 B per pixel).
@@ -690,7 +690,7 @@ pub fn memory_needed(scene: &Scene, args: &Args, settings: &SplatSettings, voxel
 pub fn splat_memory_needed(scene: &Scene, settings: &SplatSettings, voxels: u64, gpu: bool) -> u64 {
     let pixels = u64::from(scene.film.width) * u64::from(scene.film.height);
     let core = pipeline::memory_estimate(scene, settings);
-    if gpu { core + 32 * voxels + 32 * pixels } else { core }
+    if gpu { core + size_of::<kasumi_core::splat::Splat>() as u64 * voxels + 32 * pixels } else { core }
 }
 
 /// Reference: bytes of the marcher's per-volume data besides the hierarchy (grid, material and

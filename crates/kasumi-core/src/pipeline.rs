@@ -402,10 +402,10 @@ fn report_of(stages: Stages, total: f64) -> Result<StreamReport, ModelError> {
     Ok(StreamReport { view, stream, times, stats })
 }
 
-/// Bytes per drawn voxel at the peak of a one-shot render, besides its `Ti` records: the 32 B
+/// Bytes per drawn voxel at the peak of a one-shot render, besides its `Ti` records: the 36 B
 /// splat, 16 B of sort keys and order, and the light pass's sort buffers (docs/lod.md §4
-/// measures 55.9 B per drawn splat).
-const BYTES_PER_DRAWN_VOXEL: u64 = 56;
+/// measures 55.9 B per drawn splat of 32 B; the splat's source slope adds 4).
+const BYTES_PER_DRAWN_VOXEL: u64 = 60;
 
 /// Bytes of one `Ti` record (unorm16) per voxel and light.
 const BYTES_PER_TI: u64 = 2;

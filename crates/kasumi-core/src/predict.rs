@@ -13,8 +13,10 @@
 //! | flat cells | the largest edge ratio of a cell (≥ 4: the plates of `core:thin_voxels`) | `core:thin_voxels` at its defaults |
 //!
 //! Refinement below level 0 ([`crate::refine`]) changes three of the maps, so each has two
-//! curves: one measured without refinement (2026-12-16, before it existed, the same as
-//! `--refine off`) and one with it (2026-12-17, the defaults). The camera map has one. A term
+//! curves: one measured without refinement (2026-12-16, before it existed and with one source
+//! per splat: `--refine off` now errs less) and one with it (2026-12-17, the defaults; the
+//! optical-depth and point-light curves 2026-12-23, with the splat's source slope). The camera
+//! map has one. A term
 //! blends its two curves by the share of the absorbing mass that [`crate::refine::choose`]
 //! refines for the scene's own view: all of it on the maps' scenes, none where refinement is
 //! off or the cells are sub-pixel.
@@ -73,17 +75,18 @@ const TAU: &[(f64, f64)] = &[
     (8.0, 0.9805),
 ];
 
-/// [`TAU`] with refinement below level 0 (2026-12-17).
+/// [`TAU`] at the defaults: refinement below level 0 and the splat's source slope
+/// (2026-12-23).
 const TAU_REFINED: &[(f64, f64)] = &[
     (0.0, 0.0),
     (0.01, 0.0101),
     (0.026, 0.0212),
     (0.068, 0.0207),
-    (0.175, 0.0643),
-    (0.456, 0.1282),
-    (1.185, 0.1568),
-    (3.079, 0.2542),
-    (8.0, 0.6152),
+    (0.175, 0.0642),
+    (0.456, 0.1301),
+    (1.185, 0.1618),
+    (3.079, 0.1786),
+    (8.0, 0.4466),
 ];
 
 /// relL2 against a point light's distance outside the bounds in finest cells (negative
@@ -92,9 +95,10 @@ const POINT_LIGHT: &[(f64, f64)] =
     &[(-4.0, 0.4611), (2.0, 0.0328), (8.0, 0.0107), (14.0, 0.0071), (20.0, 0.006), (26.0, 0.0053), (32.0, 0.005)];
 
 /// [`POINT_LIGHT`] at the defaults: refinement below level 0, the light's texels at a tenth of
-/// the density's distances, `Li` averaged over the kernels near the light (2026-12-23).
+/// the density's distances, `Li` averaged over the kernels near the light, the splat's source
+/// slope (2026-12-23).
 const POINT_LIGHT_REFINED: &[(f64, f64)] =
-    &[(-4.0, 0.3323), (2.0, 0.0050), (8.0, 0.0019), (14.0, 0.0057), (20.0, 0.0050), (26.0, 0.0046), (32.0, 0.0043)];
+    &[(-4.0, 0.3307), (2.0, 0.0051), (8.0, 0.0013), (14.0, 0.0033), (20.0, 0.0031), (26.0, 0.0029), (32.0, 0.0028)];
 
 /// relL2 against the camera's distance to the bounds' centre over their half-diagonal
 /// (`core:gaussian_blob`, `camera_distance=1..0.05:6`, whose camera starts 3.89 half-diagonals
@@ -295,7 +299,7 @@ mod tests {
             let s = Param::Tau.apply(&test_scenes::hg_medium(film, film), 1.185).unwrap();
             assert_eq!(refined_share(&s, &moments(&s), Some(&refine)), share, "{film}²");
             let tau = predict(&s, Some(&refine)).terms[0].rel_l2;
-            let expected = blend(0.4351, 0.1568, share);
+            let expected = blend(0.4351, 0.1618, share);
             assert!((tau - expected).abs() < 1e-3, "{film}²: {tau} vs {expected}");
         }
         let s = Param::Tau.apply(&test_scenes::hg_medium(128, 128), 1.185).unwrap();

@@ -3,7 +3,9 @@
 //!
 //! Every splat lays down optical depth `σ·F` and colour with premultiplied alpha, where `F` is
 //! the exact line integral of the voxel's tent³ kernel along the pixel's ray
-//! (`crate::kernel`): `α = 1 − exp(−σF)`, `rgb = α·J`. A non-absorbing emissive voxel has
+//! (`crate::kernel`): `α = 1 − exp(−σF)`, `rgb = α·J·exp(g·k)`, where `g` is the splat's source
+//! slope ([`Splat::slope`]: how `ln J` changes per kernel unit, set by the view pass) and `k` the
+//! kernel-space point of the ray nearest the cell centre. A non-absorbing emissive voxel has
 //! `σ = 0` and adds `F·ε` with `α = 0`: one blend state (ONE, ONE_MINUS_SRC_ALPHA), one sorted
 //! stream. Integration starts at the eye (`t ≥ 0`), which clips splats exactly at the camera
 //! and keeps a camera inside a volume free of holes.
@@ -21,7 +23,7 @@ use crate::scene::View;
 /// Smallest on-screen cell size, in pixels, before a splat is dilated.
 pub const MIN_FOOTPRINT_PX: f32 = 1.0;
 
-/// One shaded voxel. 32 bytes, laid out for a GPU storage buffer.
+/// One shaded voxel. 36 bytes, laid out for a GPU storage buffer.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct Splat {
@@ -34,6 +36,28 @@ pub struct Splat {
     /// Absorbing: `J`, radiance per unit extinction. Non-absorbing: emission per unit length
     /// at the kernel's peak, `γ·ρ·Ie`.
     pub colour: [f32; 3],
+    /// How `ln J` changes across the kernel, per kernel unit along each cell axis
+    /// ([`pack_slope`]); 0 for a constant source.
+    pub slope: u32,
+}
+
+/// Largest slope of `ln J` per kernel unit that [`pack_slope`] holds.
+pub const SLOPE_RANGE: f32 = 4.0;
+
+/// Three slopes in `[−SLOPE_RANGE, SLOPE_RANGE]` (clamped) as 10-bit signed fixed point, `x` in
+/// the low bits: a resolution of 0.008 per kernel unit, below a tenth of a percent of `J`
+/// across a cell.
+#[must_use]
+pub fn pack_slope(g: Vec3) -> u32 {
+    let q = |v: f32| ((v.clamp(-SLOPE_RANGE, SLOPE_RANGE) / SLOPE_RANGE * 511.0).round() as i32 as u32) & 0x3ff;
+    q(g.x) | q(g.y) << 10 | q(g.z) << 20
+}
+
+/// The slopes [`pack_slope`] stored.
+#[must_use]
+pub fn unpack_slope(bits: u32) -> Vec3 {
+    let q = |shift: u32| ((bits << (22 - shift)) as i32 >> 22) as f32 * (SLOPE_RANGE / 511.0);
+    Vec3::new(q(0), q(10), q(20))
 }
 
 /// The cell basis shared by all splats of one volume instance at one level.
@@ -124,6 +148,7 @@ pub struct SplatRaster {
     area: f32,
     sigma: f32,
     colour: Vec3,
+    slope: Vec3,
 }
 
 impl SplatRaster {
@@ -156,6 +181,7 @@ impl SplatRaster {
             area: s * s,
             sigma: splat.sigma,
             colour: Vec3::from(splat.colour),
+            slope: unpack_slope(splat.slope),
         }
     }
 
@@ -176,7 +202,13 @@ impl SplatRaster {
         }
         if self.sigma > 0.0 {
             let a = 1.0 - (-self.sigma * f).exp();
-            (a * self.colour, a)
+            let mut colour = self.colour;
+            if self.slope != Vec3::ZERO {
+                // The ray's point nearest the centre (kernel units), from the eye on.
+                let t = (-o.dot(d) / d.length_squared()).max(0.0);
+                colour *= self.slope.dot(o + d * t).exp();
+            }
+            (a * colour, a)
         } else {
             (f * self.colour, 0.0)
         }
@@ -322,7 +354,8 @@ mod tests {
                         beside(0.0, -0.4, -0.1),
                         beside(0.3, 0.3, 0.0),
                     ] {
-                        let splat = Splat { centre: centre.to_array(), basis: 0, sigma: 1.0, colour: [1.0; 3] };
+                        let splat =
+                            Splat { centre: centre.to_array(), basis: 0, sigma: 1.0, colour: [1.0; 3], slope: 0 };
                         let bounds = splat_pixel_bounds(view, &basis, &splat);
                         for y in 0..h {
                             for x in 0..w {
@@ -346,6 +379,42 @@ mod tests {
         assert!(checked > 1000, "the cases must touch pixels: {checked}");
     }
 
+    /// Slopes survive packing to within half a step, clamped to the range, signs and zero
+    /// included; a sloped source is `J·exp(slope·k)` at the kernel point `k` nearest the centre
+    /// on the pixel's ray, so a ray through the centre sees `J` itself.
+    #[test]
+    fn slopes_pack_and_scale_the_source_across_the_kernel() {
+        let step = SLOPE_RANGE / 511.0;
+        for g in [Vec3::ZERO, Vec3::new(0.3, -1.7, 3.99), Vec3::new(-4.0, 4.0, 0.004), Vec3::new(9.0, -9.0, -0.01)] {
+            let back = unpack_slope(pack_slope(g));
+            let want = g.clamp(Vec3::splat(-SLOPE_RANGE), Vec3::splat(SLOPE_RANGE));
+            assert!((back - want).abs().max_element() <= 0.5 * step + 1e-6, "{g} -> {back}");
+        }
+        assert_eq!(pack_slope(Vec3::ZERO), 0);
+
+        let view = Camera {
+            position: Vec3::new(0.0, 0.0, 4.0),
+            target: Vec3::ZERO,
+            up: Vec3::Y,
+            projection: Projection::Orthographic { height: 1.0 },
+        }
+        .view(64, 64);
+        let basis = CellBasis::from_cell_axes(Mat3::from_diagonal(Vec3::splat(0.25)));
+        let flat = Splat { centre: [0.0; 3], basis: 0, sigma: 2.0, colour: [0.5; 3], slope: 0 };
+        let sloped = Splat { slope: pack_slope(Vec3::new(1.0, 0.0, 0.5)), ..flat };
+        let gx = unpack_slope(sloped.slope).x;
+        // Rays at x = 0 and ±1/8 world (half a kernel unit) through the splat's middle row.
+        for (px, k) in [(24.0, -0.5f32), (32.0, 0.0), (40.0, 0.5)] {
+            let pixel = Vec2::new(px, 32.0);
+            let (c0, a0) = splat_fragment(&view, &basis, &flat, pixel);
+            let (c1, a1) = splat_fragment(&view, &basis, &sloped, pixel);
+            assert_eq!(a0, a1, "the slope changes no opacity");
+            // The ray runs along −z through the kernel, so its nearest point has k_z = 0.
+            let want = c0.x * (gx * k).exp();
+            assert!((c1.x - want).abs() <= 1e-4 * want, "k = {k}: {} vs {want}", c1.x);
+        }
+    }
+
     /// A cell straddling the eye plane beside the eye is bounded on the side away from it: it
     /// stays in the image's half on its side of the eye's axis instead of covering all of it.
     #[test]
@@ -364,7 +433,7 @@ mod tests {
             splat_pixel_bounds(
                 &view,
                 &basis,
-                &Splat { centre: centre.to_array(), basis: 0, sigma: 1.0, colour: [1.0; 3] },
+                &Splat { centre: centre.to_array(), basis: 0, sigma: 1.0, colour: [1.0; 3], slope: 0 },
             )
         };
         for (right, forward) in [(0.1, 0.04), (0.06, -0.005)] {

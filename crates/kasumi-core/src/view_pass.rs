@@ -37,11 +37,21 @@
 //! little more than its visible layer; then the sorted voxels are walked front to back and
 //! those behind layers already opaque from the eye are left out.
 //!
+//! **Source slope.** A splat carries one `J`, but `Ti` falls along each light at the local
+//! extinction's rate and a point light's `Li` as `1/r²`, so across a cell of a few tenths of an
+//! optical depth the source changes by tens of percent, and a lit face seen at a grazing angle
+//! shows the bright outer half of its cells. Each splat also carries the slope of `ln J` across
+//! its kernel ([`Splat::slope`]): the lights' slopes along their directions
+//! ([`source_slope`], [`lit_half_extinction`]), weighted by their parts of `J`. The compositors
+//! scale `J` by `exp(slope·k)` at the ray's point `k` nearest the cell centre (docs/method.md
+//! §3 has the derivation and what it buys).
+//!
 //! **Parts of the source** ([`ViewPass::set_part`]): `J` is linear in the emission, the
 //! ambient radiance and each light's `Li·Ti`, and compositing is linear in `J` for fixed
 //! opacities. A run that keeps only one [`SourcePart`] gives a stream whose splats, order and
 //! opacities are the full run's (the sort and occlusion culling read positions and `σ`, never
-//! `J`), so the images of the parts add up to the full image: what layered EXR output writes.
+//! `J`), and so are its slopes, so the images of the parts add up to the full image: what
+//! layered EXR output writes.
 
 use std::sync::Arc;
 
@@ -52,7 +62,7 @@ use crate::lit::{LitScene, Occupancy, cell_coords};
 use crate::occlusion::{Bricks, Occlusion, OcclusionSettings};
 use crate::scene::{Grid, Scene, Transform, View, volume::cell_centre};
 use crate::shading::{LightSample, emission_at, source};
-use crate::splat::{CellBasis, Splat, SplatStream};
+use crate::splat::{CellBasis, Splat, SplatStream, pack_slope};
 
 /// Voxels shaded per parallel task.
 const BLOCK: usize = 4096;
@@ -260,8 +270,16 @@ impl ViewPass {
         let bases = &out.bases;
         let (list, listed) = (&self.list, &self.listed);
         let lights = scene.lights.len();
-        let ctx =
-            Shading { scene, light_scene, lit, view, occupancy: &occupancy, lookups: &self.lookups, part: self.part };
+        let ctx = Shading {
+            scene,
+            light_scene,
+            lit,
+            view,
+            occupancy: &occupancy,
+            lookups: &self.lookups,
+            bases,
+            part: self.part,
+        };
         self.unsorted.par_chunks_mut(BLOCK).zip(self.keys.par_chunks_mut(BLOCK)).enumerate().for_each_init(
             || (Vec::with_capacity(lights), vec![1.0; lights]),
             |(samples, ti), (b, (splats, keys))| {
@@ -491,6 +509,68 @@ fn radial_average(k: Vec3, to_kernel: glam::Mat3, n: usize) -> f32 {
     4.0 * core::f32::consts::PI / n as f32 * sum * to_kernel.determinant().abs()
 }
 
+/// Rec. 709 luminance: the weight of each light's part of `J` in the splat's one slope.
+fn luminance(c: Vec3) -> f32 {
+    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
+}
+
+/// `∇ ln(Li·Ti)` of `light` at the voxel centre `x`, world units⁻¹, given the unit vector
+/// `towards` the light and the extinction `ln Ti` falls by along it ([`lit_half_extinction`]).
+/// A point light's `ln(I/r²)` falls by `2/r`. Across the light's rays the shadows of other
+/// cells are not known here and count as constant. A point light within `near` (squared)
+/// already gives the cell its kernel's mean `Li` ([`incident_over_kernel`]), so there only `Ti`
+/// slopes.
+fn source_slope(light: &crate::scene::Light, towards: Vec3, x: Vec3, extinction: f32, near: f32) -> Vec3 {
+    let mut g = extinction * towards;
+    if let crate::scene::Light::Point { position, .. } = *light {
+        let r2 = (position - x).length_squared();
+        if r2 >= near {
+            g += 2.0 * towards / r2.sqrt();
+        }
+    }
+    g
+}
+
+/// The extinction of a cell's six face neighbours, `γ·c(ρ)` (0 outside the grid), as
+/// `[−x, +x, −y, +y, −z, +z]`: what [`lit_half_extinction`] reads the field from.
+fn neighbour_extinction(
+    v: &crate::scene::Volume,
+    grid: &Grid,
+    material: &crate::scene::Material,
+    c: UVec3,
+) -> [f32; 6] {
+    let dims = grid.dims();
+    let density = grid.density();
+    let at = |d: glam::IVec3| {
+        let n = c.as_ivec3() + d;
+        if n.min_element() < 0 || n.cmpge(dims.as_ivec3()).any() {
+            return 0.0;
+        }
+        material.gamma * material.attenuate(v.density_scale * density[grid.index(n.as_uvec3())])
+    };
+    [
+        at(glam::IVec3::NEG_X),
+        at(glam::IVec3::X),
+        at(glam::IVec3::NEG_Y),
+        at(glam::IVec3::Y),
+        at(glam::IVec3::NEG_Z),
+        at(glam::IVec3::Z),
+    ]
+}
+
+/// The extinction by which `ln Ti` falls along the light across a cell (`d ln Ti / ds = −σ'`,
+/// the model's definition of `Ti`): the field halfway from the centre to the kernel's edge
+/// towards the light, `k` in kernel units (`|k|∞ = ½`), to first order in `k` from the
+/// centre's extinction `centre` and its face neighbours' `faces` ([`neighbour_extinction`];
+/// exact along an axis). Inside a medium that is the centre's; in a cell on a lit face the
+/// field falls to zero across that half, so `Ti` at the kernel's lit edge is `exp(τ/2)` times
+/// the centre's, not `exp(τ)`, and the centre's value would make the face too bright where it
+/// is seen edge-on.
+fn lit_half_extinction(k: Vec3, centre: f32, faces: &[f32; 6]) -> f32 {
+    let side = |i: usize| if k[i] < 0.0 { faces[2 * i] } else { faces[2 * i + 1] };
+    (centre + (0..3).map(|i| k[i].abs() * (side(i) - centre)).sum::<f32>()).max(0.0)
+}
+
 /// What shading one voxel reads.
 struct Shading<'a> {
     scene: &'a Scene,
@@ -501,6 +581,8 @@ struct Shading<'a> {
     occupancy: &'a [Arc<Occupancy>],
     /// Per volume.
     lookups: &'a [Lookup],
+    /// Per volume, its cells' kernel maps.
+    bases: &'a [CellBasis],
     part: SourcePart,
 }
 
@@ -521,9 +603,9 @@ impl Shading<'_> {
         let ie = emission_at(m, grid, u);
         let omega_v = if view.orthographic { -view.forward } else { (view.position - x).normalize_or(-view.forward) };
         samples.clear();
+        let near = (NEAR_LIGHT_CELLS * v.transform.cell_size(dims).max_element()).powi(2);
         if self.lit.is_lit(vi) {
             self.transmittances(vi, rank, c, u, ti);
-            let near = (NEAR_LIGHT_CELLS * v.transform.cell_size(dims).max_element()).powi(2);
             samples.extend(scene.lights.iter().zip(ti.iter()).map(|(light, &t)| LightSample {
                 towards: light.towards(x).0,
                 radiance: incident_over_kernel(light, x, near, &v.transform, dims) * t,
@@ -534,16 +616,42 @@ impl Shading<'_> {
         } else {
             Vec3::ZERO
         };
-        let j = match self.part {
-            SourcePart::All => source(m, scene.ambient, ie, normal, omega_v, samples),
+        // `J` is linear in the ambient term, the emission and each light's sample: shaded one
+        // light at a time, the lights' parts also weigh their slopes.
+        let unlit = source(m, scene.ambient, ie, normal, omega_v, &[]);
+        let mut j = match self.part {
+            SourcePart::All => unlit,
             SourcePart::Emission => source(m, Vec3::ZERO, ie, normal, omega_v, &[]),
             SourcePart::Ambient => source(m, scene.ambient, Vec3::ZERO, normal, omega_v, &[]),
-            SourcePart::Light(l) => {
-                source(m, Vec3::ZERO, Vec3::ZERO, normal, omega_v, samples.get(l..=l).unwrap_or(&[]))
-            }
+            SourcePart::Light(_) => Vec3::ZERO,
         };
+        let mut total = luminance(unlit);
+        let mut slope = Vec3::ZERO;
+        let extinction = m.gamma * m.attenuate(rho);
+        let basis = &self.bases[vi];
+        let to_kernel = basis.to_kernel_mat();
+        let faces = if samples.is_empty() { [0.0; 6] } else { neighbour_extinction(v, grid, m, c) };
+        for (l, (light, sample)) in scene.lights.iter().zip(samples.iter()).enumerate() {
+            let jl = source(m, Vec3::ZERO, Vec3::ZERO, normal, omega_v, std::slice::from_ref(sample));
+            if matches!(self.part, SourcePart::All) || self.part == SourcePart::Light(l) {
+                j += jl;
+            }
+            let share = luminance(jl);
+            total += share;
+            let k = to_kernel * sample.towards;
+            let reach = k.abs().max_element();
+            let falls = if reach > 0.0 { lit_half_extinction(0.5 * k / reach, extinction, &faces) } else { extinction };
+            slope += share * source_slope(light, sample.towards, x, falls, near);
+        }
         let (sigma, colour) = if m.absorbs() { (m.gamma * rho, j) } else { (0.0, m.gamma * rho * j) };
-        Splat { centre: x.to_array(), basis: vi as u32, sigma, colour: colour.to_array() }
+        // Per kernel unit along each cell edge.
+        let slope = if total > 0.0 {
+            let g = slope / total;
+            pack_slope(Vec3::from_array(basis.axes.map(|a| g.dot(Vec3::new(a[0], a[1], a[2])))))
+        } else {
+            0
+        };
+        Splat { centre: x.to_array(), basis: vi as u32, sigma, colour: colour.to_array(), slope }
     }
 
     /// `Ti` of every light at the voxel of rank `rank`, coordinates `c` and unit-cube centre

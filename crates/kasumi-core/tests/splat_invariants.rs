@@ -80,6 +80,11 @@ fn two_lights_against_their_sum(both: &Scene, render: impl Fn(&Scene) -> Image) 
     (rel_l2(&ab, &sum).unwrap(), rel_l2(&a, &sum).unwrap())
 }
 
+/// How far a two-light render may be from the sum of its one-light renders: the lights share
+/// each splat's source slope, weighted by their parts of `J`, so a light rendered alone slopes
+/// its splats differently. With one slope per light the sum would be exact (1e-5 holds then).
+const LIGHTS_SUM_BOUND: f64 = 1e-3;
+
 #[test]
 fn two_lights_are_the_sum_of_one_light_renders() {
     let both = test_scenes::asymmetric_two_lights(96, 96);
@@ -87,7 +92,9 @@ fn two_lights_are_the_sum_of_one_light_renders() {
     assert_eq!(both.ambient, Vec3::ZERO);
     let (e, first) = two_lights_against_their_sum(&both, render);
     println!("two lights vs sum of one-light renders: relL2 {e:.2e}");
-    assert!(e < 1e-5, "relL2 {e}");
+    // Linear up to the splat's one source slope, which two lights share by their parts of `J`
+    // (`view_pass::source_slope`): alone, each light slopes its splats by its own (4.7e-4 here).
+    assert!(e < LIGHTS_SUM_BOUND, "relL2 {e}");
     assert!(first > 0.05, "each light must matter");
 }
 
@@ -142,7 +149,7 @@ fn many_thin_splats_reach_the_right_transmittance() {
     let view = s.view();
     let basis = cell_basis(&s, 0);
     let centre = Vec3::ZERO;
-    let probe = Splat { centre: centre.to_array(), basis: 0, sigma: 1.0, colour: [1.0; 3] };
+    let probe = Splat { centre: centre.to_array(), basis: 0, sigma: 1.0, colour: [1.0; 3], slope: 0 };
     let pixel = Vec2::new(4.5, 4.5);
     // σ such that the centre pixel gets α = 1e-4 per splat.
     let (_, a1) = splat_fragment(&view, &basis, &probe, pixel);
@@ -223,7 +230,7 @@ fn refinement_keeps_the_invariants() {
     assert!(own < 0.01, "refined vs own cells: relL2 {own}");
 
     let (e, _) = two_lights_against_their_sum(&test_scenes::asymmetric_two_lights(64, 64), refined);
-    assert!(e < 1e-5, "two lights vs the sum, refined: relL2 {e}");
+    assert!(e < LIGHTS_SUM_BOUND, "two lights vs the sum, refined: relL2 {e}");
 }
 
 #[test]

@@ -1,19 +1,20 @@
 //! Where the splat method fails, held to its measured error: one test per failure class of the
 //! stability map (docs/ACCURACY.md), each at the class's worst value of its `kasumi study
 //! --sweep` range, at 64×64 against the converged reference. The bounds are the errors measured
-//! on 2026-12-16 (`cargo test --release -p kasumi-core --test stability -- --nocapture`, which
-//! prints them) plus a tenth, at least 0.1 percentage points: a change that makes a failure
-//! worse fails here, and one that makes it better should lower the bound.
+//! (`cargo test --release -p kasumi-core --test stability -- --nocapture`, which prints them)
+//! plus a tenth, at least 0.1 percentage points: a change that makes a failure worse fails
+//! here, and one that makes it better should lower the bound. Measured 2026-12-23, with the
+//! splat's source slope:
 //!
 //! | class | benign end | worst end |
 //! |---|---|---|
-//! | dense media (`hg_medium`, τ per cell) | τ 0.05: 4.81% | τ 8: 98.8% |
-//! | point light in the bounds (`gaussian_blob`) | 32 cells out: 0.42% | 2 cells inside: 13.2% (2026-12-23) |
-//! | sub-pixel, edge-on plates (`thin_voxels`) | 4 px a cell: 18.1% | 0.3 px: 25.1% |
-//! | back light (`gaussian_blob`) | front-lit: 0.42% | back-lit: 0.64% |
-//! | lights (`asymmetric_two_lights`) | 1: 1.27% | 8: 1.26% |
-//! | interpenetration (`overlapping_spheres`) | as placed: 1.21% | concentric: 2.04% |
-//! | camera into the medium (`gaussian_blob`) | outside: 0.72% | 0.1 of the distance: 4.16% |
+//! | dense media (`hg_medium`, τ per cell) | τ 0.05: 4.81% | τ 8: 96.1% (98.8% with one source per splat) |
+//! | point light in the bounds (`gaussian_blob`) | 32 cells out: 0.37% | 2 cells inside: 13.2% |
+//! | sub-pixel, edge-on plates (`thin_voxels`) | 4 px a cell: 5.06% | 0.3 px: 26.0% |
+//! | back light (`gaussian_blob`) | front-lit: 0.41% | back-lit: 0.64% |
+//! | lights (`asymmetric_two_lights`) | 1: 1.21% | 8: 1.21% |
+//! | interpenetration (`overlapping_spheres`) | as placed: 1.21% | concentric: 2.01% |
+//! | camera into the medium (`gaussian_blob`) | outside: 0.42% | 0.1 of the distance: 2.66% |
 
 use kasumi_core::NoProgress;
 use kasumi_core::metrics::rel_l2;
@@ -43,7 +44,7 @@ fn holds(scene: &Scene, param: Param, good: f32, good_bound: f64, worst: f32, bo
 
 #[test]
 fn dense_media() {
-    holds(&test_scenes::hg_medium(64, 64), Param::Tau, 0.05, 0.053, 8.0, 1.087);
+    holds(&test_scenes::hg_medium(64, 64), Param::Tau, 0.05, 0.053, 8.0, 1.057);
 }
 
 /// 11.4% at 2 cells inside with `Li` taken at each cell's centre: its kernel average gives each
@@ -51,12 +52,12 @@ fn dense_media() {
 /// the light's peak over fewer, wider pixels.
 #[test]
 fn point_light_inside_the_bounds() {
-    holds(&test_scenes::gaussian_blob(64, 64), Param::PointLight, 32.0, 0.0052, -2.0, 0.146);
+    holds(&test_scenes::gaussian_blob(64, 64), Param::PointLight, 32.0, 0.0047, -2.0, 0.146);
 }
 
 #[test]
 fn sub_pixel_and_edge_on_voxels() {
-    holds(&test_scenes::thin_voxels(64, 64), Param::Footprint, 4.0, 0.200, 0.3, 0.277);
+    holds(&test_scenes::thin_voxels(64, 64), Param::Footprint, 4.0, 0.0557, 0.3, 0.286);
 }
 
 #[test]
@@ -76,5 +77,5 @@ fn interpenetrating_boxes() {
 
 #[test]
 fn camera_inside_the_medium() {
-    holds(&test_scenes::gaussian_blob(64, 64), Param::CameraDistance, 1.0, 0.0082, 0.1, 0.046);
+    holds(&test_scenes::gaussian_blob(64, 64), Param::CameraDistance, 1.0, 0.0052, 0.1, 0.0293);
 }

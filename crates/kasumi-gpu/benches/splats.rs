@@ -62,6 +62,7 @@ fn stream(count: usize, cell_px: f32, rotated: bool) -> (View, SplatStream) {
             basis: i % bases.len() as u32,
             sigma: 2.0 / h,
             colour: [0.8, 0.7, 0.6],
+            slope: 0,
         })
         .collect();
     splats.sort_by(|a, b| a.centre[2].total_cmp(&b.centre[2]));

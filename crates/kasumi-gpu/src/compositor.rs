@@ -243,7 +243,7 @@ mod tests {
 
     /// `count` splats of cells `cell` world units wide at the film's centre.
     fn stream(count: usize, cell: f32) -> kasumi_core::SplatStream {
-        let splat = Splat { centre: [0.0; 3], basis: 0, sigma: 1.0, colour: [1.0; 3] };
+        let splat = Splat { centre: [0.0; 3], basis: 0, sigma: 1.0, colour: [1.0; 3], slope: 0 };
         kasumi_core::SplatStream {
             bases: vec![CellBasis::from_cell_axes(Mat3::from_diagonal(Vec3::splat(cell)))],
             splats: vec![splat; count],

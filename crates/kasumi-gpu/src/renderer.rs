@@ -1,7 +1,7 @@
 //! The splat pipeline: one instanced convex polygon per splat, drawn in stream order.
 //!
 //! [`SplatRenderer`] owns a render pipeline for one target format and blend state and the
-//! buffers of the stream it last prepared. The stream is uploaded as storage buffers (32-byte
+//! buffers of the stream it last prepared. The stream is uploaded as storage buffers (36-byte
 //! splats, 96-byte bases) and drawn as `draw(0..6, 0..n)` triangle strips per chunk; chunks are
 //! as large as the device's storage-binding and buffer limits allow, so a stream of any length
 //! draws in a few calls, in order. The shader (`shaders/splat.wgsl`) is a port of
@@ -715,7 +715,7 @@ mod tests {
                         view.position - 0.3 * cell * view.forward - 1.2 * cell * (view.up + view.right),
                     ];
                     for centre in centres {
-                        let splat = Splat { centre: centre.into(), basis: 0, sigma: 5.0, colour: [1.0; 3] };
+                        let splat = Splat { centre: centre.into(), basis: 0, sigma: 5.0, colour: [1.0; 3], slope: 0 };
                         let depth = (centre - view.position).dot(view.forward);
                         let straddles = !view.orthographic && depth < 2.0 * cell;
                         // Straddling supports are checked over the whole image.

@@ -140,7 +140,13 @@ fn a_surface_through_a_splat_keeps_exactly_the_half_in_front() {
     let sigma = 3.0;
     let stream = SplatStream {
         bases: vec![kasumi_core::splat::CellBasis::from_cell_axes(glam::Mat3::from_diagonal(Vec3::splat(h)))],
-        splats: vec![kasumi_core::splat::Splat { centre: [0.0; 3], basis: 0, sigma, colour: [1.0, 1.0, 1.0] }],
+        splats: vec![kasumi_core::splat::Splat {
+            centre: [0.0; 3],
+            basis: 0,
+            sigma,
+            colour: [1.0, 1.0, 1.0],
+            slope: 0,
+        }],
     };
     let plane_colour = Vec4::new(0.0, 0.0, 0.0, 1.0);
     let corners =

@@ -7,7 +7,7 @@ mod common;
 
 use common::*;
 use glam::{Quat, Vec3};
-use kasumi_core::splat::{CellBasis, Compositing, Splat, SplatStream};
+use kasumi_core::splat::{CellBasis, Compositing, Splat, SplatStream, pack_slope};
 
 const FLIP_MAX: f64 = 0.01;
 const REL_MAX: f64 = 0.01;
@@ -83,6 +83,19 @@ fn rotated_cloud_in_perspective() {
     compare("rotated_cloud", &view, &stream);
 }
 
+/// Sources that vary across each splat (`Splat::slope`, up to the packed range and back to
+/// none) evaluate alike on both.
+#[test]
+fn sloped_sources_match() {
+    let (view, mut stream) = cloud_ball();
+    let n = stream.splats.len() as f32;
+    for (i, s) in stream.splats.iter_mut().enumerate() {
+        let k = i as f32 / n;
+        s.slope = pack_slope(Vec3::new(4.0 * k - 2.0, 1.5 * (7.0 * k).sin(), if i % 5 == 0 { 0.0 } else { 0.6 }));
+    }
+    compare("sloped_sources", &view, &stream);
+}
+
 #[test]
 fn twenty_thousand_thin_splats() {
     // 20,000 splats of α = 1e-4 on the same pixels: T = (1 − 1e-4)^20000 ≈ 0.135 at the centre,
@@ -92,7 +105,13 @@ fn twenty_thousand_thin_splats() {
     let sigma = -(1.0f32 - 1e-4).ln() / h;
     let bases = vec![CellBasis::from_cell_axes(glam::Mat3::from_diagonal(Vec3::splat(h)))];
     let splats = (0..20_000)
-        .map(|k| Splat { centre: [0.0, 0.0, -0.5 + k as f32 * 5e-5], basis: 0, sigma, colour: [1.0, 0.8, 0.6] })
+        .map(|k| Splat {
+            centre: [0.0, 0.0, -0.5 + k as f32 * 5e-5],
+            basis: 0,
+            sigma,
+            colour: [1.0, 0.8, 0.6],
+            slope: 0,
+        })
         .collect();
     let stream = SplatStream { bases, splats };
     let Some(gpu) = gpu_render(&view, &stream, Compositing::Physical) else { return };

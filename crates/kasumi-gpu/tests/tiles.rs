@@ -74,9 +74,9 @@ fn cloud(width: u32, height: u32) -> (View, SplatStream) {
     let basis = s.bases.len() as u32;
     s.bases.push(CellBasis::from_cell_axes(Mat3::from_diagonal(Vec3::splat(0.3))));
     let centre = view.position + 0.15 * view.forward;
-    s.splats.push(Splat { centre: centre.into(), basis, sigma: 0.05, colour: [0.3, 0.4, 0.5] });
+    s.splats.push(Splat { centre: centre.into(), basis, sigma: 0.05, colour: [0.3, 0.4, 0.5], slope: 0 });
     let beside = centre + 0.4 * view.right;
-    s.splats.push(Splat { centre: beside.into(), basis, sigma: 0.08, colour: [0.5, 0.3, 0.2] });
+    s.splats.push(Splat { centre: beside.into(), basis, sigma: 0.08, colour: [0.5, 0.3, 0.2], slope: 0 });
     sort_back_to_front(&view, &mut s);
     (view, s)
 }
@@ -118,7 +118,7 @@ fn splats_straddling_tile_corners() {
         let basis = (k % shapes.len()) as u32;
         let centre = at_pixel(&view, Vec2::new(x, y), 2.0 + 0.1 * k as f32);
         let (sigma, colour) = if k == 4 { (0.0, [2.0, 1.0, 0.5]) } else { (6.0, [0.9, 0.7 + 0.05 * k as f32, 0.5]) };
-        s.splats.push(Splat { centre: centre.into(), basis, sigma, colour });
+        s.splats.push(Splat { centre: centre.into(), basis, sigma, colour, slope: 0 });
     }
     sort_back_to_front(&view, &mut s);
     let Some(untiled) = gpu_render(&view, &s, Compositing::Physical) else { return };
@@ -159,7 +159,7 @@ fn film_wider_than_the_largest_texture() {
     for (k, x) in xs.enumerate() {
         let centre = at_pixel(&view, Vec2::new(x, 1.5), 2.0);
         let colour = [0.5 + 0.5 * (k % 3) as f32 / 2.0, 0.8, 0.6];
-        s.splats.push(Splat { centre: centre.into(), basis: 0, sigma: 20.0, colour });
+        s.splats.push(Splat { centre: centre.into(), basis: 0, sigma: 20.0, colour, slope: 0 });
     }
     let t = std::time::Instant::now();
     let wide = r.render(&view, &s, Compositing::Physical).expect("a film wider than the largest texture");

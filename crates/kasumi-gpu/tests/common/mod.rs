@@ -94,7 +94,13 @@ pub fn ball(
                     continue;
                 }
                 let p = centre + axes * (u * half);
-                stream.splats.push(Splat { centre: p.into(), basis, sigma: sigma(r), colour: colour(r, u).into() });
+                stream.splats.push(Splat {
+                    centre: p.into(),
+                    basis,
+                    sigma: sigma(r),
+                    colour: colour(r, u).into(),
+                    slope: 0,
+                });
             }
         }
     }
