@@ -75,7 +75,7 @@ fn interpenetrating_boxes_default_and_paper_mode() {
         100.0 * ep
     );
     assert!(ed < 0.03, "default mode {:.2}%", 100.0 * ed);
-    // 1.48% against 1.24% (2026-12-23): the per-box buffers' missing shadows, on top of the
+    // 1.48% against 1.22% (2026-12-23): the per-box buffers' missing shadows, on top of the
     // discretisation error both share.
     assert!(ep > 1.15 * ed, "paper mode should be visibly worse: {ep} vs {ed}");
 }
@@ -141,7 +141,7 @@ fn a_point_light_inside_a_cloud() {
     let sum = |i: &Image| i.pixels().iter().map(|p| f64::from(p.x + p.y + p.z)).sum::<f64>();
     let (e, brightness) = (rel_l2(&a, &r).unwrap(), sum(&a) / sum(&r));
     println!("cloud lit from inside: {:.2}%, {:.3}× the reference's power ({t:.2} s)", 100.0 * e, brightness);
-    // 5.22% and 0.986× (2026-12-23); 8.1–8.6% with one source per splat.
+    // 5.68% and 0.982× (2026-12-23); 8.1–8.6% with one source per splat.
     assert!(e < 0.065 && (brightness - 1.0).abs() < 0.05, "{:.2}%, {brightness:.3}×", 100.0 * e);
 }
 
