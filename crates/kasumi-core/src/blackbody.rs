@@ -64,7 +64,7 @@ pub fn chromaticity_rgb_exact(kelvin: f32) -> Vec3 {
     );
     // Out-of-gamut reds at low temperature: clip negatives, keep luminance 1.
     let rgb = rgb.max(Vec3::ZERO);
-    rgb / (0.2126 * rgb.x + 0.7152 * rgb.y + 0.0722 * rgb.z).max(f32::MIN_POSITIVE)
+    rgb / crate::image::luminance(rgb).max(f32::MIN_POSITIVE)
 }
 
 #[cfg(test)]

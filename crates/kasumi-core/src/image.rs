@@ -157,6 +157,12 @@ pub fn tone_map(c: Vec3, exposure: f32, view: ViewTransform) -> [u8; 3] {
     view.display(c * exposure.exp2()).to_array().map(|e| (e.clamp(0.0, 1.0) * 255.0 + 0.5) as u8)
 }
 
+/// Rec. 709 (sRGB primaries) luminance of linear RGB.
+#[must_use]
+pub(crate) fn luminance(c: Vec3) -> f32 {
+    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+}
+
 /// The sRGB transfer function (IEC 61966-2-1) of a value in `[0, 1]`.
 #[must_use]
 pub fn srgb_encode(v: f32) -> f32 {

@@ -26,7 +26,7 @@ use glam::Vec3;
 use glam::Vec4;
 use thiserror::Error;
 
-use crate::image::Image;
+use crate::image::{Image, luminance};
 
 /// Why two images cannot be compared.
 #[derive(Clone, Debug, PartialEq, Error)]
@@ -231,8 +231,7 @@ impl PixelFaults {
 /// and black holes where the reference `r` is lit ([`PixelFaults`]).
 pub fn pixel_faults(a: &Image, r: &Image) -> Result<PixelFaults, MetricsError> {
     check_sizes(a, r)?;
-    let luminance = |p: Vec4| 0.2126 * p.x + 0.7152 * p.y + 0.0722 * p.z;
-    let peak = r.pixels().iter().map(|&p| luminance(p)).filter(|l| l.is_finite()).fold(0.0f32, f32::max);
+    let peak = r.pixels().iter().map(|&p| luminance(p.truncate())).filter(|l| l.is_finite()).fold(0.0f32, f32::max);
     let mut faults = PixelFaults::default();
     for (&p, &q) in a.pixels().iter().zip(r.pixels()) {
         if !p.is_finite() {
@@ -240,8 +239,8 @@ pub fn pixel_faults(a: &Image, r: &Image) -> Result<PixelFaults, MetricsError> {
         } else if p.min_element() < 0.0 {
             faults.negative += 1;
         } else {
-            let lr = luminance(q);
-            if peak > 0.0 && lr > 0.1 * peak && luminance(p) < 0.01 * lr {
+            let lr = luminance(q.truncate());
+            if peak > 0.0 && lr > 0.1 * peak && luminance(p.truncate()) < 0.01 * lr {
                 faults.black_holes += 1;
             }
         }

@@ -58,6 +58,7 @@ use std::sync::Arc;
 use glam::{UVec3, Vec3};
 use rayon::prelude::*;
 
+use crate::image::luminance;
 use crate::lit::{LitScene, Occupancy, cell_coords};
 use crate::occlusion::{Bricks, Occlusion, OcclusionSettings};
 use crate::scene::{Grid, Scene, Transform, View, volume::cell_centre};
@@ -507,11 +508,6 @@ fn radial_average(k: Vec3, to_kernel: glam::Mat3, n: usize) -> f32 {
         .sum();
     // `∫ K dV` is the cell's volume, `1 / |det to_kernel|`.
     4.0 * core::f32::consts::PI / n as f32 * sum * to_kernel.determinant().abs()
-}
-
-/// Rec. 709 luminance: the weight of each light's part of `J` in the splat's one slope.
-fn luminance(c: Vec3) -> f32 {
-    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
 }
 
 /// `∇ ln(Li·Ti)` of `light` at the voxel centre `x`, world units⁻¹, given the unit vector
