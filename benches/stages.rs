@@ -4,7 +4,8 @@
 //!
 //! - `light_pass`: [`light_pass::run`] on every non-empty voxel at level 0; one unit is a voxel
 //!   and a light; `cloud_300` on the particles, `cloud_300_merged_256` on them merged into one
-//!   grid of 256 cells;
+//!   grid of 256 cells, `cloud_300_merged_256_point_inside` on that grid lit by one point light
+//!   at the middle of its bounds (a cube of perspective faces);
 //! - `view_pass`: [`ViewPass::run`] (shade, cull, sort); one unit is a voxel;
 //! - `composite_cpu/per_splat` and `composite_cpu/per_covered_pixel`: the CPU compositor on
 //!   the view pass's stream, per splat and per pixel a splat covers (where its kernel is not
@@ -25,13 +26,14 @@ use std::path::Path;
 use std::time::Duration;
 
 use criterion::{BenchmarkGroup, Criterion, Throughput, criterion_group, criterion_main, measurement::WallTime};
-use glam::Vec2;
+use glam::{Vec2, Vec3};
 use kasumi_core::Image;
 use kasumi_core::Scene;
 use kasumi_core::compositor::CpuCompositor;
 use kasumi_core::light_pass::{self, LightPassSettings};
 use kasumi_core::lit::LitScene;
 use kasumi_core::merge::{MergeSettings, merge_instances};
+use kasumi_core::scene::Light;
 use kasumi_core::scene::View;
 use kasumi_core::splat::{Compositing, SplatRaster, SplatStream, splat_pixel_bounds};
 use kasumi_core::view_pass::ViewPass;
@@ -98,6 +100,18 @@ fn stages(c: &mut Criterion) {
     g.throughput(Throughput::Elements(merged_voxels * merged.lights.len() as u64));
     g.bench_function("cloud_300_merged_256", |b| {
         b.iter(|| light_pass::run(&merged, &settings, &mut merged_lit).expect("lights"));
+    });
+    g.finish();
+    // The merged grid lit by one point light at the middle of its bounds instead, as the
+    // lightning's bolt lights its cloud: a cube of perspective faces, exact texel rays.
+    let mut inside = merged.clone();
+    let b = inside.bounds();
+    inside.lights = vec![Light::Point { position: 0.5 * (b.min + b.max), intensity: Vec3::ONE }];
+    let mut inside_lit = LitScene::new(&inside);
+    let mut g = group(c, "light_pass");
+    g.throughput(Throughput::Elements(merged_voxels));
+    g.bench_function("cloud_300_merged_256_point_inside", |b| {
+        b.iter(|| light_pass::run(&inside, &settings, &mut inside_lit).expect("lights"));
     });
     g.finish();
 

@@ -9,7 +9,7 @@
 //! breakpoints and Simpson's rule is exact on every piece. `∫∫ F dA` over the image plane is
 //! the cell volume in every direction, so splats conserve mass at any view angle.
 
-use glam::{BVec3A, Vec3, Vec3A};
+use glam::{BVec3A, Vec3, Vec3A, Vec4};
 
 /// `∫_{t_min}^{∞} K(p + q·t) dt`, in the units of `t` (world length when `q` is the image of a
 /// unit world direction).
@@ -21,8 +21,9 @@ pub fn tent3_line_integral(p: Vec3, q: Vec3, t_min: f32) -> f32 {
 
 /// Lines of one direction `q` through the kernel, with what depends on `q` alone (its
 /// reciprocals) computed once: a light pass integrates a directional light's parallel texel
-/// rays through every cell of a volume, and an orthographic view its pixels' rays. The three
-/// axes are evaluated together in SIMD lanes.
+/// rays through every cell of a volume. The three axes are evaluated together in SIMD lanes,
+/// and a line that misses the support returns after its bounds; [`tent3_line_integral4`]
+/// instead takes four lines of their own directions, one to a lane.
 #[derive(Clone, Copy, Debug)]
 pub struct ParallelLines {
     /// `q`, with the axes the lines run parallel to zeroed (their factor is then constant).
@@ -98,6 +99,58 @@ impl ParallelLines {
         }
         constant * sum / 6.0
     }
+}
+
+/// [`tent3_line_integral`] for four lines at once, one in each SIMD lane: `p[i]` and `q[i]` hold
+/// axis `i` of the four points and directions. The light pass's texel rays and the CPU
+/// compositor's pixel rays come four to a row; the scalar form spends its lanes on the three
+/// axes (one idle) and branches on every kink, this one runs the same Simpson sums branch-free,
+/// with the kinks clamped to the support (a kink outside it makes a piece of zero width).
+#[inline]
+#[must_use]
+pub fn tent3_line_integral4(p: [Vec4; 3], q: [Vec4; 3], t_min: f32) -> Vec4 {
+    let (inf, ninf) = (Vec4::splat(f32::INFINITY), Vec4::splat(f32::NEG_INFINITY));
+    let (mut lo, mut hi) = (Vec4::splat(t_min), inf);
+    let mut kinks = [inf; 3];
+    let mut q0 = q;
+    for i in 0..3 {
+        // An axis the line runs parallel to has the constant factor `1 − |p_i|` (which `f` below
+        // evaluates as such with `q_i = 0`), no kink and no bound on the support along the line.
+        let parallel = q[i].abs().cmplt(Vec4::splat(1e-12));
+        let inv = Vec4::select(parallel, Vec4::ZERO, q[i].recip());
+        q0[i] = Vec4::select(parallel, Vec4::ZERO, q[i]);
+        let a = (Vec4::NEG_ONE - p[i]) * inv;
+        let b = (Vec4::ONE - p[i]) * inv;
+        lo = lo.max(Vec4::select(parallel, ninf, a.min(b)));
+        hi = hi.min(Vec4::select(parallel, inf, a.max(b)));
+        kinks[i] = Vec4::select(parallel, inf, -p[i] * inv);
+    }
+    // Lanes whose line misses the support (or has no direction at all) integrate to zero; their
+    // sums may hold infinities or NaN. Four misses (the corners of a footprint's rectangle) cost
+    // only the bounds.
+    let crosses = lo.cmplt(hi) & hi.cmplt(inf);
+    if !crosses.any() {
+        return Vec4::ZERO;
+    }
+    let f = |t: Vec4| {
+        let factor = |i: usize| (Vec4::ONE - (p[i] + q0[i] * t).abs()).max(Vec4::ZERO);
+        factor(0) * factor(1) * factor(2)
+    };
+    // The kinks in order (a sorting network of min/max), clamped to [lo, hi].
+    let [k0, k1, k2] = kinks;
+    let (k0, k1) = (k0.min(k1), k0.max(k1));
+    let (k1, k2) = (k1.min(k2), k1.max(k2));
+    let (k0, k1) = (k0.min(k1), k0.max(k1));
+    let clamp = |k: Vec4| k.max(lo).min(hi);
+    let points = [lo, clamp(k0), clamp(k1), clamp(k2), hi];
+    let mut sum = Vec4::ZERO;
+    let mut fa = f(lo);
+    for w in points.windows(2) {
+        let fb = f(w[1]);
+        sum += (w[1] - w[0]) * (fa + 4.0 * f(0.5 * (w[0] + w[1])) + fb);
+        fa = fb;
+    }
+    Vec4::select(crosses, sum / 6.0, Vec4::ZERO)
 }
 
 #[cfg(test)]
@@ -189,5 +242,53 @@ mod tests {
             }
             assert!((mass - 1.0).abs() < 2e-3, "{dir}: {mass}");
         }
+    }
+
+    #[test]
+    fn four_lanes_match_the_scalar_integral() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut unit = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut crossing = 0;
+        for k in 0..400 {
+            let t_min = [f32::NEG_INFINITY, -100.0, 0.0, 2.5][k % 4];
+            let lines: [(Vec3, Vec3); 4] = core::array::from_fn(|lane| {
+                let p = Vec3::new((unit() - 0.5) * 3.0, (unit() - 0.5) * 3.0, unit() - 3.5);
+                let mut q = Vec3::new((unit() - 0.5) * 2.0, (unit() - 0.5) * 2.0, 0.3 + 0.7 * unit());
+                // Some lines parallel to one axis or two, and one with no direction.
+                if (k + lane) % 5 == 0 {
+                    q[(k + lane) % 3] = 0.0;
+                }
+                if (k + lane) % 11 == 0 {
+                    q[(k + lane + 1) % 3] = 0.0;
+                    q[(k + lane + 2) % 3] = 0.0;
+                }
+                if k == 7 && lane == 2 {
+                    q = Vec3::ZERO;
+                }
+                (p, q)
+            });
+            let axis = |v: &dyn Fn(usize) -> Vec3, i: usize| Vec4::from_array(core::array::from_fn(|l| v(l)[i]));
+            let (ps, qs) = (|l: usize| lines[l].0, |l: usize| lines[l].1);
+            let four = tent3_line_integral4(
+                core::array::from_fn(|i| axis(&ps, i)),
+                core::array::from_fn(|i| axis(&qs, i)),
+                t_min,
+            );
+            for (lane, (p, q)) in lines.iter().enumerate() {
+                let one = tent3_line_integral(*p, *q, t_min);
+                assert!(
+                    (four[lane] - one).abs() <= 1e-5 * one.max(1.0),
+                    "p={p} q={q} t_min={t_min}: {} vs {one}",
+                    four[lane]
+                );
+                crossing += usize::from(one > 1e-3);
+            }
+        }
+        assert!(crossing > 100, "only {crossing} of the lines cross the support");
     }
 }

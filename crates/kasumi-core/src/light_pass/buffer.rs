@@ -110,17 +110,13 @@ impl Plane {
         (r[0] < r[2] && r[1] < r[3]).then_some(r)
     }
 
-    /// Deposits into the current slab every footprint on face `face` of `footprints`, by
-    /// `add(footprint, rows, band)` adding its values on face rows `rows` (within the band).
-    pub fn deposit(
-        &mut self,
-        face: u8,
-        footprints: &[Footprint],
-        add: impl Fn(&Footprint, Range<i32>, &mut Band<'_>) + Sync,
-    ) {
+    /// Deposits into the current slab every footprint of `footprints` (all on this plane's
+    /// face), by `add(footprint, rows, band)` adding its values on face rows `rows` (within the
+    /// band).
+    pub fn deposit(&mut self, footprints: &[Footprint], add: impl Fn(&Footprint, Range<i32>, &mut Band<'_>) + Sync) {
         let width = self.size.x as usize;
         let mut texels = 0;
-        for f in footprints.iter().filter(|f| f.face == face) {
+        for f in footprints {
             let r = f.rect;
             texels += ((r[2] - r[0]) * (r[3] - r[1])) as usize;
             let d = self.dirty.get_or_insert(r);
@@ -128,24 +124,47 @@ impl Plane {
         }
         let Some(dirty) = self.dirty else { return };
         let origin = self.origin;
-        let add_band = |y0: i32, data: &mut [f32]| {
-            let y1 = y0 + (data.len() / width) as i32;
-            let mut band = Band::new(IVec2::new(origin.x, y0), width, data);
-            for f in footprints.iter().filter(|f| f.face == face && f.rect[1] < y1 && f.rect[3] > y0) {
-                add(f, f.rect[1].max(y0)..f.rect[3].min(y1), &mut band);
-            }
-        };
         // Only the dirty rows can change.
         let (first, rows) = ((dirty[1] - origin.y) as usize, (dirty[3] - dirty[1]) as usize);
         let slab = &mut self.slab[first * width..(first + rows) * width];
         if texels < PARALLEL_TEXELS || rows < 2 {
-            add_band(dirty[1], slab);
+            let mut band = Band::new(IVec2::new(origin.x, dirty[1]), width, slab);
+            for f in footprints {
+                add(f, f.rect[1]..f.rect[3], &mut band);
+            }
             return;
         }
+        // Each band's footprints, in their order in `footprints` (a counting sort by band: a
+        // footprint crossing two bands is listed in both), so that a band visits only its own.
         let band_rows = rows.div_ceil(4 * rayon::current_num_threads());
-        slab.par_chunks_mut(band_rows * width)
-            .enumerate()
-            .for_each(|(b, band)| add_band(dirty[1] + (b * band_rows) as i32, band));
+        let bands = rows.div_ceil(band_rows);
+        let band_of = |y: i32| (y - dirty[1]) as usize / band_rows;
+        let mut starts = vec![0usize; bands + 1];
+        for f in footprints {
+            for b in band_of(f.rect[1])..=band_of(f.rect[3] - 1) {
+                starts[b + 1] += 1;
+            }
+        }
+        for b in 0..bands {
+            starts[b + 1] += starts[b];
+        }
+        let mut order = vec![0u32; starts[bands]];
+        let mut next = starts.clone();
+        for (k, f) in footprints.iter().enumerate() {
+            for b in band_of(f.rect[1])..=band_of(f.rect[3] - 1) {
+                order[next[b]] = k as u32;
+                next[b] += 1;
+            }
+        }
+        slab.par_chunks_mut(band_rows * width).enumerate().for_each(|(b, data)| {
+            let y0 = dirty[1] + (b * band_rows) as i32;
+            let y1 = y0 + (data.len() / width) as i32;
+            let mut band = Band::new(IVec2::new(origin.x, y0), width, data);
+            for &k in &order[starts[b]..starts[b + 1]] {
+                let f = &footprints[k as usize];
+                add(f, f.rect[1].max(y0)..f.rect[3].min(y1), &mut band);
+            }
+        });
     }
 
     /// Optical depth `B + S/2` at continuous face texel coordinates `tc` (texel centres at

@@ -1,4 +1,10 @@
-//! Tabulated deposit footprints under parallel light.
+//! Deposit footprints: what a voxel adds to the texels of a shadow buffer.
+//!
+//! A texel's deposit is `σ` times the line integral of the voxel's kernel along the texel's ray
+//! (`crate::kernel`). Under a point light every texel's ray has its own direction, so a row's
+//! rays are integrated four at a time, one per SIMD lane ([`crate::kernel::tent3_line_integral4`]);
+//! parallel rays share one direction's reciprocals ([`crate::kernel::ParallelLines`]), and a
+//! line that misses the kernel costs only its bounds.
 //!
 //! Under a directional light every voxel of one cell shape (a volume's three cell edge
 //! vectors) lays the same footprint into the shadow buffer, up to where its centre falls
@@ -19,12 +25,12 @@
 
 use std::ops::Range;
 
-use glam::{IVec2, Mat3, Vec2, Vec3};
+use glam::{IVec2, Mat3, Vec2, Vec3, Vec4};
 use rayon::prelude::*;
 
 use super::buffer::{Band, floor};
 use super::frame::Face;
-use crate::kernel::ParallelLines;
+use crate::kernel::{ParallelLines, tent3_line_integral4};
 
 /// Table entries per texel edge, or per half-width of the cell's projection where that is
 /// narrower than a texel.
@@ -57,6 +63,44 @@ pub(crate) fn add_integrals(
         let row = start + (ty - rect[1]) as f32 * dv;
         for (k, d) in band.row(rect[0], ty, w).iter_mut().enumerate() {
             *d += sigma * lines.integral(row + k as f32 * du, t_min);
+        }
+    }
+}
+
+/// Adds the exact deposit of a voxel centred at `x` on perspective face `face` (a point light
+/// at `position`): rays from the light through each texel centre `p`, direction
+/// `(w + p.x·u + p.y·v)` over its length `√(1 + |p|²)` (as [`Face::texel_ray`]), mapped to the
+/// kernel once.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn add_perspective(
+    face: &Face,
+    position: Vec3,
+    to_kernel: Mat3,
+    x: Vec3,
+    rect: [i32; 4],
+    rows: Range<i32>,
+    sigma: f32,
+    band: &mut Band<'_>,
+) {
+    let origin = to_kernel * (position - x);
+    let origin = [Vec4::splat(origin.x), Vec4::splat(origin.y), Vec4::splat(origin.z)];
+    let (ku, kv, kw) = (to_kernel * face.u, to_kernel * face.v, to_kernel * face.w);
+    let w = (rect[2] - rect[0]) as usize;
+    for ty in rows {
+        let py = face.origin.y + (ty as f32 + 0.5) * face.texel;
+        for (c, chunk) in band.row(rect[0], ty, w).chunks_mut(4).enumerate() {
+            let tx = Vec4::new(0.0, 1.0, 2.0, 3.0) + (rect[0] as usize + 4 * c) as f32;
+            let px = face.origin.x + (tx + 0.5) * face.texel;
+            let norm = (1.0 + px * px + py * py).sqrt().recip();
+            let dir = [
+                (kw.x + px * ku.x + py * kv.x) * norm,
+                (kw.y + px * ku.y + py * kv.y) * norm,
+                (kw.z + px * ku.z + py * kv.z) * norm,
+            ];
+            let g = (sigma * tent3_line_integral4(origin, dir, 0.0)).to_array();
+            for (d, g) in chunk.iter_mut().zip(g) {
+                *d += g;
+            }
         }
     }
 }

@@ -94,21 +94,20 @@ impl Face {
                 (c - e, c + e)
             }
             Projection::Perspective { position } => {
-                // Light coordinates (u, v, depth) of the corners.
-                let to_light = |x: Vec3| {
-                    let d = x - position;
-                    Vec3::new(d.dot(self.u), d.dot(self.v), d.dot(self.w))
-                };
+                // Light coordinates (u, v, depth) of the centre and the edges, and so of the
+                // corners.
+                let to_light = |d: Vec3| Vec3::new(d.dot(self.u), d.dot(self.v), d.dot(self.w));
+                let c = to_light(centre - position);
+                let a = axes.map(to_light);
                 let corners: [Vec3; 8] = core::array::from_fn(|k| {
                     let s = |b: usize| if k & b == 0 { -1.0 } else { 1.0 };
-                    to_light(centre + s(1) * axes[0] + s(2) * axes[1] + s(4) * axes[2])
+                    c + s(1) * a[0] + s(2) * a[1] + s(4) * a[2]
                 });
                 // Points of the parallelepiped nearer than `z_clip` lie laterally too far out
                 // to project inside the face, so clip there: a voxel straddling the light's
                 // plane then gets its true footprint instead of the whole face.
                 let reach = self.origin.abs().max((self.origin + self.size.as_vec2() * self.texel).abs()).max_element();
                 let radius = axes.iter().map(|a| a.length()).sum::<f32>();
-                let c = to_light(centre);
                 let z_clip = ((c.x.abs().max(c.y.abs()) - radius) / reach).max(1e-6 * radius);
                 let mut lo = Vec2::splat(f32::INFINITY);
                 let mut hi = Vec2::splat(f32::NEG_INFINITY);
@@ -117,14 +116,20 @@ impl Face {
                     lo = lo.min(t);
                     hi = hi.max(t);
                 };
-                for (k, &p) in corners.iter().enumerate() {
-                    if p.z >= z_clip {
-                        add(p);
-                    }
-                    for bit in [1, 2, 4] {
-                        let q = corners[k | bit];
-                        if k & bit == 0 && (p.z - z_clip) * (q.z - z_clip) < 0.0 {
-                            add(p + (q - p) * ((z_clip - p.z) / (q.z - p.z)));
+                if c.z - a[0].z.abs() - a[1].z.abs() - a[2].z.abs() >= z_clip {
+                    // Every corner in front of the clip plane (all but the voxels around the
+                    // light's own plane): no edge crosses it.
+                    corners.into_iter().for_each(add);
+                } else {
+                    for (k, &p) in corners.iter().enumerate() {
+                        if p.z >= z_clip {
+                            add(p);
+                        }
+                        for bit in [1, 2, 4] {
+                            let q = corners[k | bit];
+                            if k & bit == 0 && (p.z - z_clip) * (q.z - z_clip) < 0.0 {
+                                add(p + (q - p) * ((z_clip - p.z) / (q.z - p.z)));
+                            }
                         }
                     }
                 }
@@ -153,6 +158,21 @@ impl Face {
             // Outside means `side·(p − edge·z) > 0`; the plane's normal has length √(1 + edge²).
             side * (p - edge * z) <= radius * (1.0 + edge * edge).sqrt()
         }) && z >= -radius
+    }
+
+    /// Whether a ball of `radius` around `d` (relative to the light) lies so far inside this
+    /// cube face's pyramid that no other face of the cube stores any of it, margins included:
+    /// the faces share one layout, so another face's stored pyramid reaches into this one's
+    /// only within its own plane extent `e` of an edge, where a plane coordinate exceeds
+    /// `1/e` of the depth. Most voxels of a cube pass this one test instead of a
+    /// [`Face::may_touch`] for each of the six faces.
+    #[must_use]
+    pub fn holds_alone(&self, d: Vec3, radius: f32) -> bool {
+        let extent = self.origin.abs().max((self.origin + self.size.as_vec2() * self.texel).abs()).max_element();
+        let e = 1.0 / extent;
+        // Inside the side planes `|p| = e·z` by `radius` (their normals have length √(1 + e²)).
+        let (z, reach) = (d.dot(self.w), radius * (1.0 + e * e).sqrt());
+        d.dot(self.u).abs() - e * z <= -reach && d.dot(self.v).abs() - e * z <= -reach
     }
 
     /// Half-extent along `u` and `v` of the parallelepiped `± a0 ± a1 ± a2` (orthographic faces).
@@ -360,22 +380,26 @@ mod tests {
         }
     }
 
-    /// A cube face that `may_touch` rules out holds nothing of the voxel: every texel ray of
-    /// its footprint misses the kernel. And it rules some out, or it would save nothing.
+    /// A cube face that `may_touch` rules out, or that is not the one face that `holds_alone`
+    /// finds, holds nothing of the voxel: every texel ray of its footprint misses the kernel.
+    /// And both rule some out, or they would save nothing.
     #[test]
     fn faces_ruled_out_receive_nothing() {
         let light = Vec3::new(0.1, -0.2, 0.3);
         let frame = LightFrame::point(light, &[(Vec3::ZERO, [Vec3::X, Vec3::Y, Vec3::Z])], 0.0, 0.05, Some(256), 4096);
         assert_eq!(frame.faces.len(), 6, "a light inside the box gets a cube");
         let mut rng = SplitMix64(0x5eed_0004);
-        let (mut ruled_out, mut touched) = (0, 0);
+        let (mut ruled_out, mut touched, mut alone) = (0, 0, 0);
         for _ in 0..400 {
             let x = light + Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric());
             let axes = Mat3::from_diagonal(Vec3::new(rng.unit(), rng.unit(), rng.unit()) * 0.04 + 0.01);
             let cell = [axes.col(0), axes.col(1), axes.col(2)];
             let radius = cell.iter().map(|a| a.length()).sum();
-            for face in &frame.faces {
-                if face.may_touch(x - light, radius) {
+            let owner = frame.face_of(x);
+            let only = frame.faces[owner].holds_alone(x - light, radius).then_some(owner);
+            alone += usize::from(only.is_some());
+            for (fi, face) in frame.faces.iter().enumerate() {
+                if only.is_none_or(|o| o == fi) && face.may_touch(x - light, radius) {
                     touched += 1;
                     continue;
                 }
@@ -391,5 +415,6 @@ mod tests {
             }
         }
         assert!(ruled_out > 3 * touched, "{ruled_out} faces ruled out, {touched} kept");
+        assert!(alone > 200, "{alone} of 400 voxels lie on one face alone");
     }
 }

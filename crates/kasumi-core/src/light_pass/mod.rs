@@ -19,8 +19,8 @@
 //!
 //! Deposits are computed and added in parallel over bands of buffer rows, each band adding the
 //! rows of the footprints that cross it (`buffer.rs`); under a directional light each cell
-//! shape's footprint is tabulated once (`footprint.rs`); cell centres are computed once, when
-//! the voxels are sorted.
+//! shape's footprint is tabulated once, and a point light's texel rays are integrated four at a
+//! time (`footprint.rs`); cell centres are computed once, when the voxels are sorted.
 //!
 //! **Self-shadow (the `S/2` choice).** Reading before one's own layer misses all of its own
 //! extinction, reading after counts all of it; the model needs the part in front of the centre.
@@ -71,7 +71,6 @@ use glam::{IVec2, Mat3, Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::error::ModelError;
-use crate::kernel::tent3_line_integral;
 use crate::lit::{LitScene, cell_coords};
 use crate::progress::{NoProgress, Progress};
 use crate::scene::{Light, Scene, Volume, volume::cell_centre};
@@ -551,7 +550,7 @@ impl Pass<'_> {
     /// transmittance of every lit voxel as `(volume, rank, T)`.
     fn slabs(&self, items: &[Item], planes: &mut [Plane]) -> Vec<(u32, u32, f32)> {
         let mut out = Vec::new();
-        let mut footprints = Vec::new();
+        let (mut footprints, mut by_face): (Vec<Footprint>, Vec<Vec<Footprint>>) = (Vec::new(), Vec::new());
         let mut start = 0;
         while start < items.len() {
             let limit = items[start].depth() + self.slab;
@@ -562,8 +561,19 @@ impl Pass<'_> {
             footprints.par_extend(
                 slab.par_iter().enumerate().flat_map_iter(|(k, it)| self.footprints(k as u32, it, planes_ref)),
             );
-            for (fi, p) in planes.iter_mut().enumerate() {
-                p.deposit(fi as u8, &footprints, |f, rows, band| self.add(&slab[f.voxel as usize], f, rows, band));
+            let add = |f: &Footprint, rows, band: &mut Band<'_>| self.add(&slab[f.voxel as usize], f, rows, band);
+            if let [plane] = planes {
+                plane.deposit(&footprints, add);
+            } else {
+                // Each face's footprints apart, in slab order.
+                by_face.resize_with(planes.len(), Vec::new);
+                by_face.iter_mut().for_each(Vec::clear);
+                for f in &footprints {
+                    by_face[f.face as usize].push(*f);
+                }
+                for (p, f) in planes.iter_mut().zip(&by_face) {
+                    p.deposit(f, add);
+                }
             }
             let planes_ref = &*planes;
             out.par_extend(
@@ -586,14 +596,25 @@ impl Pass<'_> {
         let (s, x) = (&self.sources[it.volume as usize], it.x);
         let table = self.tables[it.volume as usize].as_deref();
         let faces = if it.sigma > 0.0 { &self.frame.faces[..] } else { &[] };
-        let cube = faces.len() > 1;
+        // On a cube, the one face that alone stores the voxel (most voxels have one), else
+        // every face is tested.
+        let alone = match (faces.len() > 1, self.frame.faces[0].projection) {
+            (true, Projection::Perspective { position }) => {
+                let owner = self.frame.face_of(x);
+                Some(self.frame.faces[owner].holds_alone(x - position, s.radius).then_some(owner))
+            }
+            _ => None,
+        };
         faces.iter().zip(planes).enumerate().filter_map(move |(fi, (face, plane))| {
             // A voxel near a cube face's axis reaches no other face: skip projecting its corners
             // onto the five it misses.
-            if let (true, Projection::Perspective { position }) = (cube, face.projection)
-                && !face.may_touch(x - position, s.radius)
-            {
-                return None;
+            if let (Some(alone), Projection::Perspective { position }) = (alone, face.projection) {
+                match alone {
+                    Some(owner) if owner != fi => return None,
+                    Some(_) => {}
+                    None if !face.may_touch(x - position, s.radius) => return None,
+                    None => {}
+                }
             }
             // A table holds its shape's extent on the (only) face, so its footprint needs no
             // projection of the cell's edges.
@@ -628,18 +649,7 @@ impl Pass<'_> {
                 footprint::add_integrals(face, s.to_kernel, x, r, rows, sigma, band);
             }
             Projection::Perspective { position } => {
-                // Rays from the light through texel centres `p`: direction `(w + p.x·u + p.y·v)`
-                // over its length `√(1 + |p|²)` (`Face::texel_ray`), mapped to the kernel once.
-                let origin = s.to_kernel * (position - x);
-                let (ku, kv, kw) = (s.to_kernel * face.u, s.to_kernel * face.v, s.to_kernel * face.w);
-                for ty in rows {
-                    let py = face.origin.y + (ty as f32 + 0.5) * face.texel;
-                    for (tx, d) in (r[0]..).zip(band.row(r[0], ty, (r[2] - r[0]) as usize)) {
-                        let px = face.origin.x + (tx as f32 + 0.5) * face.texel;
-                        let dir = (kw + px * ku + py * kv) / (1.0 + px * px + py * py).sqrt();
-                        *d += sigma * tent3_line_integral(origin, dir, 0.0);
-                    }
-                }
+                footprint::add_perspective(face, position, s.to_kernel, x, r, rows, sigma, band);
             }
         }
     }
