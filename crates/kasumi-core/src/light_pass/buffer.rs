@@ -134,34 +134,14 @@ impl Plane {
             }
             return;
         }
-        // Each band's footprints, in their order in `footprints` (a counting sort by band: a
-        // footprint crossing two bands is listed in both), so that a band visits only its own.
+        // Each band visits the footprints that cross it: a scan in parallel, cheaper than
+        // listing each band's on one thread first.
         let band_rows = rows.div_ceil(4 * rayon::current_num_threads());
-        let bands = rows.div_ceil(band_rows);
-        let band_of = |y: i32| (y - dirty[1]) as usize / band_rows;
-        let mut starts = vec![0usize; bands + 1];
-        for f in footprints {
-            for b in band_of(f.rect[1])..=band_of(f.rect[3] - 1) {
-                starts[b + 1] += 1;
-            }
-        }
-        for b in 0..bands {
-            starts[b + 1] += starts[b];
-        }
-        let mut order = vec![0u32; starts[bands]];
-        let mut next = starts.clone();
-        for (k, f) in footprints.iter().enumerate() {
-            for b in band_of(f.rect[1])..=band_of(f.rect[3] - 1) {
-                order[next[b]] = k as u32;
-                next[b] += 1;
-            }
-        }
         slab.par_chunks_mut(band_rows * width).enumerate().for_each(|(b, data)| {
             let y0 = dirty[1] + (b * band_rows) as i32;
             let y1 = y0 + (data.len() / width) as i32;
             let mut band = Band::new(IVec2::new(origin.x, y0), width, data);
-            for &k in &order[starts[b]..starts[b + 1]] {
-                let f = &footprints[k as usize];
+            for f in footprints.iter().filter(|f| f.rect[1] < y1 && f.rect[3] > y0) {
                 add(f, f.rect[1].max(y0)..f.rect[3].min(y1), &mut band);
             }
         });

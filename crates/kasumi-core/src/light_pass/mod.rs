@@ -596,25 +596,22 @@ impl Pass<'_> {
         let (s, x) = (&self.sources[it.volume as usize], it.x);
         let table = self.tables[it.volume as usize].as_deref();
         let faces = if it.sigma > 0.0 { &self.frame.faces[..] } else { &[] };
-        // On a cube, the one face that alone stores the voxel (most voxels have one), else
-        // every face is tested.
-        let alone = match (faces.len() > 1, self.frame.faces[0].projection) {
+        // The faces that can hold the voxel, one bit each. On a cube most voxels lie in one
+        // face alone; the others reach at most the faces whose pyramids their ball can reach.
+        let touched: u8 = match (faces.len() > 1, self.frame.faces[0].projection) {
             (true, Projection::Perspective { position }) => {
-                let owner = self.frame.face_of(x);
-                Some(self.frame.faces[owner].holds_alone(x - position, s.radius).then_some(owner))
+                let (owner, d) = (self.frame.face_of(x), x - position);
+                if self.frame.faces[owner].holds_alone(d, s.radius) {
+                    1 << owner
+                } else {
+                    faces.iter().enumerate().filter(|(_, f)| f.may_touch(d, s.radius)).fold(0, |m, (i, _)| m | 1 << i)
+                }
             }
-            _ => None,
+            _ => u8::MAX,
         };
         faces.iter().zip(planes).enumerate().filter_map(move |(fi, (face, plane))| {
-            // A voxel near a cube face's axis reaches no other face: skip projecting its corners
-            // onto the five it misses.
-            if let (Some(alone), Projection::Perspective { position }) = (alone, face.projection) {
-                match alone {
-                    Some(owner) if owner != fi => return None,
-                    Some(_) => {}
-                    None if !face.may_touch(x - position, s.radius) => return None,
-                    None => {}
-                }
+            if touched & (1 << fi) == 0 {
+                return None;
             }
             // A table holds its shape's extent on the (only) face, so its footprint needs no
             // projection of the cell's edges.
