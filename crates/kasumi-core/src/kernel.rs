@@ -102,10 +102,12 @@ impl ParallelLines {
 }
 
 /// [`tent3_line_integral`] for four lines at once, one in each SIMD lane: `p[i]` and `q[i]` hold
-/// axis `i` of the four points and directions. The light pass's texel rays and the CPU
-/// compositor's pixel rays come four to a row; the scalar form spends its lanes on the three
-/// axes (one idle) and branches on every kink, this one runs the same Simpson sums branch-free,
-/// with the kinks clamped to the support (a kink outside it makes a piece of zero width).
+/// axis `i` of the four points and directions. A point light's texel rays come four to a row of
+/// a footprint, each with its own direction; the scalar form spends its lanes on the three axes
+/// (one idle), inverts each direction and branches on every kink, this one runs the same Simpson
+/// sums branch-free, with the kinks clamped to the support (a kink outside it makes a piece of
+/// zero width). Where lines share a direction and most miss the support (parallel light, a
+/// splat's pixels) the scalar form is faster: it stops after the bounds.
 #[inline]
 #[must_use]
 pub fn tent3_line_integral4(p: [Vec4; 3], q: [Vec4; 3], t_min: f32) -> Vec4 {
@@ -246,13 +248,8 @@ mod tests {
 
     #[test]
     fn four_lanes_match_the_scalar_integral() {
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut unit = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut rng = crate::test_scenes::SplitMix64(0x2545_f491_4f6c_dd1d);
+        let mut unit = || rng.unit();
         let mut crossing = 0;
         for k in 0..400 {
             let t_min = [f32::NEG_INFINITY, -100.0, 0.0, 2.5][k % 4];

@@ -161,11 +161,11 @@ impl Face {
     }
 
     /// Whether a ball of `radius` around `d` (relative to the light) lies so far inside this
-    /// cube face's pyramid that no other face of the cube stores any of it, margins included:
-    /// the faces share one layout, so another face's stored pyramid reaches into this one's
-    /// only within its own plane extent `e` of an edge, where a plane coordinate exceeds
-    /// `1/e` of the depth. Most voxels of a cube pass this one test instead of a
-    /// [`Face::may_touch`] for each of the six faces.
+    /// cube face's pyramid that no other face of the cube stores any of it, margins included.
+    /// The faces share one layout, storing plane coordinates up to `e` (the face's edge plus its
+    /// margin), so a point is in another face's store only where one of its plane coordinates
+    /// on this face exceeds `1/e` of its depth. Most voxels of a cube pass this one test instead
+    /// of a [`Face::may_touch`] for each of the six faces.
     #[must_use]
     pub fn holds_alone(&self, d: Vec3, radius: f32) -> bool {
         let extent = self.origin.abs().max((self.origin + self.size.as_vec2() * self.texel).abs()).max_element();
