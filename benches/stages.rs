@@ -9,7 +9,8 @@
 //! - `view_pass`: [`ViewPass::run`] (shade, cull, sort); one unit is a voxel;
 //! - `composite_cpu/per_splat` and `composite_cpu/per_covered_pixel`: the CPU compositor on
 //!   the view pass's stream, per splat and per pixel a splat covers (where its kernel is not
-//!   zero);
+//!   zero), and `composite_cpu/per_small_splat` per splat on the same particles at 80×60, where a
+//!   splat covers a few pixels;
 //! - `composite_gpu/…`: the same on kasumi-gpu's headless compositor when a wgpu adapter exists
 //!   (lavapipe without a GPU); skipped with the reason printed otherwise.
 //!
@@ -140,6 +141,24 @@ fn stages(c: &mut Criterion) {
         });
         g.finish();
     }
+    // The same particles on a film a quarter the size, where cells are about half a pixel and a
+    // splat covers a few pixels: the size the compositor's goal is stated for.
+    let mut small = scene.clone();
+    (small.film.width, small.film.height) = (80, 60);
+    let small_view = small.view();
+    let mut small_stream = SplatStream::default();
+    pass.run(&small, &lit, &small_view, &mut small_stream);
+    eprintln!(
+        "stages: {} splats at 80×60, {:.1} covered pixels a splat",
+        small_stream.splats.len(),
+        covered_pixels(&small_view, &small_stream) as f64 / small_stream.splats.len() as f64
+    );
+    let mut g = group(c, "composite_cpu");
+    g.throughput(Throughput::Elements(small_stream.splats.len() as u64));
+    g.bench_function("per_small_splat", |b| {
+        b.iter(|| compositor.composite(&small_view, &small_stream, Compositing::Physical, &mut image));
+    });
+    g.finish();
     match GpuContext::new(&AdapterRequest::from_env()) {
         Ok(gpu) => {
             let mut renderer = HeadlessRenderer::new(gpu);
