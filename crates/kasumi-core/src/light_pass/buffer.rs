@@ -124,27 +124,26 @@ impl Plane {
         }
         let Some(dirty) = self.dirty else { return };
         let origin = self.origin;
-        // Only the dirty rows can change.
-        let (first, rows) = ((dirty[1] - origin.y) as usize, (dirty[3] - dirty[1]) as usize);
-        let slab = &mut self.slab[first * width..(first + rows) * width];
-        if texels < PARALLEL_TEXELS || rows < 2 {
-            let mut band = Band::new(IVec2::new(origin.x, dirty[1]), width, slab);
-            for f in footprints {
-                add(f, f.rect[1]..f.rect[3], &mut band);
-            }
-            return;
-        }
-        // Each band visits the footprints that cross it: a scan in parallel, cheaper than
+        // A band visits the footprints that cross it: in parallel bands a scan, cheaper than
         // listing each band's on one thread first.
-        let band_rows = rows.div_ceil(4 * rayon::current_num_threads());
-        slab.par_chunks_mut(band_rows * width).enumerate().for_each(|(b, data)| {
-            let y0 = dirty[1] + (b * band_rows) as i32;
+        let add_band = |y0: i32, data: &mut [f32]| {
             let y1 = y0 + (data.len() / width) as i32;
             let mut band = Band::new(IVec2::new(origin.x, y0), width, data);
             for f in footprints.iter().filter(|f| f.rect[1] < y1 && f.rect[3] > y0) {
                 add(f, f.rect[1].max(y0)..f.rect[3].min(y1), &mut band);
             }
-        });
+        };
+        // Only the dirty rows can change.
+        let (first, rows) = ((dirty[1] - origin.y) as usize, (dirty[3] - dirty[1]) as usize);
+        let slab = &mut self.slab[first * width..(first + rows) * width];
+        if texels < PARALLEL_TEXELS || rows < 2 {
+            add_band(dirty[1], slab);
+            return;
+        }
+        let band_rows = rows.div_ceil(4 * rayon::current_num_threads());
+        slab.par_chunks_mut(band_rows * width)
+            .enumerate()
+            .for_each(|(b, band)| add_band(dirty[1] + (b * band_rows) as i32, band));
     }
 
     /// Optical depth `B + S/2` at continuous face texel coordinates `tc` (texel centres at

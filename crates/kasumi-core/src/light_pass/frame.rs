@@ -106,7 +106,7 @@ impl Face {
                 // Points of the parallelepiped nearer than `z_clip` lie laterally too far out
                 // to project inside the face, so clip there: a voxel straddling the light's
                 // plane then gets its true footprint instead of the whole face.
-                let reach = self.origin.abs().max((self.origin + self.size.as_vec2() * self.texel).abs()).max_element();
+                let reach = self.stored_extent();
                 let radius = axes.iter().map(|a| a.length()).sum::<f32>();
                 let z_clip = ((c.x.abs().max(c.y.abs()) - radius) / reach).max(1e-6 * radius);
                 let mut lo = Vec2::splat(f32::INFINITY);
@@ -142,6 +142,12 @@ impl Face {
         self.rect(lo, hi)
     }
 
+    /// The largest plane coordinate, in magnitude, that the face stores (its edge plus any
+    /// margin).
+    fn stored_extent(&self) -> f32 {
+        self.origin.abs().max((self.origin + self.size.as_vec2() * self.texel).abs()).max_element()
+    }
+
     /// Whether a ball of `radius` around `d` (relative to the light; perspective faces) can
     /// reach the part of space this face stores, the pyramid over its plane rectangle, margin
     /// included. `false` means [`Face::footprint`] would find no texel whose ray crosses the
@@ -168,8 +174,7 @@ impl Face {
     /// of a [`Face::may_touch`] for each of the six faces.
     #[must_use]
     pub fn holds_alone(&self, d: Vec3, radius: f32) -> bool {
-        let extent = self.origin.abs().max((self.origin + self.size.as_vec2() * self.texel).abs()).max_element();
-        let e = 1.0 / extent;
+        let e = 1.0 / self.stored_extent();
         // Inside the side planes `|p| = e·z` by `radius` (their normals have length √(1 + e²)).
         let (z, reach) = (d.dot(self.w), radius * (1.0 + e * e).sqrt());
         d.dot(self.u).abs() - e * z <= -reach && d.dot(self.v).abs() - e * z <= -reach
