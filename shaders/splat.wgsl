@@ -4,13 +4,14 @@
 // pixel (docs/model.md §3.1–3.3):
 // - the vertex stage emits the polygon of `kasumi_gpu::splat_polygon` as a 6-vertex strip: the
 //   silhouette of the support of the tent³ kernel (the parallelepiped centre ± the three cell
-//   axes; a hexagon or parallelogram), scaled about the projected centre for sub-pixel dilation
-//   (`dilate`); supports straddling the eye plane or reaching far off the image get the
-//   rectangle of `box_rect` (the whole image when dilated), and the rasteriser clips to the
-//   image. Outside it every fragment is exactly zero, so it may be (and is) much tighter
-//   than the CPU's `splat_pixel_bounds` for rotated cells;
+//   axes; a hexagon or parallelogram); sub-pixel cells get the rectangle of their box filter
+//   (`PixelArea::support`), supports straddling the eye plane or reaching far off the image the
+//   rectangle of `box_rect`, and the rasteriser clips to the image. Outside it every fragment
+//   is exactly zero, so it may be (and is) much tighter than the CPU's `splat_pixel_bounds` for
+//   rotated cells;
 // - the fragment stage evaluates `splat_fragment` at the pixel centre: the exact line integral
-//   F of the tent³ kernel along the pixel's ray (`kernel::tent3_line_integral`), α = 1 − exp(−σF)
+//   F of the tent³ kernel along the pixel's ray (`kernel::tent3_line_integral`), or for a
+//   sub-pixel cell its integral over the pixel's square (`PixelArea::weight`), α = 1 − exp(−σF)
 //   and premultiplied colour α·J; emissive splats (σ = 0) give F·ε with α = 0.
 // The blend state (premultiplied over by default) is chosen by the host. `fs_occluded` also
 // reads an engine's depth buffer and ends each pixel's integral at the opaque surface there.
@@ -66,7 +67,6 @@ const MIN_FOOTPRINT_PX: f32 = 1.0;
 const SLOPE_RANGE: f32 = 4.0;
 // Stands in for +∞, which WGSL does not guarantee.
 const BIG: f32 = 3.0e38;
-const F32_MIN_POSITIVE: f32 = 1.17549435e-38;
 const INV_SQRT_3: f32 = 0.57735026918962576;
 // Relative growth of the silhouette about the projected centre, which covers the pixels that the
 // rasteriser's sub-pixel snapping of the vertices (1/512 px at 8 bits) would otherwise drop.
@@ -194,13 +194,18 @@ struct VertexOut {
     @location(3) @interpolate(flat) m_up: vec3<f32>,
     // Colour (rgb) and σ (a).
     @location(4) @interpolate(flat) colour_sigma: vec4<f32>,
-    // Dilation: projected centre (xy) and image-plane scale s (z); s = 1 means none.
-    @location(5) @interpolate(flat) dilation: vec3<f32>,
-    // The image-plane offset (sx, sy) of `View::ray` at the kernel's pixel is affine in the
-    // fragment position (dilation included): sx = x·a + b, sy = y·c + d for (a, b, c, d).
+    // The box filter of a sub-pixel cell (`PixelArea`): projected centre (xy) and reciprocal
+    // half-widths of the outer and the inner tent (zw), pixels.
+    @location(5) @interpolate(flat) pixel_area: vec4<f32>,
+    // The image-plane offset (sx, sy) of `View::ray` at the pixel position where the kernel (or
+    // a box-filtered splat's slope) is read is affine in the fragment position:
+    // sx = x·a + b, sy = y·c + d for (a, b, c, d).
     @location(6) @interpolate(flat) image_plane: vec4<f32>,
-    // `ln J`'s slope per kernel unit (`unpack_slope`).
-    @location(7) @interpolate(flat) slope: vec3<f32>,
+    // `ln J`'s slope per kernel unit (`unpack_slope`, xyz) and the box filter's mass (w; 0 for a
+    // point-sampled splat).
+    @location(7) @interpolate(flat) slope_mass: vec4<f32>,
+    // The box filter's shear ρ (x) and 1 where its outer axis is pixel y (y).
+    @location(8) @interpolate(flat) shear: vec2<f32>,
 }
 
 // `kasumi_core::splat::unpack_slope`: three 10-bit signed fields, x lowest.
@@ -243,7 +248,7 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
     out.m_right = to_kernel(basis, view.right);
     out.m_up = to_kernel(basis, view.up);
     out.colour_sigma = vec4<f32>(s.colour_r, s.colour_g, s.colour_b, s.sigma);
-    out.slope = unpack_slope(s.slope);
+    var slope_mass = vec4<f32>(unpack_slope(s.slope), 0.0);
 
     let ortho = view.orthographic != 0u;
     let pc = project(centre);
@@ -255,38 +260,67 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
     let reach = (vec2<f32>(abs(dot(d, view.right)), abs(dot(d, view.up))) + radius) / select(z_min, 1.0, ortho);
     let half_image = vec2<f32>(view.half_extent * view.width / view.height, view.half_extent);
     // Straddling the eye plane, or reaching so far out that f32 clip coordinates would lose
-    // sub-pixel precision: a rectangle (every fragment off the support is exactly zero), the
-    // whole image when dilated.
+    // sub-pixel precision: a rectangle (every fragment off the support is exactly zero).
     let whole = (!ortho && z_min <= 0.0) || any(reach > GUARD_IMAGES * half_image);
 
-    var dilation = vec3<f32>(0.0, 0.0, 1.0);
-    if pc.ok {
-        // `dilate`.
-        let min_edge = min(basis.axes[0].w, min(basis.axes[1].w, basis.axes[2].w));
-        let px = min_edge / max(pixel_world_size(pc.z), F32_MIN_POSITIVE);
-        if px < MIN_FOOTPRINT_PX {
-            dilation = vec3<f32>(pc.pixel, px / MIN_FOOTPRINT_PX);
-        }
-    }
-    out.dilation = dilation;
-    // `View::ray`'s sx = (2·x'/width − 1)·half_extent·aspect and sy = (1 − 2·y'/height)·half_extent
-    // at the kernel's pixel x' = c + (x − c)·s, folded into one multiply-add each.
     let aspect_extent = view.half_extent * view.width / view.height;
+    // Image-plane units per pixel along x and y.
     let k = 2.0 * vec2<f32>(aspect_extent / view.width, view.half_extent / view.height);
-    let moved = dilation.xy * (1.0 - dilation.z) * k;
-    out.image_plane = vec4<f32>(dilation.z * k.x, moved.x - aspect_extent, -dilation.z * k.y, view.half_extent - moved.y);
-    if dilation.z <= 0.0 {
-        // A degenerate cell (no area): a degenerate strip, which rasterises nothing.
-        out.position = vec4<f32>(2.0, 2.0, 0.5, 1.0);
-        return out;
+    // `PixelArea::new`: the box filter of a cell narrower than a pixel whose support lies in
+    // front of the eye.
+    var area = vec4<f32>(0.0, 0.0, 1.0, 1.0);
+    var shear = vec2<f32>(0.0);
+    var scale = vec2<f32>(1.0);
+    let min_edge = min(basis.axes[0].w, min(basis.axes[1].w, basis.axes[2].w));
+    let boxed = pc.ok && (ortho || z_min > 0.0)
+        && min_edge < MIN_FOOTPRINT_PX * pixel_world_size(pc.z);
+    if boxed {
+        let depth = select(pc.z, 1.0, ortho);
+        // Pixel y runs down.
+        let c0 = out.m_right * (k.x * depth);
+        let c1 = out.m_up * (-k.y * depth);
+        let c2 = to_kernel(basis, select(normalize(d), view.forward, ortho));
+        let det = abs(dot(c0, cross(c1, c2)));
+        if !(det > 0.0 && det < BIG) {
+            // A degenerate cell (no volume): a degenerate strip, which rasterises nothing.
+            out.position = vec4<f32>(2.0, 2.0, 0.5, 1.0);
+            return out;
+        }
+        let bx = cross(c1, c2) / det;
+        let by = cross(c2, c0) / det;
+        let sxx = dot(bx, bx);
+        let syy = dot(by, by);
+        let sxy = dot(bx, by);
+        let outer_y = syy > sxx;
+        let so = select(sxx, syy, outer_y);
+        let si = select(syy, sxx, outer_y);
+        let w = max(vec2<f32>(sqrt(so), sqrt(max(si - sxy * sxy / so, 0.0))), vec2<f32>(1e-4));
+        area = vec4<f32>(pc.pixel, 1.0 / w);
+        shear = vec2<f32>(sxy / so, select(0.0, 1.0, outer_y));
+        scale = slope_scale(area, shear);
+        slope_mass.w = 1.0 / det;
     }
+    out.pixel_area = area;
+    out.shear = shear;
+    out.slope_mass = slope_mass;
+    // `View::ray`'s sx = (2·x'/width − 1)·half_extent·aspect and sy = (1 − 2·y'/height)·half_extent
+    // at x' = c + (x − c)·scale (the pixel itself unless box-filtered), one multiply-add each.
+    let moved = area.xy * (1.0 - scale) * k;
+    out.image_plane = vec4<f32>(scale.x * k.x, moved.x - aspect_extent, -scale.y * k.y, view.half_extent - moved.y);
 
     // The strip 0, 1, 5, 2, 4, 3 of the loop triangulates it as a zig-zag.
     let l = select((6u - vid / 2u) % 6u, (vid + 1u) / 2u, (vid & 1u) != 0u);
     var pixel: vec2<f32>;
-    if whole {
-        var rect = vec4<f32>(0.0, 0.0, view.width, view.height);
-        if dilation.z == 1.0 {
+    if boxed || whole {
+        var rect: vec4<f32>;
+        if boxed {
+            // `PixelArea::support`, grown by MARGIN and clamped to the image.
+            let w = 1.0 / area.zw;
+            let reach = vec2<f32>(w.x, w.y + abs(shear.x) * w.x) + 0.5;
+            let r = select(reach, reach.yx, shear.y > 0.5) * (1.0 + MARGIN);
+            let size = vec2<f32>(view.width, view.height);
+            rect = vec4<f32>(clamp(pc.pixel - r, vec2<f32>(0.0), size), clamp(pc.pixel + r, vec2<f32>(0.0), size));
+        } else {
             let half = vec3<f32>(
                 abs(dot(a0, view.right)) + abs(dot(a1, view.right)) + abs(dot(a2, view.right)),
                 abs(dot(a0, view.up)) + abs(dot(a1, view.up)) + abs(dot(a2, view.up)),
@@ -302,10 +336,8 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
         let flip = vec3<bool>(l <= 1u || l == 5u, l >= 1u && l <= 3u, l >= 3u);
         let k = select(near, -near, flip & vec3<bool>(!all(flip | edge_on)));
         let corner = centre + k.x * a0 + k.y * a1 + k.z * a2;
-        // Dilated splats: the kernel seen at c + (pixel − c)·s is non-zero on the silhouette
-        // scaled by 1/s about c; every polygon is grown by MARGIN about c against rasteriser
-        // snapping (both keep it convex).
-        pixel = pc.pixel + (project(corner).pixel - pc.pixel) * ((1.0 + MARGIN) / dilation.z);
+        // Grown by MARGIN about c against rasteriser snapping (it stays convex).
+        pixel = pc.pixel + (project(corner).pixel - pc.pixel) * (1.0 + MARGIN);
     }
     let local = pixel - view.tile.xy;
     out.position = vec4<f32>(2.0 * local.x / view.tile.z - 1.0, 1.0 - 2.0 * local.y / view.tile.w, 0.5, 1.0);
@@ -352,10 +384,48 @@ fn image_pixel(in: VertexOut) -> vec2<f32> {
     return in.position.xy + view.tile.xy;
 }
 
+// `PixelArea`'s tent distribution function per lane, `inv_w` the reciprocal half-width.
+fn tent_cdf(u: vec4<f32>, inv_w: f32) -> vec4<f32> {
+    let a = clamp(u * inv_w, vec4<f32>(-1.0), vec4<f32>(1.0));
+    return 0.5 + a - 0.5 * a * abs(a);
+}
+
+// `PixelArea::weight` at image pixel `pixel`: the outer tent's mass over four parts of its
+// overlap with the pixel, each times the inner tent's over the pixel at the part's midpoint.
+fn box_weight(in: VertexOut, pixel: vec2<f32>) -> f32 {
+    let u = pixel - in.pixel_area.xy;
+    let outer_y = in.shear.y > 0.5;
+    let a = select(u.x, u.y, outer_y);
+    let b = select(u.y, u.x, outer_y);
+    let inv_o = in.pixel_area.z;
+    let inv_i = in.pixel_area.w;
+    let wo = 1.0 / inv_o;
+    let lo = max(a - 0.5, -wo);
+    let hi = min(a + 0.5, wo);
+    if lo >= hi {
+        return 0.0;
+    }
+    let h = 0.25 * (hi - lo);
+    let ends = vec4<f32>(lo + h, lo + 2.0 * h, lo + 3.0 * h, hi);
+    let outer = tent_cdf(ends, inv_o) - tent_cdf(ends - h, inv_o);
+    let centres = b - in.shear.x * (ends - 0.5 * h);
+    let inner = tent_cdf(centres + 0.5, inv_i) - tent_cdf(centres - 0.5, inv_i);
+    return in.slope_mass.w * dot(outer, inner);
+}
+
+// `PixelArea::slope_scale`: w/(w + ½) for the marginal half-widths w along x and y.
+fn slope_scale(area: vec4<f32>, shear: vec2<f32>) -> vec2<f32> {
+    let w = 1.0 / area.zw;
+    let m = vec2<f32>(w.x, sqrt(w.y * w.y + shear.x * shear.x * w.x * w.x));
+    let marginal = select(m, m.yx, shear.y > 0.5);
+    return marginal / (marginal + 0.5);
+}
+
 // `splat_fragment` for the pixel at `position`, its kernel integral ended at `t_max` along the
-// (possibly dilated) pixel ray.
+// pixel's ray (a box-filtered splat is kept whole when its centre's point on the ray of
+// `splat_pixel` lies before `t_max`, else dropped).
 fn shade(in: VertexOut, t_max: f32) -> vec4<f32> {
-    // `View::ray` at the kernel's pixel, in kernel coordinates.
+    // `View::ray` at `splat_pixel`, in kernel coordinates.
     let pixel = image_pixel(in);
     let sx = pixel.x * in.image_plane.x + in.image_plane.y;
     let sy = pixel.y * in.image_plane.z + in.image_plane.w;
@@ -368,37 +438,35 @@ fn shade(in: VertexOut, t_max: f32) -> vec4<f32> {
         // |forward + sx·right + sy·up|² = 1 + sx² + sy² for the orthonormal view frame.
         q = (q + side) * inverseSqrt(1.0 + sx * sx + sy * sy);
     }
-    let f = tent3_line_integral(p, q, 0.0, t_max) * dilation_area(in);
+    // The ray's point nearest the centre (kernel units), from the eye on.
+    let t = max(-dot(p, q) / dot(q, q), 0.0);
+    var f: f32;
+    if in.slope_mass.w > 0.0 {
+        f = select(0.0, box_weight(in, pixel), t < t_max);
+    } else {
+        f = tent3_line_integral(p, q, 0.0, t_max);
+    }
     var colour = in.colour_sigma.xyz;
     let sigma = in.colour_sigma.w;
     if sigma > 0.0 {
         let a = 1.0 - exp(-sigma * f);
-        if any(in.slope != vec3<f32>(0.0)) {
-            // `J` at the ray's point nearest the centre (kernel units), from the eye on.
-            let t = max(-dot(p, q) / dot(q, q), 0.0);
-            colour *= exp(dot(in.slope, p + q * t));
+        if any(in.slope_mass.xyz != vec3<f32>(0.0)) {
+            // `J` at that point.
+            colour *= exp(dot(in.slope_mass.xyz, p + q * t));
         }
         return vec4<f32>(a * colour, a);
     }
     return vec4<f32>(f * colour, 0.0);
 }
 
-// The pixel position at which the kernel is evaluated: the pixel centre, moved towards the
-// splat's projected centre for dilated splats (`dilate`).
+// The pixel position at which the kernel is read: the pixel centre, moved towards the projected
+// centre by `PixelArea::slope_scale` for box-filtered splats.
 fn splat_pixel(in: VertexOut) -> vec2<f32> {
     let pixel = image_pixel(in);
-    if in.dilation.z < 1.0 {
-        return in.dilation.xy + (pixel - in.dilation.xy) * in.dilation.z;
+    if in.slope_mass.w > 0.0 {
+        return in.pixel_area.xy + (pixel - in.pixel_area.xy) * slope_scale(in.pixel_area, in.shear);
     }
     return pixel;
-}
-
-// The amplitude factor of a dilated splat, which keeps its image-plane integral.
-fn dilation_area(in: VertexOut) -> f32 {
-    if in.dilation.z < 1.0 {
-        return in.dilation.z * in.dilation.z;
-    }
-    return 1.0;
 }
 
 @fragment

@@ -24,9 +24,9 @@
 //! **Depth order.** A dual cell is added only once the voxel being tested starts (its kernel
 //! support's nearest depth) behind the dual cell's farthest corner: then everything the bound
 //! counts lies in front of the whole voxel, and its eight voxels are sorted before it, so the
-//! compositor attenuates the voxel by at least the bound too. Cells whose splats are dilated
-//! (smaller than [`crate::splat::MIN_FOOTPRINT_PX`]: the compositor spreads their mass over a
-//! pixel) and non-absorbing cells never occlude.
+//! compositor attenuates the voxel by at least the bound too. Cells whose splats are
+//! box-filtered (narrower than [`crate::splat::MIN_FOOTPRINT_PX`]: the compositor spreads their
+//! mass over the pixels their square reaches) and non-absorbing cells never occlude.
 //!
 //! **What culling drops.** At a pixel, let `s₀` be the front-most dropped voxel. Everything in
 //! front of it is drawn as before; everything from `s₀` back is seen through `T(s₀) < ε`. So
@@ -56,7 +56,7 @@
 //! voxel of the brick": each voxel of a hidden brick would be dropped by the voxel test against
 //! the same blocks. The bands run in parallel, each over every brick that reaches its rows; a
 //! brick is hidden when no band keeps it. The voxels of visible bricks then go through the
-//! voxel walk as before. Only volumes whose splats are not dilated and that absorb occlude,
+//! voxel walk as before. Only volumes whose splats are not box-filtered and that absorb occlude,
 //! so scenes of sub-pixel cells (a cloud seen whole) skip this step.
 //!
 //! Sources: Greene, Kass & Miller 1993, "Hierarchical Z-buffer visibility" (culling against
@@ -111,9 +111,9 @@ struct VolumeInfo {
     /// Camera-space half-extents of a voxel's kernel support, and its cell's smallest edge.
     half: Vec3,
     min_edge: f32,
-    /// True when the volume's splats are not dilated (cells of at least a pixel) and absorb.
+    /// True when the volume's splats are not box-filtered (cells of at least a pixel) and absorb.
     occludes: bool,
-    /// True when they are not dilated ([`sharp`]).
+    /// True when they are not box-filtered ([`sharp`]).
     sharp: bool,
     /// World (relative to `translation`) to unit-cube coordinates.
     to_local: Mat3,
@@ -605,9 +605,11 @@ fn brick_probes(
         .map(|i| {
             let v = &sh.scene.volumes[i];
             let info = &sh.info[i];
-            // Pixel `x` is drawn when its centre `x + ½` can lie in the support (dilated
-            // splats reach `2·MIN_FOOTPRINT_PX` around their centre: `box_pixel_bounds`).
-            let grow = if info.sharp { 0.5 } else { 0.5 + 2.0 * MIN_FOOTPRINT_PX };
+            // Pixel `x` is drawn when its centre `x + ½` can lie in the support; box-filtered
+            // splats reach `2·MIN_FOOTPRINT_PX` around their centre and √2 times their
+            // support's projection (`box_pixel_bounds`), here over a cell's reach at the brick's
+            // nearest depth.
+            let spread = (std::f32::consts::SQRT_2 - 1.0) * info.half.x.max(info.half.y);
             let b = &bricks[v.grid];
             let n = info.dims.as_vec3();
             let (mut tests, mut blocks) = (Vec::new(), Vec::new());
@@ -624,6 +626,11 @@ fn brick_probes(
                         None => behind = true,
                     }
                 }
+                let grow = if info.sharp {
+                    0.5
+                } else {
+                    0.5 + 2.0 * MIN_FOOTPRINT_PX + spread / view.pixel_world_size(front).max(f32::MIN_POSITIVE)
+                };
                 if behind || hi.x + grow < 0.0 || hi.y + grow < 0.0 || lo.x - grow > w || lo.y - grow > h {
                     continue;
                 }
@@ -840,7 +847,7 @@ fn occludes(scene: &Scene, view: &View, v: &Volume, basis: &CellBasis) -> bool {
     scene.material_of(v).absorbs() && sharp(view, v, basis)
 }
 
-/// True when volume `v` lies in front of a perspective eye and its splats are not dilated:
+/// True when volume `v` lies in front of a perspective eye and its splats are not box-filtered:
 /// their cells are at least [`MIN_FOOTPRINT_PX`] even at its far side.
 fn sharp(view: &View, v: &Volume, basis: &CellBasis) -> bool {
     let z = (v.transform.to_world(Vec3::splat(0.5)) - view.position).dot(view.forward);

@@ -15,7 +15,8 @@
 //! Refinement below level 0 ([`crate::refine`]) changes three of the maps, so each has two
 //! curves: one measured without refinement (2026-12-16, before it existed and with one source
 //! per splat: `--refine off` now errs less) and one with it (2026-12-17, the defaults; the
-//! optical-depth and point-light curves 2026-12-23, with the splat's source slope). The camera
+//! optical-depth and point-light curves 2026-12-23, with the splat's source slope; the
+//! footprint and flat-cell curves 2026-12-24, with sub-pixel splats box-filtered). The camera
 //! map has one. A term
 //! blends its two curves by the share of the absorbing mass that [`crate::refine::choose`]
 //! refines for the scene's own view: all of it on the maps' scenes, none where refinement is
@@ -110,15 +111,17 @@ const CAMERA: &[(f64, f64)] =
 /// footprint in pixels (`core:thin_voxels`, `footprint=0.1..30:7`, minus its 17.6% floor).
 const FOOTPRINT: &[(f64, f64)] = &[(0.1, 0.204), (0.259, 0.092), (0.669, 0.0)];
 
-/// [`FOOTPRINT`] with refinement below level 0, over its 5.67% floor (2026-12-17).
-const FOOTPRINT_REFINED: &[(f64, f64)] = &[(0.1, 0.3228), (0.259, 0.2099), (0.669, 0.0829), (1.732, 0.0)];
+/// [`FOOTPRINT`] with refinement below level 0 and sub-pixel splats box-filtered, over its
+/// 5.07% floor (2026-12-24).
+const FOOTPRINT_REFINED: &[(f64, f64)] = &[(0.1, 0.2203), (0.259, 0.0972), (0.669, 0.0128), (1.732, 0.0)];
 
 /// The floor of flat cells, from a largest-to-smallest edge ratio of 4 up (`core:thin_voxels`:
 /// 17.6–18.2% at every footprint above 0.67 px).
 const FLAT_CELLS: f64 = 0.176;
 
-/// [`FLAT_CELLS`] with refinement below level 0 (5.67–5.68% from 1.73 px up, 2026-12-17).
-const FLAT_CELLS_REFINED: f64 = 0.0567;
+/// [`FLAT_CELLS`] with refinement below level 0 (5.06–5.15% from 1.73 px up, 2026-12-24; the
+/// half cells are under a pixel across the plates and box-filtered).
+const FLAT_CELLS_REFINED: f64 = 0.0507;
 
 /// Cells whose largest edge is this many times their smallest count as flat.
 const FLAT_RATIO: f32 = 4.0;

@@ -10,17 +10,20 @@
 //! stream. Integration starts at the eye (`t ≥ 0`), which clips splats exactly at the camera
 //! and keeps a camera inside a volume free of holes.
 //!
-//! Splats whose cells project smaller than [`MIN_FOOTPRINT_PX`] are dilated in the image plane
-//! to that size with their amplitude divided by the area factor, so they keep their mass
-//! instead of being point-sampled away.
+//! Splats whose cells project narrower than [`MIN_FOOTPRINT_PX`] are box-filtered instead
+//! ([`PixelArea`]): a pixel receives the kernel's integral over its square, as the reference's
+//! pixel value is the mean radiance over the square. Point-sampling such a kernel at pixel
+//! centres would alias its mass away (or onto one pixel); the box filter keeps the mass and
+//! spreads it no wider than the pixel itself does.
 
 use bytemuck::{Pod, Zeroable};
-use glam::{Mat3, Vec2, Vec3};
+use glam::{Mat3, Vec2, Vec2Swizzles, Vec3, Vec4};
 
 use crate::kernel::tent3_line_integral;
 use crate::scene::View;
 
-/// Smallest on-screen cell size, in pixels, before a splat is dilated.
+/// Smallest on-screen cell size, in pixels, that is point-sampled at pixel centres; narrower
+/// cells are box-filtered ([`PixelArea`]).
 pub const MIN_FOOTPRINT_PX: f32 = 1.0;
 
 /// One shaded voxel. 36 bytes, laid out for a GPU storage buffer.
@@ -129,7 +132,8 @@ pub fn splat_fragment(view: &View, basis: &CellBasis, splat: &Splat, pixel: Vec2
 /// the pixel computed once, so that a pixel costs a few multiply-adds and one line integral.
 ///
 /// The pixel's ray in kernel coordinates is affine in the image-plane coordinates `(sx, sy)`
-/// (and those in the pixel position, dilation included): for a perspective camera the origin
+/// (and those in the pixel position, where the slope of a box-filtered splat is read): for a
+/// perspective camera the origin
 /// is fixed and the direction `f + sx·r + sy·u` varies, for an orthographic one the reverse.
 /// The perspective direction is left unnormalised: the line integral along `D` is the one
 /// along `D/|D|` divided by `|D|`, and `|D|² = 1 + sx² + sy²` (the camera's axes are
@@ -144,8 +148,8 @@ pub struct SplatRaster {
     /// Kernel-space direction at `(sx, sy) = 0` and its change per unit of `sx` and `sy`.
     dir: [Vec3; 3],
     perspective: bool,
-    /// The dilation's amplitude factor.
-    area: f32,
+    /// The box filter of a sub-pixel splat; `None` for one point-sampled at pixel centres.
+    area: Option<PixelArea>,
     sigma: f32,
     colour: Vec3,
     slope: Vec3,
@@ -156,14 +160,15 @@ impl SplatRaster {
     #[must_use]
     pub fn new(view: &View, basis: &CellBasis, splat: &Splat) -> Self {
         let centre = Vec3::from(splat.centre);
-        let (c, s) = dilation(view, basis, centre);
-        // `View::ray`: sx = (2x/w − 1)·hx and sy = (1 − 2y/h)·hy at the dilated position
-        // c + (p − c)·s.
+        let area = PixelArea::new(view, basis, centre);
+        let (c, s) = area.map_or((Vec2::ZERO, Vec2::ONE), |a| (a.centre, a.slope_scale()));
+        // `View::ray`: sx = (2x/w − 1)·hx and sy = (1 − 2y/h)·hy at the position c + (p − c)·s
+        // (the pixel centre itself unless box-filtered).
         let hx = view.half_extent * view.aspect();
         let hy = view.half_extent;
         let (kx, ky) = (2.0 * hx / view.width as f32, -2.0 * hy / view.height as f32);
-        let sx = [kx * s, kx * (1.0 - s) * c.x - hx];
-        let sy = [ky * s, ky * (1.0 - s) * c.y + hy];
+        let sx = [kx * s.x, kx * (1.0 - s.x) * c.x - hx];
+        let sy = [ky * s.y, ky * (1.0 - s.y) * c.y + hy];
         let m = basis.to_kernel_mat();
         let (r, u, f) = (m * view.right, m * view.up, m * view.forward);
         let o = m * (view.position - centre);
@@ -178,7 +183,7 @@ impl SplatRaster {
             origin,
             dir,
             perspective: !view.orthographic,
-            area: s * s,
+            area,
             sigma: splat.sigma,
             colour: Vec3::from(splat.colour),
             slope: unpack_slope(splat.slope),
@@ -194,8 +199,13 @@ impl SplatRaster {
         let sy = self.sy[0] * pixel.y + self.sy[1];
         let o = self.origin[0] + sx * self.origin[1] + sy * self.origin[2];
         let d = self.dir[0] + sx * self.dir[1] + sy * self.dir[2];
-        let length = if self.perspective { (1.0 + sx * sx + sy * sy).sqrt() } else { 1.0 };
-        let f = tent3_line_integral(o, d, 0.0) * length * self.area;
+        let f = match &self.area {
+            Some(area) => area.weight(pixel),
+            None => {
+                let length = if self.perspective { (1.0 + sx * sx + sy * sy).sqrt() } else { 1.0 };
+                tent3_line_integral(o, d, 0.0) * length
+            }
+        };
         if f <= 0.0 {
             // Outside the support (most of a small splat's bounding rectangle).
             return (Vec3::ZERO, 0.0);
@@ -215,21 +225,147 @@ impl SplatRaster {
     }
 }
 
-/// The pixel position of the splat's centre and the dilation's scale `s ≤ 1`: the kernel is
-/// evaluated at `c + (p − c)·s` for pixel `p` and its amplitude multiplied by `s²`, which keeps
-/// its image-plane integral. `s = 1` (no dilation) for cells at least [`MIN_FOOTPRINT_PX`]
-/// wide on screen and for centres behind a perspective camera.
-fn dilation(view: &View, basis: &CellBasis, centre: Vec3) -> (Vec2, f32) {
-    let Some((c, z)) = view.project(centre) else { return (Vec2::ZERO, 1.0) };
-    let px = basis.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
-    if px >= MIN_FOOTPRINT_PX { (c, 1.0) } else { (c, px / MIN_FOOTPRINT_PX) }
+/// The box filter of a splat whose cell projects narrower than [`MIN_FOOTPRINT_PX`] (its
+/// shortest edge, at the centre's depth) and whose support lies in front of the eye.
+///
+/// With `J` the kernel-space derivatives of the pixel's ray point along pixel x, pixel y and
+/// the ray's length at the centre (for a perspective view, the ray through the centre: a
+/// linearisation over a sub-pixel support), the kernel's `(x, y, t)` has covariance
+/// `J⁻¹·J⁻ᵀ/6` (a tent's variance is 1/6 of its half-width squared) and its image-plane mass
+/// is `M = ∫∫F dx dy = 1/|det J|`. The splat is modelled in the image plane as `M` times a
+/// sheared product of unit-mass tents with that 2×2 covariance: along the axis of larger
+/// variance ("outer", `a`) a tent of the marginal's variance, and along the other (`b`) a
+/// tent of the conditional variance about `b = ρ·a` (`ρ` the regression of `b` on `a`). A
+/// pixel's value is that profile's integral over the pixel's square: the outer tent's mass over
+/// four equal parts of its overlap with the pixel's width, each times the inner tent's mass over
+/// the pixel's height at the part's midpoint (the tents' distribution functions are quadratic
+/// on each side). Cubes, whose projected covariance is isotropic, need no shear, and the
+/// integral is then exact for the tents; the mass is exact whatever the shape.
+///
+/// A varying source ([`Splat::slope`]) is read at the kernel point of the pixel position
+/// `c + (p − c)·w/(w + ½)` per axis ([`PixelArea::slope_scale`], `w` the marginal tents'
+/// half-widths): the box-filtered reach, `w + ½` about the centre, mapped onto the kernel's, so
+/// that a splat far smaller than the pixel reads its centre's source in every pixel it reaches.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PixelArea {
+    /// The projected centre, pixels.
+    pub centre: Vec2,
+    /// Reciprocal half-widths of the outer tent and of the inner (conditional) one, pixels⁻¹.
+    pub inv_half_width: Vec2,
+    /// `ρ`: the inner tent's centre moves by `ρ` pixels a pixel along the outer axis.
+    pub shear: f32,
+    /// True when the outer axis is pixel y.
+    pub outer_y: bool,
+    /// `∫∫F dx dy` over the image: pixels² × world length; 0 for a cell without volume.
+    pub mass: f32,
 }
 
-/// Conservative pixel rectangle `[x0, x1) × [y0, y1)` a splat can touch (after dilation),
+impl PixelArea {
+    /// The box filter of the splat at `centre` (of cell basis `basis`) for `view`; `None` when
+    /// it is point-sampled: a cell at least [`MIN_FOOTPRINT_PX`] wide at its centre's depth, or
+    /// a support that reaches the eye plane of a perspective view.
+    #[must_use]
+    pub fn new(view: &View, basis: &CellBasis, centre: Vec3) -> Option<Self> {
+        let d = centre - view.position;
+        let z = d.dot(view.forward);
+        if !view.orthographic && z <= basis.view_half_extent(view).z {
+            return None;
+        }
+        let (c, _) = view.project(centre)?;
+        if basis.min_edge() >= MIN_FOOTPRINT_PX * view.pixel_world_size(z) {
+            return None;
+        }
+        let m = basis.to_kernel_mat();
+        // World length of a pixel step in the image plane at the centre's depth; pixel y runs
+        // down.
+        let (depth, along) = if view.orthographic { (1.0, view.forward) } else { (z, d.normalize()) };
+        let kx = 2.0 * view.half_extent * view.aspect() / view.width as f32 * depth;
+        let ky = -2.0 * view.half_extent / view.height as f32 * depth;
+        let (c0, c1, c2) = (m * view.right * kx, m * view.up * ky, m * along);
+        // The rows of J⁻¹ for x and y are the columns' cross products over det J.
+        let det = c0.dot(c1.cross(c2)).abs();
+        if !(det.is_finite() && det > 0.0) {
+            return Some(Self { centre: c, inv_half_width: Vec2::ONE, shear: 0.0, outer_y: false, mass: 0.0 });
+        }
+        let (bx, by) = (c1.cross(c2) / det, c2.cross(c0) / det);
+        // Six times the covariance: squared tent half-widths.
+        let (sxx, syy, sxy) = (bx.length_squared(), by.length_squared(), bx.dot(by));
+        let outer_y = syy > sxx;
+        let (so, si) = if outer_y { (syy, sxx) } else { (sxx, syy) };
+        let conditional = (si - sxy * sxy / so).max(0.0);
+        // Half-widths below 10⁻⁴ px change nothing a pixel sees, and keep 0 · ∞ out.
+        let w = Vec2::new(so.sqrt(), conditional.sqrt()).max(Vec2::splat(1e-4));
+        Some(Self { centre: c, inv_half_width: w.recip(), shear: sxy / so, outer_y, mass: det.recip() })
+    }
+
+    /// The marginal tents' half-widths along pixel x and y.
+    #[must_use]
+    pub fn half_width(&self) -> Vec2 {
+        let [wo, wi] = self.inv_half_width.recip().to_array();
+        let marginal = Vec2::new(wo, (wi * wi + self.shear * self.shear * wo * wo).sqrt());
+        if self.outer_y { marginal.yx() } else { marginal }
+    }
+
+    /// The line integral `F` box-filtered over the pixel whose centre is `pixel`.
+    #[inline]
+    #[must_use]
+    pub fn weight(&self, pixel: Vec2) -> f32 {
+        let u = pixel - self.centre;
+        let (a, b) = if self.outer_y { (u.y, u.x) } else { (u.x, u.y) };
+        let [inv_o, inv_i] = self.inv_half_width.to_array();
+        let wo = inv_o.recip();
+        let (lo, hi) = ((a - 0.5).max(-wo), (a + 0.5).min(wo));
+        if lo >= hi {
+            return 0.0;
+        }
+        // The outer tent's mass over four parts of [lo, hi], the inner one's at their midpoints.
+        let h = 0.25 * (hi - lo);
+        let ends = Vec4::new(lo + h, lo + 2.0 * h, lo + 3.0 * h, hi);
+        let outer = tent_cdf(ends, inv_o) - tent_cdf(ends - h, inv_o);
+        let centres = b - self.shear * (ends - 0.5 * h);
+        let inner = tent_cdf(centres + 0.5, inv_i) - tent_cdf(centres - 0.5, inv_i);
+        self.mass * outer.dot(inner)
+    }
+
+    /// The scale `w/(w + ½)` about the centre that maps a pixel position of the box-filtered
+    /// reach onto the kernel's, where the source's slope is read.
+    #[must_use]
+    pub fn slope_scale(&self) -> Vec2 {
+        let w = self.half_width();
+        w / (w + 0.5)
+    }
+
+    /// The pixel rectangle `[lo, hi]` outside which [`PixelArea::weight`] is zero: the outer
+    /// tent's reach, and the inner one's moved by the shear over it, each half a pixel wider.
+    #[must_use]
+    pub fn support(&self) -> (Vec2, Vec2) {
+        let [wo, wi] = self.inv_half_width.recip().to_array();
+        let r = Vec2::new(wo, wi + self.shear.abs() * wo) + 0.5;
+        let r = if self.outer_y { r.yx() } else { r };
+        (self.centre - r, self.centre + r)
+    }
+}
+
+/// The distribution function of the unit-mass tent of half-width `1/inv_w` about 0, at `u`, per
+/// lane: `½ + a − ½·a·|a|` for `a = u/w` clamped to `[−1, 1]`.
+#[inline]
+fn tent_cdf(u: Vec4, inv_w: f32) -> Vec4 {
+    let a = (u * inv_w).clamp(Vec4::NEG_ONE, Vec4::ONE);
+    0.5 + a - 0.5 * a * a.abs()
+}
+
+/// Conservative pixel rectangle `[x0, x1) × [y0, y1)` a splat can touch (box-filtered or not),
 /// clipped to the image; `None` when it is off screen or wholly behind a perspective camera.
 #[must_use]
 pub fn splat_pixel_bounds(view: &View, basis: &CellBasis, splat: &Splat) -> Option<[u32; 4]> {
-    box_pixel_bounds(view, Vec3::from(splat.centre), basis.view_half_extent(view), basis.min_edge())
+    let centre = Vec3::from(splat.centre);
+    match PixelArea::new(view, basis, centre) {
+        Some(area) => {
+            let (lo, hi) = area.support();
+            pixel_rect(view, lo, hi)
+        }
+        None => box_pixel_bounds(view, centre, basis.view_half_extent(view), basis.min_edge()),
+    }
 }
 
 /// The image-plane rectangle `(lo, hi)` (`View::project`'s coordinates before pixels) of the
@@ -260,41 +396,44 @@ pub fn camera_box_bounds(view: &View, c: Vec3, half: Vec3) -> Option<(Vec2, Vec2
     ))
 }
 
-/// [`splat_pixel_bounds`] of a splat at `centre` whose support lies in the camera-space box of
-/// half-extents `half` ([`CellBasis::view_half_extent`]) and smallest cell edge `min_edge`
-/// (which decides its dilation): [`camera_box_bounds`] in pixels. A near cell beside the eye
-/// covers the part of the image on its side instead of all of it; a dilated one straddling
-/// the eye plane gets the whole image, since scaling an unbounded footprint about its centre
-/// moves its finite side too.
+/// A conservative [`splat_pixel_bounds`] of a splat at `centre` whose support lies in the
+/// camera-space box of half-extents `half` ([`CellBasis::view_half_extent`]) and whose cell's
+/// shortest edge is `min_edge`: [`camera_box_bounds`] in pixels. Where the splat may be
+/// box-filtered (`min_edge` under [`MIN_FOOTPRINT_PX`] at the centre's depth) the rectangle is
+/// grown by √2 about the projected centre and to at least two pixels about it: the sheared
+/// tents of [`PixelArea`] reach at most √2 times the marginal half-width, which the box's
+/// projection bounds, plus the half pixel the rounding below adds. A near cell beside the eye
+/// covers the part of the image on its side instead of all of it.
 #[must_use]
 pub(crate) fn box_pixel_bounds(view: &View, centre: Vec3, half: Vec3, min_edge: f32) -> Option<[u32; 4]> {
     let d = centre - view.position;
     let (x, y, z) = (d.dot(view.right), d.dot(view.up), d.dot(view.forward));
     let (w, h) = (view.width as f32, view.height as f32);
-    let straddles = !view.orthographic && z - half.z <= 0.0;
-    let (lo, hi) = if straddles && z > 0.0 && min_edge < MIN_FOOTPRINT_PX * view.pixel_world_size(z) {
-        (Vec2::splat(f32::NEG_INFINITY), Vec2::splat(f32::INFINITY))
-    } else {
-        camera_box_bounds(view, Vec3::new(x, y, z), half)?
-    };
+    let (lo, hi) = camera_box_bounds(view, Vec3::new(x, y, z), half)?;
     // Image-plane units → pixels (y down), as `View::project`.
     let sx = 0.5 * w / (view.half_extent * view.aspect());
     let sy = 0.5 * h / view.half_extent;
     let (mut px_lo, mut px_hi) =
         (Vec2::new(0.5 * w + lo.x * sx, 0.5 * h - hi.y * sy), Vec2::new(0.5 * w + hi.x * sx, 0.5 * h - lo.y * sy));
-    if view.orthographic || z > 0.0 {
-        // Dilated splats reach MIN_FOOTPRINT_PX cells around their centre.
+    if (view.orthographic || z > 0.0) && min_edge < MIN_FOOTPRINT_PX * view.pixel_world_size(z) {
         let c = if view.orthographic { Vec2::new(x, y) } else { Vec2::new(x, y) / z };
         let c = Vec2::new(0.5 * w + c.x * sx, 0.5 * h - c.y * sy);
         let r = Vec2::splat(2.0 * MIN_FOOTPRINT_PX);
-        px_lo = px_lo.min(c - r);
-        px_hi = px_hi.max(c + r);
+        px_lo = px_lo.min(c - r).min(c + (px_lo - c) * std::f32::consts::SQRT_2);
+        px_hi = px_hi.max(c + r).max(c + (px_hi - c) * std::f32::consts::SQRT_2);
     }
+    pixel_rect(view, px_lo, px_hi)
+}
+
+/// The pixels `[x0, x1) × [y0, y1)` whose centres can lie in the pixel-space rectangle
+/// `[lo, hi]`, clipped to the image.
+fn pixel_rect(view: &View, lo: Vec2, hi: Vec2) -> Option<[u32; 4]> {
+    let (w, h) = (view.width as f32, view.height as f32);
     // Pixel `x` is drawn when its centre `x + 0.5` can lie in `[lo, hi]`: from
     // `floor(lo − 0.5)` to `floor(hi + 0.5)`, each half a pixel wider than needed for rounding.
     // Truncation of clamped values is that floor without a libm call.
-    let (x0, y0) = ((px_lo.x - 0.5).clamp(0.0, w) as u32, (px_lo.y - 0.5).clamp(0.0, h) as u32);
-    let (x1, y1) = ((px_hi.x + 1.5).clamp(0.0, w) as u32, (px_hi.y + 1.5).clamp(0.0, h) as u32);
+    let (x0, y0) = ((lo.x - 0.5).clamp(0.0, w) as u32, (lo.y - 0.5).clamp(0.0, h) as u32);
+    let (x1, y1) = ((hi.x + 1.5).clamp(0.0, w) as u32, (hi.y + 1.5).clamp(0.0, h) as u32);
     (x0 < x1 && y0 < y1).then_some([x0, y0, x1, y1])
 }
 
@@ -320,7 +459,7 @@ mod tests {
     use crate::scene::{Camera, Projection};
 
     /// Every pixel a splat contributes to lies in its bounds: rotated, sheared, stretched,
-    /// sub-pixel (dilated) and eye-straddling cells, perspective and orthographic views. The
+    /// sub-pixel (box-filtered) and eye-straddling cells, perspective and orthographic views. The
     /// CPU compositor draws only inside them and culling trusts them to be conservative.
     #[test]
     fn pixel_bounds_hold_every_pixel_the_splat_touches() {
@@ -442,5 +581,95 @@ mod tests {
         }
         assert_eq!(bounds(0.0, -0.06), None, "wholly behind the eye: nothing");
         assert_eq!(bounds(0.0, 0.0), Some([0, 0, w, h]), "around the eye: the whole image");
+    }
+
+    /// A sub-pixel splat is the box filter of its exact kernel: each pixel's value is the mean of
+    /// the undilated line integral over 48×48 points of its square, for cubes and boxes at
+    /// several rotations, sizes (0.25–0.9 px) and sub-pixel offsets, perspective and
+    /// orthographic; the mass is exact. What differs is the tents' shape from the projected
+    /// kernel's: cubes within 2.3%, stretched boxes (sheared tents) within 1.2%, 1.6% pooled over
+    /// all, against 23% for a dilation to one pixel (the kernel read at `c + (p − c)·s`, its
+    /// amplitude times `s²`), which keeps the mass but not the pixel's filter.
+    #[test]
+    fn sub_pixel_splats_are_the_box_filter_of_their_kernel() {
+        let (w, h) = (24, 24);
+        let views = [
+            Camera {
+                position: Vec3::new(0.2, 0.3, 6.0),
+                target: Vec3::ZERO,
+                up: Vec3::Y,
+                projection: Projection::Perspective { fov_y_deg: 30.0 },
+            },
+            Camera {
+                position: Vec3::new(2.0, 1.0, 5.0),
+                target: Vec3::ZERO,
+                up: Vec3::Y,
+                projection: Projection::Orthographic { height: 3.0 },
+            },
+        ]
+        .map(|c| c.view(w, h));
+        let n = 48;
+        let (mut worst_cube, mut worst_box, mut cases) = (0.0f64, 0.0f64, 0);
+        // Pooled over every splat: squared errors of the box filter and of the dilation, norm.
+        let mut pooled = [0.0f64; 3];
+        for view in &views {
+            let px_world = view.pixel_world_size((Vec3::ZERO - view.position).dot(view.forward));
+            for (k, euler) in [(0.0, 0.0, 0.0), (0.7, 0.3, 1.1), (2.0, -0.9, 0.4)].into_iter().enumerate() {
+                let rotation = Mat3::from_quat(Quat::from_euler(EulerRot::XYZ, euler.0, euler.1, euler.2));
+                for (px, stretch) in [(0.25, 1.0), (0.6, 1.0), (0.9, 1.0), (0.4, 2.5)] {
+                    let cell = rotation * Mat3::from_diagonal(Vec3::new(1.0, 1.0, stretch) * px * px_world);
+                    let basis = CellBasis::from_cell_axes(cell);
+                    let m = basis.to_kernel_mat();
+                    let offset = (0.17 + 0.31 * k as f32) * (view.right + 0.6 * view.up) * px_world;
+                    let splat = Splat { centre: offset.into(), basis: 0, sigma: 0.0, colour: [1.0; 3], slope: 0 };
+                    let area = PixelArea::new(view, &basis, offset).expect("sub-pixel cells are box-filtered");
+                    // The one-pixel dilation: the kernel read at c + (p − c)·s, times s².
+                    let (c, depth) = view.project(offset).unwrap();
+                    let s = basis.min_edge() / view.pixel_world_size(depth);
+                    let dilated = |p: Vec2| {
+                        let ray = view.ray(c + (p - c) * s);
+                        s * s * tent3_line_integral(m * (ray.origin - offset), m * ray.dir, 0.0)
+                    };
+                    let (mut err, mut err_dilated, mut norm, mut mass) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+                    for y in 8..16 {
+                        for x in 8..16 {
+                            let mut exact = 0.0f64;
+                            for j in 0..n {
+                                for i in 0..n {
+                                    let p = Vec2::new(
+                                        x as f32 + (i as f32 + 0.5) / n as f32,
+                                        y as f32 + (j as f32 + 0.5) / n as f32,
+                                    );
+                                    let ray = view.ray(p);
+                                    exact +=
+                                        f64::from(tent3_line_integral(m * (ray.origin - offset), m * ray.dir, 0.0));
+                                }
+                            }
+                            exact /= (n * n) as f64;
+                            let centre = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                            let f = f64::from(splat_fragment(view, &basis, &splat, centre).0.x);
+                            err_dilated += (f64::from(dilated(centre)) - exact).powi(2);
+                            (err, norm, mass) = (err + (f - exact).powi(2), norm + exact * exact, mass + f);
+                        }
+                    }
+                    let rel = (err / norm).sqrt();
+                    pooled = [pooled[0] + err, pooled[1] + err_dilated, pooled[2] + norm];
+                    if stretch == 1.0 {
+                        worst_cube = worst_cube.max(rel)
+                    } else {
+                        worst_box = worst_box.max(rel)
+                    }
+                    let mass_err = (mass / f64::from(area.mass) - 1.0).abs();
+                    assert!(mass_err < 1e-4, "mass {mass} vs {}", area.mass);
+                    cases += 1;
+                }
+            }
+        }
+        let [box_filter, dilation] = [pooled[0] / pooled[2], pooled[1] / pooled[2]].map(f64::sqrt);
+        eprintln!(
+            "{cases} splats: cubes within {worst_cube:.4}, boxes within {worst_box:.4}; pooled {box_filter:.4}, the dilation {dilation:.4}"
+        );
+        assert!(worst_cube < 0.03 && worst_box < 0.015, "cubes {worst_cube}, boxes {worst_box}");
+        assert!(dilation > 5.0 * box_filter, "the dilation it replaces: {dilation} vs {box_filter}");
     }
 }

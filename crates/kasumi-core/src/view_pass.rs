@@ -164,8 +164,9 @@ fn drawn(scene: &Scene, i: usize) -> bool {
     v.density_scale > 0.0 && m.gamma > 0.0 && (m.absorbs() || m.emission != Vec3::ZERO)
 }
 
-/// Margin of the view-frustum culling in pixels: wider than the one-pixel dilation of
-/// sub-pixel splats, so culling never removes a splat that touches the image.
+/// Margin of the view-frustum culling in pixels: wider than the half pixel by which a
+/// box-filtered splat reaches past its support, so culling never removes a splat that touches
+/// the image.
 const CULL_MARGIN_PX: f32 = 2.0;
 
 /// Key of a splat left out of the stream: above every depth key (`depth_key` of any finite

@@ -2,7 +2,7 @@
 //!
 //! kasumi's wgpu splat renderer: the view-sorted, shaded voxel stream of
 //! [`kasumi_core::splat`] drawn as one instanced polygon per splat (in a few draws when the stream
-//! exceeds the device's buffer limits), with the same exact tent³ kernel, sub-pixel dilation and
+//! exceeds the device's buffer limits), with the same exact tent³ kernel, sub-pixel box filter and
 //! premultiplied compositing as the CPU compositor (docs/model.md §3.2), so both agree to FLIP ≤ 0.01.
 //!
 //! Two ways in:

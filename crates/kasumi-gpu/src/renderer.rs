@@ -29,7 +29,7 @@ use std::num::NonZeroU64;
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec2, Vec3};
 use kasumi_core::scene::View;
-use kasumi_core::splat::{CellBasis, Compositing, MIN_FOOTPRINT_PX, Splat, SplatStream, camera_box_bounds};
+use kasumi_core::splat::{CellBasis, Compositing, PixelArea, Splat, SplatStream, camera_box_bounds};
 
 use crate::error::{GpuError, checked};
 use crate::passes::{ShaderPipeline, colour_pass};
@@ -533,8 +533,9 @@ const GUARD_IMAGES: f32 = 8.0;
 /// stage draws them as the strip 0, 1, 5, 2, 4, 3. Every fragment outside it is exactly zero.
 ///
 /// It is the silhouette of the kernel's support, the parallelepiped `centre ± axes` (the cube
-/// `[−1, 1]³` in kernel coordinates), grown by 1/128 about the projected centre, and scaled
-/// about it by `1/s` for splats dilated by `s < 1` (the kernel seen at `c + (pixel − c)·s`).
+/// `[−1, 1]³` in kernel coordinates), grown by 1/128 about the projected centre; a box-filtered
+/// sub-pixel splat draws the rectangle of [`PixelArea::support`] instead (grown alike and
+/// clamped to the image).
 /// Along each cell axis `i` the eye, `e = M·(eye − centre)` in kernel coordinates (or at
 /// infinity against `M·forward` for orthographic views), sees the face of sign `near_i` or,
 /// with `|e_i| ≤ 1`, neither ("edge-on"). With three faces seen the silhouette is the loop of
@@ -544,8 +545,7 @@ const GUARD_IMAGES: f32 = 8.0;
 /// unflipped axes are all edge-on is `near` itself instead, which yields the silhouette of two
 /// seen faces, and of one (its four corners; repeated corners span empty triangles). Supports
 /// straddling the eye plane or reaching beyond 8 image half-sizes get the rectangle of
-/// [`box_rect`], or the whole image when dilated. `None` for a cell without area or wholly
-/// behind the eye.
+/// [`box_rect`]. `None` for a cell without volume or wholly behind the eye.
 #[must_use]
 pub fn splat_polygon(view: &View, basis: &CellBasis, splat: &Splat) -> Option<[Vec2; 6]> {
     let centre = Vec3::from(splat.centre);
@@ -560,22 +560,20 @@ pub fn splat_polygon(view: &View, basis: &CellBasis, splat: &Splat) -> Option<[V
     let reach = (Vec2::new(d.dot(view.right).abs(), d.dot(view.up).abs()) + radius) / depth;
     let half_image = Vec2::new(view.half_extent * view.aspect(), view.half_extent);
     let whole = (!view.orthographic && z_min <= 0.0) || reach.cmpgt(GUARD_IMAGES * half_image).any();
-    let mut scale = 1.0;
-    if projected.is_some() {
-        let px = basis.min_edge() / view.pixel_world_size(z).max(f32::MIN_POSITIVE);
-        if px < MIN_FOOTPRINT_PX {
-            scale = px / MIN_FOOTPRINT_PX;
+    let rect = |[lo, hi]: [Vec2; 2]| [lo, Vec2::new(hi.x, lo.y), hi, hi, Vec2::new(lo.x, hi.y), Vec2::new(lo.x, hi.y)];
+    if let Some(area) = PixelArea::new(view, basis, centre) {
+        if area.mass <= 0.0 {
+            return None;
         }
+        let (lo, hi) = area.support();
+        let grow = (hi - area.centre) * MARGIN;
+        let size = Vec2::new(view.width as f32, view.height as f32);
+        return Some(rect([(lo - grow).clamp(Vec2::ZERO, size), (hi + grow).clamp(Vec2::ZERO, size)]));
     }
-    if scale <= 0.0 {
-        return None;
-    }
-    let (w, h) = (view.width as f32, view.height as f32);
     if whole {
         let along = |u: Vec3| a.iter().map(|a| a.dot(u).abs()).sum::<f32>();
         let half = Vec3::new(along(view.right), along(view.up), along(view.forward));
-        let [lo, hi] = if scale == 1.0 { box_rect(view, centre, half)? } else { [Vec2::ZERO, Vec2::new(w, h)] };
-        return Some([lo, Vec2::new(hi.x, lo.y), hi, hi, Vec2::new(lo.x, hi.y), Vec2::new(lo.x, hi.y)]);
+        return Some(rect(box_rect(view, centre, half)?));
     }
     let e = if view.orthographic { -(m * view.forward) } else { m * (view.position - centre) };
     let edge_on = if view.orthographic { e.cmpeq(Vec3::ZERO) } else { e.abs().cmple(Vec3::ONE) };
@@ -585,7 +583,7 @@ pub fn splat_polygon(view: &View, basis: &CellBasis, splat: &Splat) -> Option<[V
         let drop = (0..3).all(|i| flip[i] || edge_on.test(i));
         let k = Vec3::from_array(std::array::from_fn(|i| if flip[i] && !drop { -near[i] } else { near[i] }));
         let (p, _) = view.project(centre + k.x * a[0] + k.y * a[1] + k.z * a[2])?;
-        Some(c + (p - c) * ((1.0 + MARGIN) / scale))
+        Some(c + (p - c) * (1.0 + MARGIN))
     };
     Some([corner(0)?, corner(1)?, corner(2)?, corner(3)?, corner(4)?, corner(5)?])
 }
@@ -674,7 +672,7 @@ mod tests {
     /// conservative bounds), and the polygon is the silhouette itself: its strip's triangles
     /// add up to the area of the convex hull of the 8 projected corners (grown by the margin),
     /// so they also never overlap (an overlap would blend a pixel twice). Rotated, sheared and
-    /// axis-aligned cells (whose faces are edge-on), perspective and orthographic, dilated and
+    /// axis-aligned cells (whose faces are edge-on), perspective and orthographic, box-filtered and
     /// eye-straddling supports (those beside the eye drawn over part of the image only).
     #[test]
     fn polygon_drops_only_zero_fragments() {
@@ -698,7 +696,7 @@ mod tests {
             orthographic(Vec3::new(1.0, 2.0, 2.5)),
         ];
         let shear = Mat3::from_cols(Vec3::X, Vec3::new(0.6, 1.0, 0.0), Vec3::new(-0.3, 0.4, 0.8));
-        let (mut polygon_px, mut rect_px, mut whole, mut cut, mut dilated) = (0u64, 0u64, 0, 0, 0);
+        let (mut polygon_px, mut rect_px, mut whole, mut cut, mut boxed) = (0u64, 0u64, 0, 0, 0);
         for view in &views {
             for (k, cell) in [0.3f32, 0.05, 0.004].into_iter().enumerate() {
                 let rot = Mat3::from_quat(Quat::from_euler(glam::EulerRot::XYZ, 0.4 * k as f32, 0.9, 0.2));
@@ -767,16 +765,23 @@ mod tests {
                         if shape != Mat3::IDENTITY {
                             (polygon_px, rect_px) = (polygon_px + in_polygon, rect_px + in_rect);
                         }
-                        let (c, z) = view.project(centre).expect("in front");
-                        let px = basis.min_edge() / view.pixel_world_size(z);
-                        let s = (px / MIN_FOOTPRINT_PX).min(1.0);
-                        dilated += usize::from(s < 1.0);
+                        if let Some(area) = PixelArea::new(view, &basis, centre) {
+                            // The box filter's rectangle, grown by the margin, within the image.
+                            boxed += 1;
+                            let (lo, hi) = area.support();
+                            let grow = (hi - area.centre) * MARGIN;
+                            let size = Vec2::new(view.width as f32, view.height as f32);
+                            let side = (hi + grow).clamp(Vec2::ZERO, size) - (lo - grow).clamp(Vec2::ZERO, size);
+                            assert!((fan - side.x * side.y).abs() <= 1e-3 * fan, "box-filtered at {centre}: {fan}");
+                            continue;
+                        }
+                        let (c, _) = view.project(centre).expect("in front");
                         let mut corners: Vec<Vec2> = (0..8)
                             .map(|i| {
                                 let sign = |bit: usize| if i & bit == 0 { -1.0 } else { 1.0 };
                                 let corner = centre + shape * Vec3::new(sign(1), sign(2), sign(4)) * cell;
                                 let (p, _) = view.project(corner).expect("in front");
-                                c + (p - c) * ((1.0 + MARGIN) / s)
+                                c + (p - c) * (1.0 + MARGIN)
                             })
                             .collect();
                         let hull = hull_area(&mut corners);
@@ -788,7 +793,7 @@ mod tests {
                 }
             }
         }
-        assert!(whole >= 3 && cut >= 3 && dilated >= 3, "{whole} whole-image, {cut} cut and {dilated} dilated cases");
+        assert!(whole >= 3 && cut >= 3 && boxed >= 3, "{whole} whole-image, {cut} cut and {boxed} box-filtered cases");
         eprintln!("rotated cells' pixels drawn: {polygon_px} polygon vs {rect_px} bounding rectangle");
         assert!(polygon_px * 10 < rect_px * 8, "the polygon should be tighter ({polygon_px} vs {rect_px} pixels)");
     }
