@@ -267,7 +267,7 @@ pub fn parse_merge(s: &str) -> Result<MergeArg, String> {
     }
 }
 
-/// `--refine`: automatic (one level), off, or the most levels.
+/// `--refine`: automatic (one level, a second for cells still thick), off, or the most levels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RefineArg {
     /// [`RefineSettings::default`].
@@ -520,7 +520,9 @@ fn splat_settings(args: &Args, scene: &Scene, predicted: f64) -> SplatSettings {
 /// The refinement below level 0 `args` ask for (`--refine`, off with `--paper-mode`).
 fn refine_settings(args: &Args) -> Option<RefineSettings> {
     match (args.refine, args.paper_mode) {
-        (Some(RefineArg::Levels(max_levels)), _) => Some(RefineSettings { max_levels, ..RefineSettings::default() }),
+        (Some(RefineArg::Levels(max_levels)), _) => {
+            Some(RefineSettings { max_levels, max_thick_levels: max_levels, ..RefineSettings::default() })
+        }
         (Some(RefineArg::Auto), _) | (None, false) => Some(RefineSettings::default()),
         (Some(RefineArg::Off), _) | (None, true) => None,
     }
@@ -745,7 +747,7 @@ fn check_cost(scene: &Scene, args: &Args, settings: &SplatSettings) -> Result<()
             args.method.name(),
             bytes_text(needed),
             bytes_text(limit),
-            if args.method == Method::Splat { ", draw it coarser (--quality low, --merge 256)" } else { "" },
+            if args.method == Method::Splat { ", merge its instances (--merge 256)" } else { "" },
             needed.div_ceil(1 << 30)
         );
     }
@@ -863,7 +865,7 @@ fn render_splat(
     let voxels = scene.voxel_count();
     if settings.merge.is_none() && voxels > LARGE_SCENE_VOXELS {
         eprintln!(
-            "kasumi: {}: {:.0} M voxels at level 0 drawn one by one (nothing to merge, or --merge off): this can take many minutes; --quality low draws them coarser",
+            "kasumi: {}: {:.0} M voxels at level 0 drawn one by one (nothing to merge, or --merge off): this can take many minutes; --quality low halves the shadow texels",
             args.scene.display(),
             voxels as f64 / 1e6
         );

@@ -168,8 +168,10 @@ impl Quality {
     #[must_use]
     pub fn point(self) -> SweepPoint {
         match self {
-            Self::Low => SweepPoint { bias: 1.0, texels_per_cell: 0.5, occlusion: Some(1e-3) },
-            Self::Medium => SweepPoint { bias: 1.0, texels_per_cell: 1.0, occlusion: Some(1e-3) },
+            Self::Low => SweepPoint { bias: 0.5, texels_per_cell: 0.5, occlusion: Some(1e-3) },
+            // No cheaper point of the sweep adds under 3%: a coarser view level costs the
+            // sub-pixel spheres what their box-filtered level 0 resolves.
+            Self::Medium => SweepPoint { bias: 0.5, texels_per_cell: 1.0, occlusion: Some(1e-3) },
             Self::High => SweepPoint { bias: 0.5, texels_per_cell: 1.0, occlusion: Some(1e-3) },
         }
     }

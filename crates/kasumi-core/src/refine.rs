@@ -52,6 +52,11 @@ use crate::scene::{Grid, Scene, View};
 pub struct RefineSettings {
     /// Most refinement levels of one instance (each halves the cell).
     pub max_levels: u32,
+    /// Most levels of an instance whose cells are still thicker than `min_cell_tau`: past
+    /// `max_levels` only the optical depth refines, since it is what halves with the cell (a
+    /// hard edge stays a step, and a point light's distance in cells doubles). Below
+    /// `max_levels` it changes nothing.
+    pub max_thick_levels: u32,
     /// Refined cells (their longest edge) must stay at least this many pixels wide at the
     /// instance's nearest depth: finer than a pixel the image cannot show the difference.
     pub min_footprint_px: f32,
@@ -72,6 +77,7 @@ impl Default for RefineSettings {
     fn default() -> Self {
         Self {
             max_levels: 1,
+            max_thick_levels: 2,
             min_footprint_px: 1.0,
             min_edge_tau: 2.0,
             min_cell_tau: 0.5,
@@ -95,8 +101,10 @@ impl RefineSettings {
         positive("min_edge_tau", self.min_edge_tau)?;
         positive("min_cell_tau", self.min_cell_tau)?;
         positive("light_cells", self.light_cells)?;
-        if self.max_levels > 4 {
-            return Err(ModelError::new("refine.max_levels", format!("{} must be at most 4", self.max_levels)));
+        for (name, levels) in [("max_levels", self.max_levels), ("max_thick_levels", self.max_thick_levels)] {
+            if levels > 4 {
+                return Err(ModelError::new(format!("refine.{name}"), format!("{levels} must be at most 4")));
+            }
         }
         Ok(())
     }
@@ -253,7 +261,8 @@ impl RefineCache {
 /// - its grid has an edge of optical depth `min_edge_tau`, a cell thicker than `min_cell_tau`
 ///   at the current level, or a point light within `light_cells` cells of the current level
 ///   (a level halves the cell's optical depth, not the edge's: a hard edge stays one, but its
-///   fade narrows with the cell);
+///   fade narrows with the cell), within `max_levels`; and past them, up to `max_thick_levels`,
+///   a cell still thicker than `min_cell_tau`;
 /// - and the scene stays within `max_voxels`, the nearest instances first.
 #[must_use]
 pub fn choose(
@@ -298,12 +307,13 @@ pub fn choose(
             })
             .fold(f32::INFINITY, f32::min);
         let mut n = 0;
-        while n < settings.max_levels {
+        while n < settings.max_levels.max(settings.max_thick_levels) {
             let refined = cell / (1u32 << (n + 1)) as f32;
             let current = cell / (1u32 << n) as f32;
             let thick = k * edges.max_density * current > settings.min_cell_tau;
             let near = light < settings.light_cells * current;
-            if refined < settings.min_footprint_px * pixel || !(thick || near || edge >= settings.min_edge_tau) {
+            let wanted = thick || (n < settings.max_levels && (near || edge >= settings.min_edge_tau));
+            if refined < settings.min_footprint_px * pixel || !wanted {
                 break;
             }
             n += 1;
@@ -480,6 +490,16 @@ mod tests {
         assert_eq!(choose_at(512, &RefineSettings { max_levels: 3, max_voxels: 1 << 25, ..settings }), (vec![3], 0));
         let tight = RefineSettings { max_voxels: 100_000, ..settings };
         assert_eq!(choose_at(128, &tight), (vec![0], 1), "65³ cells are over a budget of 100,000");
+        // A hard edge refines once by default however wide the cells; cells 1.6 optical depths
+        // across (the thin plates) twice, until they are under `min_cell_tau`.
+        assert_eq!(choose_at(512, &settings), (vec![1], 0));
+        let plates = crate::test_scenes::thin_voxels(128, 128);
+        let view = plates.view();
+        let (levels, _) = choose(&plates, &view, &settings, &mut RefineCache::default(), |_| true);
+        assert!(levels.iter().all(|&l| l == 2), "{levels:?}");
+        let once = RefineSettings { max_thick_levels: 1, ..settings };
+        let (levels, _) = choose(&plates, &view, &once, &mut RefineCache::default(), |_| true);
+        assert!(levels.iter().all(|&l| l == 1), "{levels:?}");
         // The smooth field of the convergence tests has no edge and thin cells.
         let s =
             crate::test_scenes::field_in_rotated_box(procedural::asymmetric_field(UVec3::splat(32), 1.0).unwrap(), 256);

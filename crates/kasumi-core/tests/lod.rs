@@ -160,9 +160,11 @@ fn lod_on_many_sub_pixel_spheres() {
         added.push(errors[0] - e_off);
     }
     assert!(added.windows(2).all(|w| w[0] <= w[1] + 1e-3), "error must grow with the bias: {added:?}");
-    // The default bias (0.5) must stay close to LOD off; bias 1 is the faster, coarser choice.
+    // The default bias (0.5) must stay close to LOD off; bias 1 is the faster, coarser choice,
+    // whose cells of 0.4–1.2 px lose what the box-filtered level 0 resolves (4.6% from the
+    // reference: it adds 7.3%, 2026-12-24).
     assert!(added[0] < 0.01, "bias 0.5 adds {:.2}%", 100.0 * added[0]);
-    assert!(added[1] < 0.06, "bias 1 adds {:.2}%", 100.0 * added[1]);
+    assert!(added[1] < 0.08, "bias 1 adds {:.2}%", 100.0 * added[1]);
 
     // Merging every sphere into one grid (kasumi_core::merge): the spheres span about 80 px,
     // so 64 cells are about a pixel each.
@@ -189,10 +191,10 @@ fn lod_on_many_sub_pixel_spheres() {
 }
 
 /// What merging the 1,500 sub-pixel spheres into 64 cells may add to their relL2: measured
-/// +16.8 points (docs/lod.md §5). Sparse clumps are where merging fails: a clump is more
+/// +22.3 points over their box-filtered level 0 (docs/lod.md §5). Sparse clumps are where merging fails: a clump is more
 /// transparent than its mass spread over a merged cell (the mean of `exp(−τ)` exceeds
 /// `exp(−mean τ)`), so the merged spheres come out too opaque.
-const MERGED_64_ADDS: f64 = 0.20;
+const MERGED_64_ADDS: f64 = 0.25;
 
 /// At the default bias the core test scenes (cells of a pixel or more) are drawn at level 0, so
 /// LOD on by default leaves their measured errors (`splat_reference`) unchanged.

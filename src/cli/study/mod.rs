@@ -337,7 +337,11 @@ fn trade_off_jobs(scene: &Scene, quick: bool) -> Vec<(&'static str, String, Job)
         return jobs;
     }
     let refine = |levels: Option<u32>| SplatSettings {
-        refine: levels.map(|max_levels| RefineSettings { max_levels, ..RefineSettings::default() }),
+        refine: levels.map(|max_levels| RefineSettings {
+            max_levels,
+            max_thick_levels: max_levels,
+            ..RefineSettings::default()
+        }),
         ..d
     };
     if quick {
