@@ -268,13 +268,14 @@ impl PixelArea {
     pub fn new(view: &View, basis: &CellBasis, centre: Vec3) -> Option<Self> {
         let d = centre - view.position;
         let z = d.dot(view.forward);
-        if !view.orthographic && z <= basis.view_half_extent(view).z {
+        // The cheap test first: most splats are a pixel or wider (and every splat's bounds and
+        // raster ask).
+        if basis.min_edge() >= MIN_FOOTPRINT_PX * view.pixel_world_size(z)
+            || (!view.orthographic && z <= basis.view_half_extent(view).z)
+        {
             return None;
         }
         let (c, _) = view.project(centre)?;
-        if basis.min_edge() >= MIN_FOOTPRINT_PX * view.pixel_world_size(z) {
-            return None;
-        }
         let m = basis.to_kernel_mat();
         // World length of a pixel step in the image plane at the centre's depth; pixel y runs
         // down.
