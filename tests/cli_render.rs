@@ -202,11 +202,11 @@ fn splat_renders_predict_their_error_and_warn_above_the_goal() {
         "{}",
         out.stderr
     );
-    assert!(out.stderr.contains("optical depth per cell 0.250"), "{}", out.stderr);
+    assert!(out.stderr.contains("optical depth per cell at density edges 0.250"), "{}", out.stderr);
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
     let predicted = json["predicted_rel_l2"].as_f64().unwrap();
     assert!(predicted > 0.03, "{json}");
-    assert_eq!(json["predicted_terms"][0]["what"], "optical depth per cell", "{json}");
+    assert_eq!(json["predicted_terms"][0]["what"], "optical depth per cell at density edges", "{json}");
 
     // Fifty times thinner: within the goal, no warning, and the prediction is still recorded.
     let text = std::fs::read_to_string(&scene).unwrap().replace("gamma: 0.5", "gamma: 0.01");

@@ -280,12 +280,18 @@ pub(crate) fn finest_cell(scene: &Scene) -> f32 {
 /// is behind a perspective camera).
 #[must_use]
 pub(crate) fn cell_footprint_px(scene: &Scene) -> f32 {
+    footprint_px(scene, finest_cell(scene))
+}
+
+/// Pixels spanned by a length `cell` at the centre of the scene's bounds (0 when the centre is
+/// behind a perspective camera).
+pub(crate) fn footprint_px(scene: &Scene, cell: f32) -> f32 {
     let view = scene.view();
     let b = scene.bounds();
     let centre = 0.5 * (b.min + b.max);
     let z = (centre - view.position).dot(view.forward);
     let px = view.pixel_world_size(z);
-    if px > 0.0 { finest_cell(scene) / px } else { 0.0 }
+    if px > 0.0 { cell / px } else { 0.0 }
 }
 
 fn scale_densities(scene: &mut Scene, k: f32) {

@@ -24,6 +24,8 @@ fn the_prediction_never_under_estimates_by_more_than_one_and_a_half() {
     scenes.extend([
         ("gaussian_blob".to_owned(), test_scenes::gaussian_blob(n, n)),
         ("dense hg_medium (τ 2)".to_owned(), Param::Tau.apply(&test_scenes::hg_medium(n, n), 2.0).unwrap()),
+        // Dense and smooth: its edges are soft, the cells at its peak 2 optical depths thick.
+        ("dense gaussian_blob (τ 2)".to_owned(), Param::Tau.apply(&test_scenes::gaussian_blob(n, n), 2.0).unwrap()),
         (
             "point light in the box".to_owned(),
             Param::PointLight.apply(&test_scenes::gaussian_blob(n, n), -2.0).unwrap(),

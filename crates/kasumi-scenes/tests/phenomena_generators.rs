@@ -312,7 +312,7 @@ fn predictions_of_the_paper_scenes_stay_below_one() {
             p.terms.iter().map(|t| format!("{} {:.3} → {:.1}%", t.what, t.value, 100.0 * t.rel_l2)).collect();
         println!("{name}: predicted {:.1}% ({})", 100.0 * p.rel_l2, terms.join("; "));
         assert!(p.rel_l2 < 1.0, "{name}: {p:?}");
-        let lights = p.terms.iter().filter(|t| t.what == "point light near the medium").count();
+        let lights = p.terms.iter().filter(|t| t.what == "power near a point light").count();
         assert!(lights <= 1, "{name}: {lights} point-light terms: {p:?}");
     }
 }
