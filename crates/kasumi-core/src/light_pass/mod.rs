@@ -250,6 +250,10 @@ const POINT_TEXEL_QUANTILE: f32 = 0.1;
 /// nearer, at the light itself, they would subtend a radian (a cube of 6×6 texels a face).
 const POINT_NEAR_CELLS: f32 = 4.0;
 
+/// The most voxels one parallel task takes (a run of one volume's): a single grid of millions
+/// of cells spreads over the threads as well as many small ones.
+const CHUNK: usize = 1 << 14;
+
 /// Cells sampled for [`distance_quantile`]: enough for a quantile to within a fraction of a
 /// percent, and a bounded cost for hundreds of millions of instanced voxels.
 const QUANTILE_SAMPLES: usize = 1 << 20;
@@ -285,21 +289,24 @@ fn frames(scene: &Scene, settings: &LightPassSettings, sources: &[Source], activ
 fn distance_quantile(scene: &Scene, active: &[usize], p: Vec3, q: f32) -> f32 {
     let cells = |i: usize| scene.grid_of(&scene.volumes[i]).density().len();
     let stride = active.iter().map(|&i| cells(i)).sum::<usize>().div_ceil(QUANTILE_SAMPLES) | 1;
-    let mut first = Vec::with_capacity(active.len());
+    // Runs of at most `CHUNK` samples of one volume, as in `Pass::items`.
+    let mut chunks = Vec::new();
     let mut offset = 0;
     for &i in active {
-        first.push((stride - offset % stride) % stride);
+        let first = (stride - offset % stride) % stride;
+        let samples = cells(i).saturating_sub(first).div_ceil(stride);
+        chunks.extend((0..samples).step_by(CHUNK).map(|k| (i, first + k * stride, (samples - k).min(CHUNK))));
         offset += cells(i);
     }
-    let mut d: Vec<f32> = active
-        .par_iter()
-        .zip(first)
-        .flat_map_iter(|(&i, first)| {
+    let mut d: Vec<f32> = chunks
+        .into_par_iter()
+        .flat_map_iter(|(i, start, count)| {
             let v = &scene.volumes[i];
             let grid = scene.grid_of(v);
             let (dims, density) = (grid.dims(), grid.density());
-            (first..density.len())
+            (start..density.len())
                 .step_by(stride)
+                .take(count)
                 .filter(|&j| density[j] > 0.0)
                 .map(move |j| (v.transform.to_world(cell_centre(dims, cell_coords(dims, j as u32))) - p).length())
         })
@@ -409,11 +416,16 @@ pub fn run_reporting(
     let voxels: u64 = active.iter().map(|&i| lit.occupancy(scene.volumes[i].grid).len() as u64).sum();
     let done = AtomicU64::new(0);
     let report = Report { progress, done: &done, total: voxels * frames.len() as u64 };
+    // The voxels in light order, made for the first light and re-sorted for each next one.
+    let mut items = Vec::new();
     for (l, frame) in frames.into_iter().enumerate() {
         let tables = tables(&frame, &sources, &active, |i| lit.occupancy(scene.volumes[i].grid).len());
         let pass = Pass { scene, lit, sources: &sources, frame, tables, slab, report: &report };
         let results = match settings.mode {
-            LightPassMode::Slabs => pass.global(&active),
+            LightPassMode::Slabs => {
+                pass.sort(&mut items, &active);
+                pass.global(&items)
+            }
             LightPassMode::PaperBoxes => pass.per_box(&active),
         };
         for (volume, rank, t) in results {
@@ -476,31 +488,32 @@ fn support_box(scene: &Scene, i: usize) -> (Vec3, [Vec3; 3]) {
 impl Pass<'_> {
     /// The voxels of `volumes`, sorted along the light (ties by volume, then rank).
     fn items(&self, volumes: &[usize]) -> Vec<Item> {
-        let mut first = Vec::with_capacity(volumes.len());
+        // Runs of at most `CHUNK` voxels of one volume, so that one large grid spreads over the
+        // threads as many small ones do.
+        let mut chunks = Vec::new();
         let mut n = 0u32;
         for &vi in volumes {
-            first.push(n);
-            n += self.lit.occupancy(self.scene.volumes[vi].grid).len() as u32;
+            let len = self.lit.occupancy(self.scene.volumes[vi].grid).len();
+            chunks.extend((0..len).step_by(CHUNK).map(|start| (vi, n, start..(start + CHUNK).min(len))));
+            n += len as u32;
         }
-        let mut items: Vec<Item> = volumes
-            .par_iter()
-            .zip(first)
-            .flat_map_iter(|(&vi, first)| {
-                let v = &self.scene.volumes[vi];
-                let (s, m, grid) = (&self.sources[vi], self.scene.material_of(v), self.scene.grid_of(v));
-                let (dims, density) = (grid.dims(), grid.density());
-                self.lit.occupancy(v.grid).cells().iter().enumerate().map(move |(r, &cell)| {
-                    let x = v.transform.to_world(cell_centre(dims, cell_coords(dims, cell)));
-                    Item {
-                        key: u64::from(ordered_bits(self.frame.depth(x))) << 32 | u64::from(first + r as u32),
-                        x,
-                        sigma: s.gamma * m.attenuate(v.density_scale * density[cell as usize]),
-                        volume: vi as u32,
-                        rank: r as u32,
-                    }
-                })
+        let mut items: Vec<Item> = Vec::with_capacity(n as usize);
+        items.par_extend(chunks.into_par_iter().flat_map_iter(|(vi, first, ranks)| {
+            let v = &self.scene.volumes[vi];
+            let (s, m, grid) = (&self.sources[vi], self.scene.material_of(v), self.scene.grid_of(v));
+            let (dims, density) = (grid.dims(), grid.density());
+            let cells = &self.lit.occupancy(v.grid).cells()[ranks.clone()];
+            cells.iter().zip(ranks).map(move |(&cell, r)| {
+                let x = v.transform.to_world(cell_centre(dims, cell_coords(dims, cell)));
+                Item {
+                    key: u64::from(ordered_bits(self.frame.depth(x))) << 32 | u64::from(first + r as u32),
+                    x,
+                    sigma: s.gamma * m.attenuate(v.density_scale * density[cell as usize]),
+                    volume: vi as u32,
+                    rank: r as u32,
+                }
             })
-            .collect();
+        }));
         items.par_sort_unstable_by_key(|it| it.key);
         items
     }
@@ -509,10 +522,36 @@ impl Pass<'_> {
         self.frame.faces.iter().map(|f| Plane::new(f.size)).collect()
     }
 
-    /// Default mode: all voxels in slabs through one global buffer.
-    fn global(&self, volumes: &[usize]) -> Vec<(u32, u32, f32)> {
+    /// `items` as [`Pass::items`] of `volumes` makes them: made when empty, else (the same
+    /// voxels in another light's order) with their depths along this light and sorted again.
+    /// The records carry no light, so a scene of many lights makes them once.
+    fn sort(&self, items: &mut Vec<Item>, volumes: &[usize]) {
+        if items.is_empty() {
+            *items = self.items(volumes);
+            return;
+        }
+        items.par_iter_mut().for_each(|it| {
+            it.key = u64::from(ordered_bits(self.frame.depth(it.x))) << 32 | (it.key & u64::from(u32::MAX));
+        });
+        items.par_sort_unstable_by_key(|it| it.key);
+    }
+
+    /// Default mode: all voxels (`items`, sorted along the light) in slabs through one global
+    /// buffer.
+    fn global(&self, items: &[Item]) -> Vec<(u32, u32, f32)> {
         let mut planes = self.planes();
-        self.slabs(&self.items(volumes), &mut planes)
+        let t = self.slabs(items, &mut planes);
+        self.lit_results(items, &t)
+    }
+
+    /// `(volume, rank, T)` of the lit voxels among `items`, `t` their transmittances.
+    fn lit_results(&self, items: &[Item], t: &[f32]) -> Vec<(u32, u32, f32)> {
+        items
+            .iter()
+            .zip(t)
+            .filter(|(it, _)| self.sources[it.volume as usize].lit)
+            .map(|(it, &t)| (it.volume, it.rank, t))
+            .collect()
     }
 
     /// Paper mode: boxes in order of their centres, each through a window of the global buffer.
@@ -538,7 +577,9 @@ impl Pass<'_> {
             // Faces the box misses get an empty window: nothing lands there.
             let mut windows: Vec<Plane> =
                 local.iter_mut().map(|p| p.take().unwrap_or_else(|| Plane::new(IVec2::ZERO))).collect();
-            out.extend(self.slabs(&self.items(&[vi]), &mut windows));
+            let items = self.items(&[vi]);
+            let t = self.slabs(&items, &mut windows);
+            out.extend(self.lit_results(&items, &t));
             for (g, w) in global.iter_mut().zip(&windows) {
                 g.write_back(w);
             }
@@ -547,40 +588,58 @@ impl Pass<'_> {
     }
 
     /// Processes `items` (sorted along the light) slab by slab through `planes`, returning the
-    /// transmittance of every lit voxel as `(volume, rank, T)`.
-    fn slabs(&self, items: &[Item], planes: &mut [Plane]) -> Vec<(u32, u32, f32)> {
-        let mut out = Vec::new();
-        let (mut footprints, mut by_face): (Vec<Footprint>, Vec<Vec<Footprint>>) = (Vec::new(), Vec::new());
+    /// transmittance of every item (1 for those not lit), in their order.
+    fn slabs(&self, items: &[Item], planes: &mut [Plane]) -> Vec<f32> {
+        let mut out = vec![1.0; items.len()];
+        let mut footprints: Vec<Footprint> = Vec::new();
         let mut start = 0;
         while start < items.len() {
             let limit = items[start].depth() + self.slab;
             let end = start + items[start..].partition_point(|it| it.depth() < limit);
             let slab = &items[start..end];
-            let planes_ref = &*planes;
-            footprints.clear();
-            footprints.par_extend(
-                slab.par_iter().enumerate().flat_map_iter(|(k, it)| self.footprints(k as u32, it, planes_ref)),
-            );
             let add = |f: &Footprint, rows, band: &mut Band<'_>| self.add(&slab[f.voxel as usize], f, rows, band);
             if let [plane] = planes {
+                footprints.clear();
+                let shared = std::slice::from_ref(&*plane);
+                footprints.par_extend(
+                    slab.par_iter().enumerate().flat_map_iter(|(k, it)| self.footprints(k as u32, *it, shared)),
+                );
                 plane.deposit(&footprints, add);
             } else {
-                // Each face's footprints apart, in slab order.
-                by_face.resize_with(planes.len(), Vec::new);
-                by_face.iter_mut().for_each(Vec::clear);
-                for f in &footprints {
-                    by_face[f.face as usize].push(*f);
-                }
+                // Each face's footprints apart, in slab order: gathered per face as they are
+                // made, every thread's run joined in order.
+                let (faces, shared) = (planes.len(), &*planes);
+                let by_face = slab
+                    .par_iter()
+                    .enumerate()
+                    .fold(
+                        || vec![Vec::new(); faces],
+                        |mut acc: Vec<Vec<Footprint>>, (k, it)| {
+                            for f in self.footprints(k as u32, *it, shared) {
+                                acc[f.face as usize].push(f);
+                            }
+                            acc
+                        },
+                    )
+                    .reduce(
+                        || vec![Vec::new(); faces],
+                        |mut a, b| {
+                            for (a, b) in a.iter_mut().zip(b) {
+                                a.extend(b);
+                            }
+                            a
+                        },
+                    );
                 for (p, f) in planes.iter_mut().zip(&by_face) {
                     p.deposit(f, add);
                 }
             }
             let planes_ref = &*planes;
-            out.par_extend(
-                slab.par_iter()
-                    .filter(|it| self.sources[it.volume as usize].lit)
-                    .map(|it| (it.volume, it.rank, (-self.optical_depth(it, planes_ref)).exp())),
-            );
+            out[start..end].par_iter_mut().zip(slab).for_each(|(t, it)| {
+                if self.sources[it.volume as usize].lit {
+                    *t = (-self.optical_depth(it, planes_ref)).exp();
+                }
+            });
             for p in planes.iter_mut() {
                 p.end_slab();
             }
@@ -592,7 +651,7 @@ impl Pass<'_> {
     }
 
     /// The texel rectangles voxel `k` of a slab, `it`, deposits into, one per face it touches.
-    fn footprints<'p>(&'p self, k: u32, it: &Item, planes: &'p [Plane]) -> impl Iterator<Item = Footprint> + 'p {
+    fn footprints<'p>(&'p self, k: u32, it: Item, planes: &'p [Plane]) -> impl Iterator<Item = Footprint> + 'p {
         let (s, x) = (&self.sources[it.volume as usize], it.x);
         let table = self.tables[it.volume as usize].as_deref();
         let faces = if it.sigma > 0.0 { &self.frame.faces[..] } else { &[] };
