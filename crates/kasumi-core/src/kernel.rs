@@ -107,7 +107,7 @@ impl ParallelLines {
 /// (one idle), inverts each direction and branches on every kink, this one integrates the same
 /// pieces branch-free, with the kinks clamped to the support (a kink outside it makes a piece of
 /// zero width), each from the three factors at its two ends (15 factor evaluations where
-/// Simpson's rule takes 27: 8% less time on a point light's pass). Where lines share a
+/// Simpson's rule takes 27: about 6% less time on a point light's pass). Where lines share a
 /// direction and most miss the support (parallel light, a splat's pixels) the scalar form is
 /// faster: it stops after the bounds.
 #[inline]
