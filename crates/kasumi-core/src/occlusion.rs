@@ -57,7 +57,8 @@
 //! the same blocks. The bands run in parallel, each over every brick that reaches its rows; a
 //! brick is hidden when no band keeps it. The voxels of visible bricks then go through the
 //! voxel walk as before. Only volumes whose splats are not box-filtered and that absorb occlude,
-//! so scenes of sub-pixel cells (a cloud seen whole) skip this step.
+//! so scenes of sub-pixel cells (a cloud seen whole) skip this step, and the voxel walk too: it
+//! could drop nothing (the paper's merged cloud at 500×424, 8.1 M splats: 0.3 s of walk saved).
 //!
 //! Sources: Greene, Kass & Miller 1993, "Hierarchical Z-buffer visibility" (culling against
 //! what is already drawn); Zhang et al. 1997, "Visibility culling using hierarchical occlusion
@@ -370,6 +371,11 @@ impl Occlusion {
         self.culled = 0;
         if tw > u32::from(u16::MAX) || th > u32::from(u16::MAX) {
             // Texel coordinates are packed in 16 bits.
+            return;
+        }
+        // Only occluding volumes raise the bound: without one (every cell box-filtered, as the
+        // paper's merged cloud seen whole) the walk would keep every splat.
+        if !scene.volumes.iter().zip(&stream.bases).any(|(v, b)| occludes(scene, view, v, b)) {
             return;
         }
         self.prepare_rays(view, k, tw, th);
