@@ -520,7 +520,8 @@ fn deposit(
     };
     // The source's trilinear field at cell `c` offset by `o` (cell units, |o| < ½), 0 outside:
     // `scene::volume::trilinear` with its neighbours known from the offset's signs, which here,
-    // at k³ points a cell, keeps the merge 1.5× faster (the explosion's: 6.2 s against 9.0–9.5 s).
+    // at k³ points a cell, keeps the merge 1.5× faster (the explosion's: 6.2 s against 9.0–9.5 s);
+    // the neighbours are read once a cell for all its points, and the corners' weights once.
     let rho_at = |c: glam::IVec3| {
         if c.cmplt(glam::IVec3::ZERO).any() || c.cmpge(gd.as_ivec3()).any() {
             0.0
@@ -528,16 +529,33 @@ fn deposit(
             d[((c.z as u32 * gd.y + c.y as u32) * gd.x + c.x as u32) as usize]
         }
     };
-    let field = |c: glam::IVec3, o: Vec3| {
-        let step = glam::IVec3::new(o.x.signum() as i32, o.y.signum() as i32, o.z.signum() as i32);
-        let a = o.abs();
-        let mut sum = 0.0;
-        for corner in 0..8 {
-            let pick = glam::IVec3::new(corner & 1, (corner >> 1) & 1, corner >> 2);
-            let w = Vec3::select(pick.cmpeq(glam::IVec3::ZERO), Vec3::ONE - a, a).element_product();
-            sum += w * rho_at(c + pick * step);
+    // Each sub-point's eight trilinear corners, as indices into the cell's 3×3×3 neighbourhood
+    // (`x + 3y + 9z`, the cell itself at 13), and their weights: the same for every cell.
+    let corners: Vec<[(usize, f32); 8]> = sub
+        .iter()
+        .map(|&(_, o)| {
+            let step = glam::IVec3::new(o.x.signum() as i32, o.y.signum() as i32, o.z.signum() as i32);
+            let a = o.abs();
+            core::array::from_fn(|corner| {
+                let pick = glam::IVec3::new(corner as i32 & 1, (corner as i32 >> 1) & 1, corner as i32 >> 2);
+                let w = Vec3::select(pick.cmpeq(glam::IVec3::ZERO), Vec3::ONE - a, a).element_product();
+                let n = pick * step + 1;
+                ((n.x + 3 * n.y + 9 * n.z) as usize, w)
+            })
+        })
+        .collect();
+    // The 27 densities around cell `c` (0 outside the grid).
+    let (row_len, slab_len) = (gd.x as usize, (gd.x * gd.y) as usize);
+    let neighbourhood = |c: glam::IVec3| -> [f32; 27] {
+        if c.cmpge(glam::IVec3::ONE).all() && c.cmplt(gd.as_ivec3() - 1).all() {
+            let centre = (c.z as usize * gd.y as usize + c.y as usize) * row_len + c.x as usize;
+            core::array::from_fn(|k| {
+                let (x, y, z) = (k % 3, (k / 3) % 3, k / 9);
+                d[centre + z * slab_len + y * row_len + x - slab_len - row_len - 1]
+            })
+        } else {
+            core::array::from_fn(|k| rho_at(c + glam::IVec3::new(k as i32 % 3, (k as i32 / 3) % 3, k as i32 / 9) - 1))
         }
-        sum
     };
     let mut weights = vec![0.0f32; sub.len()];
     let mut i = 0;
@@ -558,9 +576,9 @@ fn deposit(
                     add_point(centre, m, m2, power);
                 } else {
                     // The cell's mass, shaped within it by the trilinear field the splats draw.
-                    let c = glam::IVec3::new(x as i32, y as i32, z as i32);
-                    for (w, &(_, o)) in weights.iter_mut().zip(&sub) {
-                        *w = field(c, o).max(0.0);
+                    let around = neighbourhood(glam::IVec3::new(x as i32, y as i32, z as i32));
+                    for (w, corners) in weights.iter_mut().zip(&corners) {
+                        *w = corners.iter().fold(0.0, |sum, &(k, w)| sum + w * around[k]).max(0.0);
                     }
                     let total: f32 = weights.iter().sum();
                     let n = sub.len() as f32;
