@@ -313,7 +313,7 @@ impl ViewPass {
             out.splats.par_extend(self.order[..kept].par_iter().map(|&i| self.unsorted[i as usize]));
         } else {
             // Never allocate a second scene-sized splat buffer: the shaded splats become the
-            // stream, permuted into sorted order in place (serial), and the stream's old
+            // stream, permuted into sorted order in place (`gather_in_place`), and the stream's old
             // buffer is kept as the next run's scratch.
             std::mem::swap(&mut self.unsorted, &mut out.splats);
             gather_in_place(&mut out.splats, &mut self.order);

@@ -20,7 +20,9 @@
 //! Deposits are computed and added in parallel over bands of buffer rows, each band adding the
 //! rows of the footprints that cross it (`buffer.rs`); under a directional light each cell
 //! shape's footprint is tabulated once, and a point light's texel rays are integrated four at a
-//! time (`footprint.rs`); cell centres are computed once, when the voxels are sorted.
+//! time (`footprint.rs`); cell centres and extinctions are computed once, into the records the
+//! voxels are sorted by, made in parallel runs of a volume's voxels and shared by all the lights
+//! (each further light re-keys and re-sorts them).
 //!
 //! **Self-shadow (the `S/2` choice).** Reading before one's own layer misses all of its own
 //! extinction, reading after counts all of it; the model needs the part in front of the centre.
