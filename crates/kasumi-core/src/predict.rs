@@ -133,8 +133,9 @@ const POINT_LIGHT_REFINED: &[(f64, f64)] = &[
 const CAMERA: &[(f64, f64)] =
     &[(0.195, 0.1041), (0.354, 0.063), (0.646, 0.0107), (1.17, 0.0072), (2.14, 0.0076), (3.89, 0.0074)];
 
-/// The extra relL2 of sub-pixel cells over the same scene's floor, against the finest cell's
-/// footprint in pixels (`core:thin_voxels`, `footprint=0.1..30:7`, minus its 17.6% floor).
+/// The extra relL2 of sub-pixel cells over the same scene's floor, against the finest
+/// absorbing cell's footprint in pixels (`core:thin_voxels`, `footprint=0.1..30:7`, minus its
+/// 17.6% floor).
 const FOOTPRINT: &[(f64, f64)] = &[(0.1, 0.204), (0.259, 0.092), (0.669, 0.0)];
 
 /// [`FOOTPRINT`] with refinement below level 0 and sub-pixel splats box-filtered, over its
@@ -167,7 +168,7 @@ fn lookup(curve: &[(f64, f64)], x: f64) -> f64 {
         .map_or(last.1, |w| w[0].1 + (w[1].1 - w[0].1) * (x - w[0].0) / (w[1].0 - w[0].0))
 }
 
-/// Per grid, `[Σρ]` over its cells: read once per grid, however many instances share it.
+/// Per grid, `Σρ` over its cells: read once per grid, however many instances share it.
 fn masses(scene: &Scene) -> Vec<f64> {
     scene.grids.par_iter().map(|g| g.density().iter().map(|&r| f64::from(r)).sum()).collect()
 }

@@ -300,7 +300,7 @@ fn the_phenomena_scene_files_load_with_the_papers_counts() {
 }
 
 /// The error predicted for the paper's scenes (`kasumi_core::predict`) is a relL2 below 1: the
-/// lightning's many point lights count once, as the one light the point-light map measured.
+/// lightning's many point lights make one term, the share of the lit power next to any of them.
 #[test]
 fn predictions_of_the_paper_scenes_stay_below_one() {
     for name in ["cloud", "lightning", "explosion"] {
