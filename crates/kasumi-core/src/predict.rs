@@ -289,11 +289,6 @@ fn near_light_share(scene: &Scene) -> f64 {
             is_lit(m) && m.gamma * v.density_scale > 0.0
         })
         .collect();
-    let radius = |i: usize| {
-        let v = &scene.volumes[i];
-        NEAR_CELLS * v.transform.cell_size(scene.grid_of(v).dims()).min_element()
-    };
-    let near = |i: usize, x: Vec3| points.iter().any(|&p| (x - p).length() < radius(i));
     let cells = |i: usize| scene.grid_of(&scene.volumes[i]).density().len();
     let stride = lit.iter().map(|&i| cells(i)).sum::<usize>().div_ceil(POWER_SAMPLES) | 1;
     let mut first = Vec::with_capacity(lit.len());
@@ -312,13 +307,16 @@ fn near_light_share(scene: &Scene) -> f64 {
             let grid = scene.grid_of(v);
             let (dims, density) = (grid.dims(), grid.density());
             let axes = v.transform.cell_axes(dims);
-            let cell = axes.to_cols_array_2d().iter().map(|a| Vec3::from(*a).length()).fold(f32::INFINITY, f32::min);
+            let cell = v.transform.cell_size(dims).min_element();
             let k = f64::from(scene.material_of(v).gamma * v.density_scale) * f64::from(axes.determinant().abs());
             let power = |c: UVec3| {
                 let x = v.transform.to_world(cell_centre(dims, c));
                 k * f64::from(density[grid.index(c)]) * incident(&scene.lights, x, cell)
             };
-            let r = radius(i);
+            let r = NEAR_CELLS * cell;
+            let near = |x: Vec3| points.iter().any(|&p| (x - p).length() < r);
+            let inverse = axes.inverse();
+            let reach = Vec3::new(inverse.row(0).length(), inverse.row(1).length(), inverse.row(2).length()) * r;
             let b = scene.volume_bounds(i);
             let mut near_sum = 0.0;
             for (l, &p) in points.iter().enumerate() {
@@ -327,8 +325,6 @@ fn near_light_share(scene: &Scene) -> f64 {
                 }
                 // The cells whose centres may lie within `r` of the light, in grid indices.
                 let g = v.transform.to_local(p) * dims.as_vec3() - 0.5;
-                let inverse = axes.inverse();
-                let reach = Vec3::new(inverse.row(0).length(), inverse.row(1).length(), inverse.row(2).length()) * r;
                 let lo = (g - reach).ceil().max(Vec3::ZERO).as_uvec3();
                 let hi = (g + reach).floor().min(dims.as_vec3() - 1.0);
                 if hi.min_element() < 0.0 {
@@ -352,7 +348,7 @@ fn near_light_share(scene: &Scene) -> f64 {
                 .step_by(stride)
                 .filter(|&j| density[j] > 0.0)
                 .map(|j| cell_coords(dims, j as u32))
-                .filter(|&c| !near(i, v.transform.to_world(cell_centre(dims, c))))
+                .filter(|&c| !near(v.transform.to_world(cell_centre(dims, c))))
                 .map(power)
                 .sum();
             (near_sum, far_sum * stride as f64)
