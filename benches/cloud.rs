@@ -19,6 +19,10 @@
 //! - `cloud_75k_merged/merge`: `merge::merge_instances` alone;
 //! - `cloud_75k_merged/stream`: merge, level of detail, light pass, view pass and culling.
 //!
+//! And the compositor alone on that cloud at its defaults (`cloud_75k/composite_cpu`): the
+//! automatic merge's grid of about 8 M splats narrower than a pixel, one cell basis, at
+//! 500×424, where it is the render's largest stage; its throughput is splats.
+//!
 //! And the camera inside a medium (`assets/haze.ron`, 128³ cells at 320×240) against the same
 //! haze seen from outside, end to end with each compositor (`haze_128/{inside,outside}_{cpu,gpu}`).
 //!
@@ -29,10 +33,10 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Duration;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use glam::Vec3;
 use kasumi_core::compositor::CpuCompositor;
-use kasumi_core::merge::{MergeSettings, merge_instances};
+use kasumi_core::merge::{MergeSettings, auto_merge, merge_instances};
 use kasumi_core::pipeline::{self, SplatSettings};
 use kasumi_core::{Image, Scene};
 use kasumi_gpu::{AdapterRequest, GpuContext, HeadlessRenderer};
@@ -105,6 +109,23 @@ fn merged(c: &mut Criterion) {
     group.finish();
 }
 
+fn paper_cloud(c: &mut Criterion) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cloud.ron");
+    let scene = kasumi_scenes::file::load(&path).expect("assets/cloud.ron builds");
+    let merge = auto_merge(&scene, [scene.film.width, scene.film.height]);
+    let settings = SplatSettings { merge, ..SplatSettings::default() };
+    let pipeline::StreamReport { view, stream, .. } = pipeline::splat_stream(&scene, &settings).expect("renders");
+    let mut group = c.benchmark_group("cloud_75k");
+    group.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(20));
+    group.throughput(Throughput::Elements(stream.splats.len() as u64));
+    let mut compositor = CpuCompositor::new(settings.tile);
+    let mut image = Image::new(view.width, view.height);
+    group.bench_function("composite_cpu", |b| {
+        b.iter(|| compositor.composite(&view, &stream, settings.compositing, &mut image));
+    });
+    group.finish();
+}
+
 fn haze(c: &mut Criterion) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/haze.ron");
     let inside = kasumi_scenes::file::load(&path).expect("assets/haze.ron builds");
@@ -130,5 +151,5 @@ fn haze(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, cloud, merged, haze);
+criterion_group!(benches, cloud, merged, paper_cloud, haze);
 criterion_main!(benches);

@@ -5,7 +5,7 @@
 //! stream is split into chunks binned in parallel; a tile then walks the chunks in order), and
 //! each row of tiles is composited by one task. Every pixel evaluates each splat exactly as
 //! [`crate::splat::splat_fragment`] does at its centre (set up once per splat and tile,
-//! [`SplatRaster`]) — the projected tent³ kernel from the eye, box-filtered over the pixel for
+//! [`crate::splat::SplatRaster`], from its basis set up once a frame) — the projected tent³ kernel from the eye, box-filtered over the pixel for
 //! sub-pixel cells ([`crate::splat::PixelArea`]) — and blends in fp32:
 //!
 //! - [`Compositing::Physical`]: premultiplied over, `C ← c + (1 − α)·C` and `A ← α + (1 − α)·A`
@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use crate::image::Image;
 use crate::progress::{NoProgress, Progress};
 use crate::scene::View;
-use crate::splat::{Compositing, SplatRaster, SplatStream, splat_pixel_bounds};
+use crate::splat::{Compositing, Splat, SplatStream, ViewBasis};
 
 /// Default tile edge in pixels.
 pub const DEFAULT_TILE: u32 = 16;
@@ -34,6 +34,8 @@ const BIN_CHUNK: usize = 1 << 15;
 #[derive(Clone, Debug)]
 pub struct CpuCompositor {
     tile: u32,
+    /// The stream's bases set up for the view.
+    bases: Vec<ViewBasis>,
     /// Pixel bounds of every splat (`None` off screen).
     bounds: Vec<Option<[u32; 4]>>,
     /// Per stream chunk, per tile: splat indices in stream order.
@@ -50,7 +52,7 @@ impl CpuCompositor {
     /// A compositor with `tile`-pixel square tiles (at least 1).
     #[must_use]
     pub fn new(tile: u32) -> Self {
-        Self { tile: tile.max(1), bounds: Vec::new(), bins: Vec::new() }
+        Self { tile: tile.max(1), bases: Vec::new(), bounds: Vec::new(), bins: Vec::new() }
     }
 
     /// Bins the splats of `stream` by tile (in stream order), returning the tiles across, the
@@ -59,9 +61,11 @@ impl CpuCompositor {
         let (w, h) = (view.width, view.height);
         let ts = self.tile;
         let (tx, ty) = (w.div_ceil(ts) as usize, h.div_ceil(ts) as usize);
+        self.bases.clear();
+        self.bases.extend(stream.bases.iter().map(|b| b.in_view(view)));
+        let bases = &self.bases;
         self.bounds.clear();
-        self.bounds
-            .par_extend(stream.splats.par_iter().map(|s| splat_pixel_bounds(view, &stream.bases[s.basis as usize], s)));
+        self.bounds.par_extend(stream.splats.par_iter().map(|s| bases[s.basis as usize].pixel_bounds(view, s)));
         let chunks = stream.splats.len().div_ceil(BIN_CHUNK);
         self.bins.resize_with(chunks, Vec::new);
         let bounds = &self.bounds;
@@ -99,26 +103,26 @@ impl CpuCompositor {
         let mut depth = vec![f32::INFINITY; w as usize * h as usize];
         let ts = self.tile;
         let (tx, _, chunks) = self.bin(view, stream);
-        let (bounds, bins) = (&self.bounds, &self.bins[..chunks]);
+        let (bases, bounds, bins) = (&self.bases, &self.bounds, &self.bins[..chunks]);
         let row_len = (w * ts) as usize;
         depth.par_chunks_mut(row_len).enumerate().for_each(|(j, rows)| {
             let y0 = j as u32 * ts;
             let rows_here = (rows.len() / w as usize) as u32;
             // Transmittance from the eye so far, per pixel of this row of tiles.
             let mut t = vec![1.0f32; rows.len()];
+            let mut tile = Vec::new();
             for i in 0..tx {
                 let x0 = i as u32 * ts;
                 let x1 = (x0 + ts).min(w);
-                for s in bins.iter().rev().flat_map(|b| b[j * tx + i].iter().rev()) {
-                    let Some([bx0, by0, bx1, by1]) = bounds[*s as usize] else { continue };
-                    let splat = &stream.splats[*s as usize];
+                gather_tile(&mut tile, bins.iter().rev().flat_map(|b| b[j * tx + i].iter().rev()), bounds, stream);
+                for ([bx0, by0, bx1, by1], splat) in &tile {
                     if splat.sigma <= 0.0 {
                         continue;
                     }
                     let z = (Vec3::from(splat.centre) - view.position).dot(view.forward);
-                    let raster = SplatRaster::new(view, &stream.bases[splat.basis as usize], splat);
-                    for y in by0.max(y0)..by1.min(y0 + rows_here) {
-                        for x in bx0.max(x0)..bx1.min(x1) {
+                    let raster = bases[splat.basis as usize].raster(view, splat);
+                    for y in (*by0).max(y0)..(*by1).min(y0 + rows_here) {
+                        for x in (*bx0).max(x0)..(*bx1).min(x1) {
                             let p = ((y - y0) * w + x) as usize;
                             if rows[p].is_finite() {
                                 continue;
@@ -157,23 +161,22 @@ impl CpuCompositor {
         }
         let ts = self.tile;
         let (tx, ty, chunks) = self.bin(view, stream);
-        let bounds = &self.bounds;
-        let bins = &self.bins[..chunks];
+        let (bases, bounds, bins) = (&self.bases, &self.bounds, &self.bins[..chunks]);
         let row_len = (w * ts) as usize;
         let done = AtomicU64::new(0);
         image.pixels_mut().par_chunks_mut(row_len).enumerate().for_each(|(j, rows)| {
             let y0 = j as u32 * ts;
             let rows_here = (rows.len() / w as usize) as u32;
             rows.fill(Vec4::ZERO);
+            let mut tile = Vec::new();
             for i in 0..tx {
                 let x0 = i as u32 * ts;
                 let x1 = (x0 + ts).min(w);
-                for s in bins.iter().flat_map(|b| &b[j * tx + i]) {
-                    let Some([bx0, by0, bx1, by1]) = bounds[*s as usize] else { continue };
-                    let splat = &stream.splats[*s as usize];
-                    let raster = SplatRaster::new(view, &stream.bases[splat.basis as usize], splat);
-                    for y in by0.max(y0)..by1.min(y0 + rows_here) {
-                        for x in bx0.max(x0)..bx1.min(x1) {
+                gather_tile(&mut tile, bins.iter().flat_map(|b| &b[j * tx + i]), bounds, stream);
+                for ([bx0, by0, bx1, by1], splat) in &tile {
+                    let raster = bases[splat.basis as usize].raster(view, splat);
+                    for y in (*by0).max(y0)..(*by1).min(y0 + rows_here) {
+                        for x in (*bx0).max(x0)..(*bx1).min(x1) {
                             let (rgb, a) = raster.fragment(Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
                             if a == 0.0 && rgb == Vec3::ZERO {
                                 // Blending nothing changes nothing (a clamped pixel stays clamped).
@@ -192,4 +195,17 @@ impl CpuCompositor {
             progress.advance(done.fetch_add(1, Ordering::Relaxed) + 1, ty as u64);
         });
     }
+}
+
+/// Copies the bounds and splats of one tile's bin, `indices` in the order they are drawn, into
+/// `tile`. A tile's splats lie far apart in a large stream, one cache miss each; gathered by a
+/// loop this short the misses overlap, where the compositing loop would wait on each in turn.
+fn gather_tile<'a>(
+    tile: &mut Vec<([u32; 4], Splat)>,
+    indices: impl Iterator<Item = &'a u32>,
+    bounds: &[Option<[u32; 4]>],
+    stream: &SplatStream,
+) {
+    tile.clear();
+    tile.extend(indices.filter_map(|&s| Some((bounds[s as usize]?, stream.splats[s as usize]))));
 }

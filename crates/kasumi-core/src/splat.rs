@@ -110,6 +110,69 @@ impl CellBasis {
         let along = |u: Vec3| (0..3).map(|i| a(i).dot(u).abs()).sum::<f32>();
         Vec3::new(along(view.right), along(view.up), along(view.forward))
     }
+
+    /// This basis set up for `view` ([`ViewBasis`]).
+    #[must_use]
+    pub fn in_view(&self, view: &View) -> ViewBasis {
+        let to_kernel = self.to_kernel_mat();
+        let (right, up) = (to_kernel * view.right, to_kernel * view.up);
+        ViewBasis {
+            to_kernel,
+            right,
+            up,
+            forward: to_kernel * view.forward,
+            right_up: right.cross(up),
+            half: self.view_half_extent(view),
+            min_edge: self.min_edge(),
+        }
+    }
+}
+
+/// A cell basis set up for one view: what [`PixelArea`], [`SplatRaster`] and the pixel bounds
+/// of every splat of the basis share there (the camera's axes in kernel coordinates, the
+/// support's camera-space half-extents), made once a frame rather than once a splat: a merged
+/// grid's millions of splats share one basis.
+#[derive(Clone, Copy, Debug)]
+pub struct ViewBasis {
+    /// World → kernel linear map.
+    to_kernel: Mat3,
+    /// The view's right, up and forward axes in kernel coordinates.
+    right: Vec3,
+    up: Vec3,
+    forward: Vec3,
+    /// `right × up`: a pixel-area Jacobian's determinant is its dot with the ray's direction.
+    right_up: Vec3,
+    /// [`CellBasis::view_half_extent`].
+    half: Vec3,
+    /// [`CellBasis::min_edge`].
+    min_edge: f32,
+}
+
+impl ViewBasis {
+    /// Sets up `splat` of this basis for `view` ([`SplatRaster`]).
+    #[must_use]
+    pub fn raster(&self, view: &View, splat: &Splat) -> SplatRaster {
+        SplatRaster::in_view(view, self, splat)
+    }
+
+    /// The box filter of a splat of this basis at `centre` ([`PixelArea::new`]).
+    #[must_use]
+    pub fn pixel_area(&self, view: &View, centre: Vec3) -> Option<PixelArea> {
+        PixelArea::in_view(view, self, centre, self.to_kernel * (centre - view.position))
+    }
+
+    /// [`splat_pixel_bounds`] of `splat`, of this basis.
+    #[must_use]
+    pub fn pixel_bounds(&self, view: &View, splat: &Splat) -> Option<[u32; 4]> {
+        let centre = Vec3::from(splat.centre);
+        match self.pixel_area(view, centre) {
+            Some(area) => {
+                let (lo, hi) = area.support();
+                pixel_rect(view, lo, hi)
+            }
+            None => box_pixel_bounds(view, centre, self.half, self.min_edge),
+        }
+    }
 }
 
 /// Shaded splats in back-to-front order plus their bases.
@@ -159,8 +222,15 @@ impl SplatRaster {
     /// Sets up `splat` (of cell basis `basis`) for `view`.
     #[must_use]
     pub fn new(view: &View, basis: &CellBasis, splat: &Splat) -> Self {
+        Self::in_view(view, &basis.in_view(view), splat)
+    }
+
+    /// [`SplatRaster::new`] with the basis set up for the view.
+    fn in_view(view: &View, basis: &ViewBasis, splat: &Splat) -> Self {
         let centre = Vec3::from(splat.centre);
-        let area = PixelArea::new(view, basis, centre);
+        // The eye in kernel coordinates about the centre.
+        let o = basis.to_kernel * (view.position - centre);
+        let area = PixelArea::in_view(view, basis, centre, -o);
         let (c, s) = area.map_or((Vec2::ZERO, Vec2::ONE), |a| (a.centre, a.slope_scale()));
         // `View::ray`: sx = (2x/w − 1)·hx and sy = (1 − 2y/h)·hy at the position c + (p − c)·s
         // (the pixel centre itself unless box-filtered).
@@ -169,9 +239,7 @@ impl SplatRaster {
         let (kx, ky) = (2.0 * hx / view.width as f32, -2.0 * hy / view.height as f32);
         let sx = [kx * s.x, kx * (1.0 - s.x) * c.x - hx];
         let sy = [ky * s.y, ky * (1.0 - s.y) * c.y + hy];
-        let m = basis.to_kernel_mat();
-        let (r, u, f) = (m * view.right, m * view.up, m * view.forward);
-        let o = m * (view.position - centre);
+        let (r, u, f) = (basis.right, basis.up, basis.forward);
         let (origin, dir) = if view.orthographic {
             ([o, r, u], [f, Vec3::ZERO, Vec3::ZERO])
         } else {
@@ -266,29 +334,32 @@ impl PixelArea {
     /// a support that reaches the eye plane of a perspective view.
     #[must_use]
     pub fn new(view: &View, basis: &CellBasis, centre: Vec3) -> Option<Self> {
+        basis.in_view(view).pixel_area(view, centre)
+    }
+
+    /// [`PixelArea::new`] with the basis set up for the view and `to_centre`, the vector from
+    /// the eye to the centre in kernel coordinates.
+    fn in_view(view: &View, basis: &ViewBasis, centre: Vec3, to_centre: Vec3) -> Option<Self> {
         let d = centre - view.position;
         let z = d.dot(view.forward);
         // The cheap test first: most splats are a pixel or wider (and every splat's bounds and
         // raster ask).
-        if basis.min_edge() >= MIN_FOOTPRINT_PX * view.pixel_world_size(z)
-            || (!view.orthographic && z <= basis.view_half_extent(view).z)
-        {
+        if basis.min_edge >= MIN_FOOTPRINT_PX * view.pixel_world_size(z) || (!view.orthographic && z <= basis.half.z) {
             return None;
         }
         let (c, _) = view.project(centre)?;
-        let m = basis.to_kernel_mat();
-        // World length of a pixel step in the image plane at the centre's depth; pixel y runs
-        // down.
-        let (depth, along) = if view.orthographic { (1.0, view.forward) } else { (z, d.normalize()) };
+        // Kernel-space derivatives of the ray's point along a pixel step in the image plane at
+        // the centre's depth (pixel y runs down) and along the ray: the columns of J.
+        let (depth, along) = if view.orthographic { (1.0, basis.forward) } else { (z, to_centre / d.length()) };
         let kx = 2.0 * view.half_extent * view.aspect() / view.width as f32 * depth;
         let ky = -2.0 * view.half_extent / view.height as f32 * depth;
-        let (c0, c1, c2) = (m * view.right * kx, m * view.up * ky, m * along);
-        // The rows of J⁻¹ for x and y are the columns' cross products over det J.
-        let det = c0.dot(c1.cross(c2)).abs();
+        // det J = (kx·r)·((ky·u) × a) = kx·ky·a·(r × u); the rows of J⁻¹ for x and y are the
+        // other two columns' cross products over it.
+        let det = (kx * ky * along.dot(basis.right_up)).abs();
         if !(det.is_finite() && det > 0.0) {
             return Some(Self { centre: c, inv_half_width: Vec2::ONE, shear: 0.0, outer_y: false, mass: 0.0 });
         }
-        let (bx, by) = (c1.cross(c2) / det, c2.cross(c0) / det);
+        let (bx, by) = (basis.up.cross(along) * (ky / det), along.cross(basis.right) * (kx / det));
         // Six times the covariance: squared tent half-widths.
         let (sxx, syy, sxy) = (bx.length_squared(), by.length_squared(), bx.dot(by));
         let outer_y = syy > sxx;
@@ -359,14 +430,7 @@ fn tent_cdf(u: Vec4, inv_w: f32) -> Vec4 {
 /// clipped to the image; `None` when it is off screen or wholly behind a perspective camera.
 #[must_use]
 pub fn splat_pixel_bounds(view: &View, basis: &CellBasis, splat: &Splat) -> Option<[u32; 4]> {
-    let centre = Vec3::from(splat.centre);
-    match PixelArea::new(view, basis, centre) {
-        Some(area) => {
-            let (lo, hi) = area.support();
-            pixel_rect(view, lo, hi)
-        }
-        None => box_pixel_bounds(view, centre, basis.view_half_extent(view), basis.min_edge()),
-    }
+    basis.in_view(view).pixel_bounds(view, splat)
 }
 
 /// The image-plane rectangle `(lo, hi)` (`View::project`'s coordinates before pixels) of the
@@ -403,7 +467,7 @@ pub fn camera_box_bounds(view: &View, c: Vec3, half: Vec3) -> Option<(Vec2, Vec2
 /// box-filtered (`min_edge` under [`MIN_FOOTPRINT_PX`] at the centre's depth) the rectangle is
 /// grown by √2 about the projected centre and to at least two pixels about it: the sheared
 /// tents of [`PixelArea`] reach at most √2 times the marginal half-width, which the box's
-/// projection bounds, plus the half pixel the rounding below adds. A near cell beside the eye
+/// projection bounds, plus the half pixel of the box filter. A near cell beside the eye
 /// covers the part of the image on its side instead of all of it.
 #[must_use]
 pub(crate) fn box_pixel_bounds(view: &View, centre: Vec3, half: Vec3, min_edge: f32) -> Option<[u32; 4]> {
@@ -420,8 +484,8 @@ pub(crate) fn box_pixel_bounds(view: &View, centre: Vec3, half: Vec3, min_edge: 
         let c = if view.orthographic { Vec2::new(x, y) } else { Vec2::new(x, y) / z };
         let c = Vec2::new(0.5 * w + c.x * sx, 0.5 * h - c.y * sy);
         let r = Vec2::splat(2.0 * MIN_FOOTPRINT_PX);
-        px_lo = px_lo.min(c - r).min(c + (px_lo - c) * std::f32::consts::SQRT_2);
-        px_hi = px_hi.max(c + r).max(c + (px_hi - c) * std::f32::consts::SQRT_2);
+        px_lo = px_lo.min(c - r).min(c + (px_lo - c) * std::f32::consts::SQRT_2 - 0.5);
+        px_hi = px_hi.max(c + r).max(c + (px_hi - c) * std::f32::consts::SQRT_2 + 0.5);
     }
     pixel_rect(view, px_lo, px_hi)
 }
@@ -429,12 +493,15 @@ pub(crate) fn box_pixel_bounds(view: &View, centre: Vec3, half: Vec3, min_edge: 
 /// The pixels `[x0, x1) × [y0, y1)` whose centres can lie in the pixel-space rectangle
 /// `[lo, hi]`, clipped to the image.
 fn pixel_rect(view: &View, lo: Vec2, hi: Vec2) -> Option<[u32; 4]> {
+    // Pixel `x` is drawn when its centre `x + 0.5` lies in `[lo, hi]` grown by a 64th of a pixel
+    // against rounding: from `ceil(lo − 0.5)` to `floor(hi − 0.5)`. A splat narrower than a pixel
+    // then reaches the two pixels a side its box filter touches, not four. Truncation of clamped
+    // values is the floor, and `n − floor(n − v)` the ceiling, without a libm call.
+    const GROW: f32 = 1.0 / 64.0;
     let (w, h) = (view.width as f32, view.height as f32);
-    // Pixel `x` is drawn when its centre `x + 0.5` can lie in `[lo, hi]`: from
-    // `floor(lo − 0.5)` to `floor(hi + 0.5)`, each half a pixel wider than needed for rounding.
-    // Truncation of clamped values is that floor without a libm call.
-    let (x0, y0) = ((lo.x - 0.5).clamp(0.0, w) as u32, (lo.y - 0.5).clamp(0.0, h) as u32);
-    let (x1, y1) = ((hi.x + 1.5).clamp(0.0, w) as u32, (hi.y + 1.5).clamp(0.0, h) as u32);
+    let ceil = |v: f32, n: f32| n as u32 - (n - v).clamp(0.0, n) as u32;
+    let (x0, y0) = (ceil(lo.x - 0.5 - GROW, w), ceil(lo.y - 0.5 - GROW, h));
+    let (x1, y1) = ((hi.x + 0.5 + GROW).clamp(0.0, w) as u32, (hi.y + 0.5 + GROW).clamp(0.0, h) as u32);
     (x0 < x1 && y0 < y1).then_some([x0, y0, x1, y1])
 }
 

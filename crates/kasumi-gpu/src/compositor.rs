@@ -11,7 +11,7 @@ use std::fmt;
 
 use kasumi_core::compositor::{CpuCompositor, DEFAULT_TILE};
 use kasumi_core::scene::View;
-use kasumi_core::splat::{Compositing, SplatStream, splat_pixel_bounds};
+use kasumi_core::splat::{Compositing, SplatStream};
 use kasumi_core::{Image, NoProgress, Progress};
 use rayon::prelude::*;
 
@@ -36,24 +36,27 @@ pub enum Compositor {
 
 /// Measured costs of the two compositors on a software rasteriser, seconds per splat and per
 /// pixel of the splats' bounding rectangles, and lavapipe's fixed cost per frame (upload,
-/// submission, readback). Fitted to five streams (docs/PERFORMANCE.md, "Which compositor");
-/// what matters is where they cross, about 160 bounded pixels a splat.
-const CPU_PER_SPLAT: f64 = 0.57e-6;
-const CPU_PER_PIXEL: f64 = 24.4e-9;
-const SOFTWARE_GPU_PER_FRAME: f64 = 0.17;
-const SOFTWARE_GPU_PER_SPLAT: f64 = 2.9e-6;
-const SOFTWARE_GPU_PER_PIXEL: f64 = 9.9e-9;
+/// submission, readback). Fitted to eight streams by `cargo bench --bench crossover`
+/// (docs/PERFORMANCE.md, "Which compositor"); what matters is where they cross, about 170
+/// bounded pixels a splat.
+const CPU_PER_SPLAT: f64 = 0.096e-6;
+const CPU_PER_PIXEL: f64 = 26.0e-9;
+const SOFTWARE_GPU_PER_FRAME: f64 = 0.30;
+const SOFTWARE_GPU_PER_SPLAT: f64 = 2.38e-6;
+const SOFTWARE_GPU_PER_PIXEL: f64 = 12.6e-9;
 
 /// The compositor expected to draw `stream` faster when the GPU is a software rasteriser, from
 /// its splats and the pixels of their bounding rectangles (computed in parallel, about 1% of a
 /// composite).
 #[must_use]
 pub fn faster_for(view: &View, stream: &SplatStream) -> CompositorKind {
+    let bases: Vec<_> = stream.bases.iter().map(|b| b.in_view(view)).collect();
     let pixels: u64 = stream
         .splats
         .par_iter()
         .map(|s| {
-            splat_pixel_bounds(view, &stream.bases[s.basis as usize], s)
+            bases[s.basis as usize]
+                .pixel_bounds(view, s)
                 .map_or(0, |[x0, y0, x1, y1]| u64::from(x1 - x0) * u64::from(y1 - y0))
         })
         .sum();
