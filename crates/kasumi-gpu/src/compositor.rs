@@ -255,11 +255,11 @@ mod tests {
 
     #[test]
     fn small_splats_go_to_the_cpu_and_large_ones_to_the_software_rasteriser() {
-        // A pixel is 4/480 world units: cells of one pixel bound 9 pixels, cells of 0.5 units
-        // (60 pixels) about 120² pixels, far past the crossover of ~160.
+        // A pixel is 4/480 world units: cells of one pixel bound a few pixels, cells of 0.5
+        // units (60 pixels) about 120² pixels, far past the crossover of ~170.
         let view = view();
         assert_eq!(faster_for(&view, &stream(100_000, 4.0 / 480.0)), CompositorKind::Cpu);
-        assert_eq!(faster_for(&view, &stream(1_000, 0.5)), CompositorKind::Gpu);
+        assert_eq!(faster_for(&view, &stream(10_000, 0.5)), CompositorKind::Gpu);
         // Few splats never pay lavapipe's fixed cost per frame.
         assert_eq!(faster_for(&view, &stream(3, 0.5)), CompositorKind::Cpu);
     }

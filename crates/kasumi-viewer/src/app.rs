@@ -19,7 +19,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use eframe::egui_wgpu;
+use eframe::{egui_wgpu, wgpu};
 use egui::{Color32, ColorImage, Pos2, Rect, Sense, TextureHandle, TextureOptions, Vec2};
 use kasumi_core::Image;
 use kasumi_core::io::image_io::{self, ToneMap};
@@ -34,6 +34,7 @@ use crate::state::{FrameMode, Method, ViewerState};
 use crate::study_chart::Study;
 use crate::{ViewerError, panels};
 use kasumi_core::compositor::CpuCompositor;
+use kasumi_gpu::{CompositorKind, faster_for};
 
 /// Frames kept for the frame-time readout.
 const FRAME_HISTORY: usize = 30;
@@ -96,6 +97,10 @@ pub struct ViewerApp {
     texture: Option<TextureHandle>,
     /// The GPU view holds the current stream (the splat view can be painted).
     gpu_ready: bool,
+    /// The current stream is composited on the CPU and shown as a texture although egui's device
+    /// could draw it: the device is a software rasteriser, and the CPU compositor is expected
+    /// to be faster for this stream ([`kasumi_gpu::faster_for`]).
+    cpu_frame: bool,
     /// The quality the latest stream was rendered at, and its internal size.
     frame_mode: (FrameMode, [u32; 2]),
     /// The texture no longer shows [`Self::shown_image`] (a display toggle changed).
@@ -181,6 +186,7 @@ impl ViewerApp {
             draw_path,
             texture: None,
             gpu_ready: false,
+            cpu_frame: false,
             frame_mode: (FrameMode::Refined, [0, 0]),
             texture_stale: false,
             shown_method: Method::Splat,
@@ -387,8 +393,10 @@ impl ViewerApp {
             return false;
         }
         self.frame_mode = (mode, size);
-        if let (DrawPath::EguiDevice { .. }, Some(render_state), Some((view, stream))) =
-            (&self.draw_path, frame.wgpu_render_state(), self.stages.stream())
+        self.cpu_frame = matches!(self.draw_path, DrawPath::EguiDevice { software: true, .. })
+            && self.stages.stream().is_some_and(|(view, stream)| faster_for(view, stream) == CompositorKind::Cpu);
+        if let (DrawPath::EguiDevice { .. }, false, Some(render_state), Some((view, stream))) =
+            (&self.draw_path, self.cpu_frame, frame.wgpu_render_state(), self.stages.stream())
         {
             let t = Instant::now();
             let mut renderer = render_state.renderer.write();
@@ -460,7 +468,7 @@ impl ViewerApp {
 
     /// True when the splat view is drawn by the paint callback (not from a texture).
     fn paints_on_gpu(&self) -> bool {
-        matches!(self.draw_path, DrawPath::EguiDevice { .. }) && self.state.method == Method::Splat
+        matches!(self.draw_path, DrawPath::EguiDevice { .. }) && self.state.method == Method::Splat && !self.cpu_frame
     }
 
     /// Uploads the shown image as the view texture, tone-mapped like PNG output (the CPU path
@@ -674,6 +682,9 @@ pub(crate) enum DrawPath {
     EguiDevice {
         /// The adapter's name and backend.
         adapter: String,
+        /// The adapter is a software rasteriser (lavapipe), on the same cores as the CPU
+        /// compositor: each stream goes to the one expected to be faster.
+        software: bool,
     },
     /// From an image composited off egui's device, as a texture.
     Texture {
@@ -693,13 +704,16 @@ impl DrawPath {
             return Self::Texture { why: format!("on {adapter} lacks FLOAT32_BLENDABLE") };
         }
         rs.renderer.write().callback_resources.insert(GpuView::new(&rs.device, rs.target_format));
-        Self::EguiDevice { adapter }
+        Self::EguiDevice { adapter, software: info.device_type == wgpu::DeviceType::Cpu }
     }
 
     /// A short description for the panel.
     pub(crate) fn describe(&self) -> String {
         match self {
-            Self::EguiDevice { adapter } => format!("GPU view on egui's device: {adapter}"),
+            Self::EguiDevice { adapter, software: false } => format!("GPU view on egui's device: {adapter}"),
+            Self::EguiDevice { adapter, software: true } => {
+                format!("GPU view on egui's device: {adapter}, or the CPU compositor where faster")
+            }
             Self::Texture { why } => format!("image path (egui's device {why})"),
         }
     }

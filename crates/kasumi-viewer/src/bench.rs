@@ -9,7 +9,9 @@
 //! reused buffers, fp32 accumulation, tone map into an 8-bit target of the view's full size,
 //! submitted and waited for (no read-back; the window presents instead). What is missing is
 //! egui's own drawing of the panel, a few hundred triangles. Without an adapter it times the
-//! CPU compositor and the CPU tone map, the window's fallback.
+//! CPU compositor and the CPU tone map, the window's fallback; on a software rasteriser
+//! (lavapipe) each stream goes where the window sends it, to the CPU compositor where
+//! [`kasumi_gpu::faster_for`] expects it to be faster.
 //!
 //! Each script first renders one untimed frame (buffers grow to their final size), then times
 //! [`FRAMES`] edits; the median is reported because it ignores the odd frame the OS takes away.
@@ -20,7 +22,7 @@ use std::time::Instant;
 use eframe::wgpu;
 use glam::Quat;
 use kasumi_core::compositor::CpuCompositor;
-use kasumi_gpu::{AdapterRequest, GpuContext};
+use kasumi_gpu::{AdapterRequest, CompositorKind, GpuContext, faster_for};
 
 use crate::ViewerError;
 use crate::gpu_view::{GpuView, Tone};
@@ -47,6 +49,8 @@ pub struct ScriptTimes {
     pub stages: [f64; 3],
     /// Frames of the script that ran the light pass.
     pub light_passes: usize,
+    /// Frames of the script the CPU compositor drew.
+    pub cpu_frames: usize,
 }
 
 /// Where the bench draws.
@@ -107,7 +111,8 @@ impl fmt::Display for BenchReport {
             writeln!(
                 f,
                 "{name:>12}: median {:6.1} ms ({:5.1} fps), min {:6.1} ms, max {:6.1} ms; \
-                 light pass {:.1} ms ({} of {FRAMES} frames), view pass {:.1} ms, compositor {:.1} ms",
+                 light pass {:.1} ms ({} of {FRAMES} frames), view pass {:.1} ms, compositor {:.1} ms (the CPU's in \
+                 {} of {FRAMES} frames)",
                 1e3 * t.median,
                 1.0 / t.median.max(1e-9),
                 1e3 * t.min,
@@ -116,6 +121,7 @@ impl fmt::Display for BenchReport {
                 t.light_passes,
                 1e3 * t.stages[1],
                 1e3 * t.stages[2],
+                t.cpu_frames,
             )?;
         }
         Ok(())
@@ -148,7 +154,9 @@ impl<'a> GpuFrame<'a> {
     }
 }
 
-/// One window frame: the stages, then the GPU view (or the CPU compositor and tone map).
+/// One window frame: the stages, then the GPU view, or the CPU compositor and tone map (without
+/// a GPU view, and where the window would choose it: a software rasteriser's GPU view and a
+/// stream the CPU compositor is expected to draw faster).
 fn frame(
     state: &ViewerState,
     stages: &mut SplatStages,
@@ -156,11 +164,14 @@ fn frame(
     size: [u32; 2],
     mode: FrameMode,
     hold_levels: bool,
-) -> Result<StagesRun, ViewerError> {
+) -> Result<(StagesRun, bool), ViewerError> {
     state.validate_edits()?;
     let (settings, internal) = state.frame_settings(mode, size);
     let ran = stages.update(&state.scene, internal, &settings, hold_levels)?;
     let s = &state.scene;
+    let cpu_faster = stages.stream().is_some_and(|(view, stream)| faster_for(view, stream) == CompositorKind::Cpu);
+    let gpu = gpu.filter(|g| !(cpu_faster && g.context.adapter_info().device_type == wgpu::DeviceType::Cpu));
+    let on_cpu = gpu.is_none();
     match gpu {
         Some(g) => {
             let t = Instant::now();
@@ -188,7 +199,7 @@ fn frame(
             std::hint::black_box(rgb);
         }
     }
-    Ok(ran)
+    Ok((ran, on_cpu))
 }
 
 /// Runs `edit(state, k)` then one viewer frame, for `k` in `0..FRAMES`, and times each frame.
@@ -205,14 +216,15 @@ fn script(
     let hold = mode == FrameMode::Interactive;
     let mut totals = Vec::with_capacity(FRAMES);
     let mut per_stage: [Vec<f64>; 3] = Default::default();
-    let mut light_passes = 0;
+    let (mut light_passes, mut cpu_frames) = (0, 0);
     for k in 0..FRAMES {
         edit(state, k)?;
         let t = Instant::now();
-        let ran = frame(state, stages, gpu.as_deref_mut(), size, mode, hold)?;
+        let (ran, on_cpu) = frame(state, stages, gpu.as_deref_mut(), size, mode, hold)?;
         totals.push(t.elapsed().as_secs_f64());
         let times = stages.times();
         light_passes += usize::from(ran.light_pass);
+        cpu_frames += usize::from(on_cpu);
         per_stage[0].push(if ran.light_pass { times.light_pass } else { 0.0 });
         per_stage[1].push(if ran.view { times.view_pass } else { 0.0 });
         per_stage[2].push(times.composite);
@@ -220,7 +232,14 @@ fn script(
     let min = totals.iter().copied().fold(f64::INFINITY, f64::min);
     let max = totals.iter().copied().fold(0.0, f64::max);
     let [a, b, c] = &mut per_stage;
-    Ok(ScriptTimes { median: median(&mut totals), min, max, stages: [median(a), median(b), median(c)], light_passes })
+    Ok(ScriptTimes {
+        median: median(&mut totals),
+        min,
+        max,
+        stages: [median(a), median(b), median(c)],
+        light_passes,
+        cpu_frames,
+    })
 }
 
 /// Times the scripted orbit and light sweep on `state` at `size` in `mode` on `backend`.
@@ -234,7 +253,14 @@ pub fn run(
     let (mut gpu, path) = match backend {
         BenchCompositor::GpuView(context) => (
             Some(GpuFrame::new(context, size)),
-            format!("GPU view (the paint callback's passes, headless) on {}", context.adapter_name()),
+            if context.adapter_info().device_type == wgpu::DeviceType::Cpu {
+                format!(
+                    "GPU view (the paint callback's passes, headless) on {}, or the CPU compositor where faster",
+                    context.adapter_name()
+                )
+            } else {
+                format!("GPU view (the paint callback's passes, headless) on {}", context.adapter_name())
+            },
         ),
         BenchCompositor::Cpu => (None, "CPU compositor (the window's fallback)".to_owned()),
     };
