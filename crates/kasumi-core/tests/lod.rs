@@ -431,3 +431,49 @@ fn light_texels_follow_the_light_space_footprint() {
     let chains = Lod::new(&s, &lod).unwrap();
     assert!(chains.light_level(&s, &lod, texels[far], far) >= chains.light_level(&s, &lod, texels[near], near));
 }
+
+/// What the optical-depth cap of the level of detail (`LodSettings::max_tau`, 0.5) holds back:
+/// on sub-pixel spheres whose coarser cells grow thicker than the cap (the 1,500 spheres at
+/// 48×36 with γ ×4, the 400 spheres at 64×48), letting them coarsen to τ 2 a cell draws them
+/// up to 1.9 points further from the reference (22.2% against 20.4%, 22.4% against 20.8%,
+/// 2026-12-24) for no time the suite can see, and where the cap does not bind (the 1,500 spheres
+/// at 96×72) it changes nothing. A coarse cell that averages its children's density is more
+/// opaque than they are (the mean of `e^(−τ)` exceeds `e^(−mean τ)`), the more so the thicker
+/// it is; the first-order self-shadow adds to that.
+#[test]
+fn the_optical_depth_cap_keeps_dense_sub_pixel_spheres_fine() {
+    use kasumi_core::NoProgress;
+    use kasumi_core::lod::{Lod, LodSettings};
+    use kasumi_core::reference::{self, ReferenceSettings};
+    println!("| spheres | film | γ × | max_tau | instances per level | relL2 |\n|---|---|---|---|---|---|");
+    for (count, w, h, k, binds) in [(1500, 96, 72, 1.0, false), (1500, 48, 36, 4.0, true), (400, 64, 48, 1.0, true)] {
+        let mut s = test_scenes::many_boxes(count, w, h);
+        for m in &mut s.materials {
+            m.gamma *= k;
+        }
+        let reference =
+            reference::render(&s, &ReferenceSettings { spp: 2, ..ReferenceSettings::default() }, &NoProgress).unwrap();
+        let errors: Vec<(Vec<usize>, f64)> = [0.5, 2.0]
+            .into_iter()
+            .map(|max_tau| {
+                let lod = LodSettings { max_tau, ..LodSettings::default() };
+                let (_, stats) = Lod::new(&s, &lod).unwrap().apply(&s, &s.view(), &lod);
+                let (img, _) = render_splat(&s, &SplatSettings { lod: Some(lod), ..SplatSettings::default() }).unwrap();
+                let e = rel_l2(&img, &reference).unwrap();
+                println!("| {count} | {w}×{h} | {k} | {max_tau} | {:?} | {:.2}% |", stats.per_level, 100.0 * e);
+                (stats.per_level, e)
+            })
+            .collect();
+        let [(capped_levels, capped), (free_levels, free)] = [errors[0].clone(), errors[1].clone()];
+        assert_eq!(
+            capped_levels != free_levels,
+            binds,
+            "{count} spheres at {w}×{h}: {capped_levels:?} {free_levels:?}"
+        );
+        if binds {
+            assert!(free > capped + 0.01, "{count} spheres at {w}×{h}: τ 2 a cell {free} against {capped}");
+        } else {
+            assert!((free - capped).abs() < 1e-9, "{count} spheres at {w}×{h}: {free} against {capped}");
+        }
+    }
+}
