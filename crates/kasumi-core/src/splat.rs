@@ -658,6 +658,33 @@ mod tests {
     /// kernel's: cubes within 2.3%, stretched boxes (sheared tents) within 1.2%, 1.6% pooled over
     /// all, against 23% for a dilation to one pixel (the kernel read at `c + (p − c)·s`, its
     /// amplitude times `s²`), which keeps the mass but not the pixel's filter.
+    /// A splat narrower than a pixel is bounded by the pixels its box filter reaches: a cube of
+    /// 0.4 px, wherever its centre falls within a pixel, reaches at most two pixel centres a side
+    /// (its filter reaches its tent's 0.4 px plus half a pixel each way), where rounding
+    /// outwards made that four and the compositor visited 16 pixels for at most 4.
+    #[test]
+    fn sub_pixel_splats_are_bounded_by_the_pixels_they_reach() {
+        let view = Camera {
+            position: Vec3::new(0.2, 0.3, 6.0),
+            target: Vec3::ZERO,
+            up: Vec3::Y,
+            projection: Projection::Perspective { fov_y_deg: 30.0 },
+        }
+        .view(64, 64);
+        let px_world = view.pixel_world_size((Vec3::ZERO - view.position).dot(view.forward));
+        let basis = CellBasis::from_cell_axes(Mat3::from_diagonal(Vec3::splat(0.4 * px_world)));
+        let mut widest = [0, 0];
+        for k in 0..64 {
+            let f = Vec2::new((k % 8) as f32, (k / 8) as f32) / 8.0;
+            let centre = (f.x * view.right + f.y * view.up) * px_world;
+            let splat = Splat { centre: centre.into(), basis: 0, sigma: 1.0, colour: [1.0; 3], slope: 0 };
+            let [x0, y0, x1, y1] = splat_pixel_bounds(&view, &basis, &splat).expect("on screen");
+            widest = [widest[0].max(x1 - x0), widest[1].max(y1 - y0)];
+        }
+        assert!(widest[0] <= 2 && widest[1] <= 2, "{widest:?} pixels");
+        assert!(widest[0] == 2 && widest[1] == 2, "a splat across a pixel edge reaches both: {widest:?}");
+    }
+
     #[test]
     fn sub_pixel_splats_are_the_box_filter_of_their_kernel() {
         let (w, h) = (24, 24);
