@@ -5,8 +5,9 @@
 //! stream is split into chunks binned in parallel; a tile then walks the chunks in order), and
 //! each row of tiles is composited by one task. Every pixel evaluates each splat exactly as
 //! [`crate::splat::splat_fragment`] does at its centre (set up once per splat and tile,
-//! [`crate::splat::SplatRaster`], from its basis set up once a frame) — the projected tent³ kernel from the eye, box-filtered over the pixel for
-//! sub-pixel cells ([`crate::splat::PixelArea`]) — and blends in fp32:
+//! [`crate::splat::SplatRaster`], from its basis set up once a frame) — the projected tent³
+//! kernel from the eye, box-filtered over the pixel for sub-pixel cells
+//! ([`crate::splat::PixelArea`]) — and blends in fp32:
 //!
 //! - [`Compositing::Physical`]: premultiplied over, `C ← c + (1 − α)·C` and `A ← α + (1 − α)·A`
 //!   (blend factors ONE, ONE_MINUS_SRC_ALPHA); emissive splats have `α = 0` and add.
