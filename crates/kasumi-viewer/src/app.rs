@@ -34,7 +34,6 @@ use crate::state::{FrameMode, Method, ViewerState};
 use crate::study_chart::Study;
 use crate::{ViewerError, panels};
 use kasumi_core::compositor::CpuCompositor;
-use kasumi_gpu::{CompositorKind, faster_for};
 
 /// Frames kept for the frame-time readout.
 const FRAME_HISTORY: usize = 30;
@@ -393,8 +392,8 @@ impl ViewerApp {
             return false;
         }
         self.frame_mode = (mode, size);
-        self.cpu_frame = matches!(self.draw_path, DrawPath::EguiDevice { software: true, .. })
-            && self.stages.stream().is_some_and(|(view, stream)| faster_for(view, stream) == CompositorKind::Cpu);
+        self.cpu_frame =
+            matches!(self.draw_path, DrawPath::EguiDevice { software: true, .. }) && self.stages.cpu_is_faster();
         if let (DrawPath::EguiDevice { .. }, false, Some(render_state), Some((view, stream))) =
             (&self.draw_path, self.cpu_frame, frame.wgpu_render_state(), self.stages.stream())
         {

@@ -17,7 +17,7 @@ use kasumi_core::stages::Stages;
 pub use kasumi_core::stages::StagesRun;
 use kasumi_core::{Image, ModelError, Scene};
 pub use kasumi_gpu::Compositor;
-use kasumi_gpu::GpuError;
+use kasumi_gpu::{CompositorKind, GpuError};
 
 /// Why a stage failed.
 #[derive(Debug, thiserror::Error)]
@@ -74,6 +74,14 @@ impl SplatStages {
     #[must_use]
     pub fn stream(&self) -> Option<(&View, &SplatStream)> {
         self.stages.stream()
+    }
+
+    /// True when the CPU compositor is expected to draw the latest stream faster than a
+    /// software rasteriser on the same cores ([`kasumi_gpu::faster_for`]): where the window
+    /// composites on the CPU although its device could draw the stream.
+    #[must_use]
+    pub fn cpu_is_faster(&self) -> bool {
+        self.stream().is_some_and(|(view, stream)| kasumi_gpu::faster_for(view, stream) == CompositorKind::Cpu)
     }
 
     /// Blends the latest stream into the image with the [`Compositor`] unless the image already
