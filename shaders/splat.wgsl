@@ -12,7 +12,9 @@
 // - the fragment stage evaluates `splat_fragment` at the pixel centre: the exact line integral
 //   F of the tent³ kernel along the pixel's ray (`kernel::tent3_line_integral`), or for a
 //   sub-pixel cell its integral over the pixel's square (`PixelArea::weight`), α = 1 − exp(−σF)
-//   and premultiplied colour α·J; emissive splats (σ = 0) give F·ε with α = 0.
+//   (for a sub-pixel cell its coverage F/F_e of the pixel at depth σF_e) and premultiplied
+//   colour J·exp(g·k)·E, E the emission of the sloped source along the chord
+//   (`sloped_emission`); emissive splats (σ = 0) give F·ε with α = 0.
 // The blend state (premultiplied over by default) is chosen by the host. `fs_occluded` also
 // reads an engine's depth buffer and ends each pixel's integral at the opaque surface there.
 // The target may be one tile of the image (`view.tile`): every computation is in image pixels,
@@ -65,6 +67,8 @@ struct ViewUniform {
 const MIN_FOOTPRINT_PX: f32 = 1.0;
 // `kasumi_core::splat::SLOPE_RANGE`.
 const SLOPE_RANGE: f32 = 4.0;
+// `kasumi_core::splat::CORE_CHORD`.
+const CORE_CHORD: f32 = 4.0 / 9.0;
 // Stands in for +∞, which WGSL does not guarantee.
 const BIG: f32 = 3.0e38;
 const INV_SQRT_3: f32 = 0.57735026918962576;
@@ -206,6 +210,9 @@ struct VertexOut {
     @location(7) @interpolate(flat) slope_mass: vec4<f32>,
     // The box filter's shear ρ (x) and 1 where its outer axis is pixel y (y).
     @location(8) @interpolate(flat) shear: vec2<f32>,
+    // A box-filtered splat's optical chord F_e (`CORE_CHORD` times its profile's peak, x) and
+    // the change of `ln J` over half the peak chord along the central ray (y), in every pixel.
+    @location(9) @interpolate(flat) area_chord: vec2<f32>,
 }
 
 // `kasumi_core::splat::unpack_slope`: three 10-bit signed fields, x lowest.
@@ -299,6 +306,9 @@ fn vs_main(@builtin(vertex_index) vid: u32, @builtin(instance_index) iid: u32) -
         shear = vec2<f32>(sxy / so, select(0.0, 1.0, outer_y));
         scale = slope_scale(area, shear);
         slope_mass.w = 1.0 / det;
+        // The profile's peak chord M/(w_o·w_i); c2 is the central ray per unit of world length.
+        let peak = slope_mass.w * area.z * area.w;
+        out.area_chord = vec2<f32>(CORE_CHORD * peak, 0.5 * dot(slope_mass.xyz, c2) * peak);
     }
     out.pixel_area = area;
     out.shear = shear;
@@ -446,17 +456,36 @@ fn shade(in: VertexOut, t_max: f32) -> vec4<f32> {
     } else {
         f = tent3_line_integral(p, q, 0.0, t_max);
     }
-    var colour = in.colour_sigma.xyz;
+    let colour = in.colour_sigma.xyz;
     let sigma = in.colour_sigma.w;
     if sigma > 0.0 {
-        let a = 1.0 - exp(-sigma * f);
-        if any(in.slope_mass.xyz != vec3<f32>(0.0)) {
-            // `J` at that point.
-            colour *= exp(dot(in.slope_mass.xyz, p + q * t));
+        // A box-filtered splat covers the share f/F_e of the pixel at depth σ·F_e.
+        let boxed = in.slope_mass.w > 0.0 && f < in.area_chord.x;
+        let coverage = select(1.0, f / in.area_chord.x, boxed);
+        let tau = sigma * select(f, in.area_chord.x, boxed);
+        let a = coverage * (1.0 - exp(-tau));
+        if all(in.slope_mass.xyz == vec3<f32>(0.0)) {
+            return vec4<f32>(a * colour, a);
         }
-        return vec4<f32>(a * colour, a);
+        // `J` at that point, and the source's change along the chord (`sloped_emission`).
+        let half_change = select(0.5 * dot(in.slope_mass.xyz, q) * f, in.area_chord.y, in.slope_mass.w > 0.0);
+        let weight = exp(dot(in.slope_mass.xyz, p + q * t)) * coverage * sloped_emission(tau, half_change);
+        return vec4<f32>(weight * colour, a);
     }
     return vec4<f32>(f * colour, 0.0);
+}
+
+// `kasumi_core::splat::sloped_emission`: premultiplied radiance per unit of `J` of optical
+// depth `tau` whose source changes by exp(2c) from the chord's front to its back.
+fn sloped_emission(tau: f32, c: f32) -> f32 {
+    let x = 2.0 * c - tau;
+    var ratio: f32;
+    if abs(x) < 0.01 {
+        ratio = 1.0 + x * (0.5 + x * (1.0 / 6.0 + x / 24.0));
+    } else {
+        ratio = (exp(x) - 1.0) / x;
+    }
+    return exp(-c) * tau * ratio;
 }
 
 // The pixel position at which the kernel is read: the pixel centre, moved towards the projected

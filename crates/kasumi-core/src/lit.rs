@@ -35,14 +35,27 @@ use crate::scene::{Grid, Scene};
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Occupancy {
     cells: Vec<u32>,
+    /// Per row of cells along x (`y + z·ny`), the rank of its first non-empty cell; one more
+    /// entry holds the count. What [`Occupancy::face_neighbours`] searches within.
+    row_starts: Vec<u32>,
 }
 
 impl Occupancy {
     /// The cells of `grid` with density > 0, in linear-index order (`x` fastest).
     #[must_use]
     pub fn of(grid: &Grid) -> Self {
-        let cells = grid.density().iter().enumerate().filter(|(_, d)| **d > 0.0).map(|(i, _)| i as u32).collect();
-        Self { cells }
+        let cells: Vec<u32> =
+            grid.density().iter().enumerate().filter(|(_, d)| **d > 0.0).map(|(i, _)| i as u32).collect();
+        let dims = grid.dims();
+        let rows = (dims.y * dims.z) as usize;
+        let mut row_starts = vec![0u32; rows + 1];
+        for &c in &cells {
+            row_starts[(c / dims.x) as usize + 1] += 1;
+        }
+        for r in 0..rows {
+            row_starts[r + 1] += row_starts[r];
+        }
+        Self { cells, row_starts }
     }
 
     /// Linear indices of the non-empty cells, ascending.
@@ -67,6 +80,44 @@ impl Occupancy {
     #[must_use]
     pub fn rank_of(&self, cell: u32) -> Option<usize> {
         self.cells.binary_search(&cell).ok()
+    }
+
+    /// Ranks of the six face neighbours of the cell of rank `rank` (coordinates `c`, grid
+    /// `dims`, the grid this occupancy was made of), as `[−x, +x, −y, +y, −z, +z]`; `None` where
+    /// a neighbour is empty or outside. The x neighbours are the adjacent ranks; the others are
+    /// searched within their own row (a full row is read directly).
+    #[must_use]
+    pub fn face_neighbours(&self, rank: usize, c: UVec3, dims: UVec3) -> [Option<usize>; 6] {
+        let cell = self.cells[rank];
+        let mut out = [None; 6];
+        if c.x > 0 && rank > 0 && self.cells[rank - 1] == cell - 1 {
+            out[0] = Some(rank - 1);
+        }
+        if c.x + 1 < dims.x && self.cells.get(rank + 1) == Some(&(cell + 1)) {
+            out[1] = Some(rank + 1);
+        }
+        let row = (cell / dims.x) as usize;
+        let in_row = |r: usize| {
+            let (a, b) = (self.row_starts[r] as usize, self.row_starts[r + 1] as usize);
+            if b - a == dims.x as usize {
+                return Some(a + c.x as usize);
+            }
+            self.cells[a..b].binary_search(&(r as u32 * dims.x + c.x)).ok().map(|i| a + i)
+        };
+        let ny = dims.y as usize;
+        if c.y > 0 {
+            out[2] = in_row(row - 1);
+        }
+        if c.y + 1 < dims.y {
+            out[3] = in_row(row + 1);
+        }
+        if c.z > 0 {
+            out[4] = in_row(row - ny);
+        }
+        if c.z + 1 < dims.z {
+            out[5] = in_row(row + ny);
+        }
+        out
     }
 }
 
@@ -247,5 +298,36 @@ impl LitScene {
     #[must_use]
     pub fn record_bytes(&self) -> usize {
         self.transmittance.iter().map(|t| t.len() * size_of::<u16>()).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::UVec3;
+
+    use super::{Occupancy, cell_coords};
+    use crate::scene::Grid;
+
+    /// The windowed searches find exactly the neighbours a full search of the occupancy finds.
+    #[test]
+    fn face_neighbours_match_a_full_search() {
+        let dims = UVec3::new(5, 4, 3);
+        let n = (dims.x * dims.y * dims.z) as usize;
+        // About half the cells empty, in a fixed irregular pattern.
+        let density = (0..n).map(|i| if (i * 7 + i / 5) % 3 == 0 { 0.0 } else { 1.0 }).collect();
+        let occ = Occupancy::of(&Grid::try_new(dims, density).unwrap());
+        for (rank, &cell) in occ.cells().iter().enumerate() {
+            let c = cell_coords(dims, cell);
+            let want: [Option<usize>; 6] = std::array::from_fn(|k| {
+                let step = glam::IVec3::AXES[k / 2] * if k % 2 == 0 { -1 } else { 1 };
+                let m = c.as_ivec3() + step;
+                if m.min_element() < 0 || m.cmpge(dims.as_ivec3()).any() {
+                    return None;
+                }
+                let m = m.as_uvec3();
+                occ.rank_of((m.z * dims.y + m.y) * dims.x + m.x)
+            });
+            assert_eq!(occ.face_neighbours(rank, c, dims), want, "cell {c}");
+        }
     }
 }

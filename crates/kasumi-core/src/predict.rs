@@ -91,18 +91,18 @@ const TAU: &[(f64, f64)] = &[
     (8.0, 0.9805),
 ];
 
-/// [`TAU`] at the defaults: refinement below level 0 and the splat's source slope
-/// (2026-12-23).
+/// [`TAU`] at the defaults: refinement below level 0 and the splat's source slope, along and
+/// across the light's rays and along the view ray (2026-12-24).
 const TAU_REFINED: &[(f64, f64)] = &[
     (0.0, 0.0),
-    (0.01, 0.0101),
-    (0.026, 0.0212),
-    (0.068, 0.0207),
-    (0.175, 0.0642),
-    (0.456, 0.1301),
-    (1.185, 0.1618),
-    (3.079, 0.1786),
-    (8.0, 0.4466),
+    (0.01, 0.0093),
+    (0.026, 0.0179),
+    (0.068, 0.0096),
+    (0.175, 0.0186),
+    (0.456, 0.0794),
+    (1.185, 0.1547),
+    (3.079, 0.1592),
+    (8.0, 0.2657),
 ];
 
 /// relL2 against the share of the power near a point light ([`near_light_share`]) without
@@ -502,7 +502,7 @@ mod tests {
             let s = Param::Tau.apply(&test_scenes::hg_medium(film, film), 1.185).unwrap();
             assert_eq!(refined_share(&s, &masses(&s), Some(&refine)), share, "{film}²");
             let tau = predict(&s, Some(&refine)).terms[0].rel_l2;
-            let expected = blend(0.4351, 0.1618, share);
+            let expected = blend(lookup(TAU, 1.185), lookup(TAU_REFINED, 1.185), share);
             assert!((tau - expected).abs() < 1e-3, "{film}²: {tau} vs {expected}");
         }
         let s = Param::Tau.apply(&test_scenes::hg_medium(128, 128), 1.185).unwrap();

@@ -3,9 +3,11 @@
 //!
 //! Every splat lays down optical depth `σ·F` and colour with premultiplied alpha, where `F` is
 //! the exact line integral of the voxel's tent³ kernel along the pixel's ray
-//! (`crate::kernel`): `α = 1 − exp(−σF)`, `rgb = α·J·exp(g·k)`, where `g` is the splat's source
-//! slope ([`Splat::slope`]: how `ln J` changes per kernel unit, set by the view pass) and `k` the
-//! kernel-space point of the ray nearest the cell centre. A non-absorbing emissive voxel has
+//! (`crate::kernel`): `α = 1 − exp(−σF)`, `rgb = J·exp(g·k)·E(σF, c)`, where `g` is the splat's
+//! source slope ([`Splat::slope`]: how `ln J` changes per kernel unit, set by the view pass), `k`
+//! the kernel-space point of the ray nearest the cell centre, and [`sloped_emission`] `E` the
+//! emission of a chord of depth `σF` along which the source changes by `exp(2c)`, `c` the slope
+//! along the ray over half the chord (`E = α` for `c = 0`). A non-absorbing emissive voxel has
 //! `σ = 0` and adds `F·ε` with `α = 0`: one blend state (ONE, ONE_MINUS_SRC_ALPHA), one sorted
 //! stream. Integration starts at the eye (`t ≥ 0`), which clips splats exactly at the camera
 //! and keeps a camera inside a volume free of holes.
@@ -14,7 +16,9 @@
 //! ([`PixelArea`]): a pixel receives the kernel's integral over its square, as the reference's
 //! pixel value is the mean radiance over the square. Point-sampling such a kernel at pixel
 //! centres would alias its mass away (or onto one pixel); the box filter keeps the mass and
-//! spreads it no wider than the pixel itself does.
+//! spreads it no wider than the pixel itself does. An absorbing one covers the share `f/F_e` of
+//! the pixel at its own depth `σ·F_e` ([`CORE_CHORD`]), not the whole pixel at the mean depth
+//! `σ·f`, which would make a thick sub-pixel cell opaquer than its pixel.
 
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat3, Vec2, Vec2Swizzles, Vec3, Vec4};
@@ -216,6 +220,11 @@ pub struct SplatRaster {
     sigma: f32,
     colour: Vec3,
     slope: Vec3,
+    /// A box-filtered splat's optical chord `F_e` ([`CORE_CHORD`] times its profile's peak,
+    /// world length) and the change of `ln J` over half the peak chord along the ray through
+    /// its centre ([`sloped_emission`]), the same in every pixel it reaches.
+    area_chord: f32,
+    area_half_change: f32,
 }
 
 impl SplatRaster {
@@ -245,6 +254,17 @@ impl SplatRaster {
         } else {
             ([o, Vec3::ZERO, Vec3::ZERO], [f, r, u])
         };
+        let slope = unpack_slope(splat.slope);
+        let (area_chord, area_half_change) = match area {
+            Some(a) => {
+                // The profile's peak chord, world length; the ray through the centre per unit of
+                // world length in kernel coordinates.
+                let peak = a.mass * a.inv_half_width.x * a.inv_half_width.y;
+                let along = if view.orthographic { f } else { -o / (centre - view.position).length() };
+                (CORE_CHORD * peak, 0.5 * slope.dot(along) * peak)
+            }
+            None => (0.0, 0.0),
+        };
         Self {
             sx,
             sy,
@@ -254,7 +274,9 @@ impl SplatRaster {
             area,
             sigma: splat.sigma,
             colour: Vec3::from(splat.colour),
-            slope: unpack_slope(splat.slope),
+            slope,
+            area_chord,
+            area_half_change,
         }
     }
 
@@ -267,11 +289,13 @@ impl SplatRaster {
         let sy = self.sy[0] * pixel.y + self.sy[1];
         let o = self.origin[0] + sx * self.origin[1] + sy * self.origin[2];
         let d = self.dir[0] + sx * self.dir[1] + sy * self.dir[2];
-        let f = match &self.area {
-            Some(area) => area.weight(pixel),
+        // `line`: the integral along `o + t·d` per unit of `t`; `F` is per unit of length.
+        let (f, line) = match &self.area {
+            Some(area) => (area.weight(pixel), 0.0),
             None => {
                 let length = if self.perspective { (1.0 + sx * sx + sy * sy).sqrt() } else { 1.0 };
-                tent3_line_integral(o, d, 0.0) * length
+                let line = tent3_line_integral(o, d, 0.0);
+                (line * length, line)
             }
         };
         if f <= 0.0 {
@@ -279,18 +303,53 @@ impl SplatRaster {
             return (Vec3::ZERO, 0.0);
         }
         if self.sigma > 0.0 {
-            let a = 1.0 - (-self.sigma * f).exp();
-            let mut colour = self.colour;
-            if self.slope != Vec3::ZERO {
-                // The ray's point nearest the centre (kernel units), from the eye on.
-                let t = (-o.dot(d) / d.length_squared()).max(0.0);
-                colour *= self.slope.dot(o + d * t).exp();
+            // A box-filtered splat covers the share `f/F_e` of the pixel at its own optical
+            // depth `σ·F_e` (`coverage_opacity`); a point-sampled one all of it at `σ·F`.
+            let (coverage, tau) = match self.area {
+                Some(_) if f < self.area_chord => (f / self.area_chord, self.sigma * self.area_chord),
+                _ => (1.0, self.sigma * f),
+            };
+            let a = coverage * (1.0 - (-tau).exp());
+            if self.slope == Vec3::ZERO {
+                return (a * self.colour, a);
             }
-            (a * colour, a)
+            // The ray's point nearest the centre (kernel units), from the eye on.
+            let t = (-o.dot(d) / d.length_squared()).max(0.0);
+            let half_change = if self.area.is_some() { self.area_half_change } else { 0.5 * self.slope.dot(d) * line };
+            let weight = self.slope.dot(o + d * t).exp() * coverage * sloped_emission(tau, half_change);
+            (weight * self.colour, a)
         } else {
             (f * self.colour, 0.0)
         }
     }
+}
+
+/// `F_e` over the peak of a box-filtered splat's profile ([`PixelArea`]: its mass `M` times two
+/// unit-mass tents of half-widths `w_o`, `w_i`, peak `M/(w_o·w_i)`): `F_e = ∫∫F² / ∫∫F`, the
+/// footprint-weighted mean chord, is `M·(∫tent_o²)(∫tent_i²) = (2/3)²·M/(w_o·w_i)`, as for the
+/// kernel of a cell seen along an axis. A sub-pixel splat laid down as the mean depth over the
+/// pixel would be opaquer than its pixel is (the mean of `exp(−τ)` over the pixel exceeds
+/// `exp` of the mean `τ`); as the share `f/F_e` of the pixel at depth `σ·F_e` its opacity
+/// matches the pixel's mean to second order in `σ` and keeps its mass to first order.
+pub const CORE_CHORD: f32 = 4.0 / 9.0;
+
+/// The premultiplied radiance, per unit of `J`, of a splat of optical depth `tau` along the
+/// pixel's ray whose source changes by `exp(2c)` from the front of its chord to the back:
+/// `∫₀¹ τ·e^{c(2x−1)}·e^{−τx} dx = e^{−c}·τ·(e^{2c−τ} − 1)/(2c − τ)`, `1 − e^{−τ}` for `c = 0`.
+///
+/// The chord is the splat's share of the ray's optical depth taken as a uniform segment (the
+/// length `F` over which `σ·F` is laid down) with the source exponential along it, as the view
+/// pass's slope says. That is exact in a homogeneous medium under a light along the ray, where
+/// the splats along a ray composite like disjoint cells, and it keeps what a thick cell shows:
+/// the front of its chord, brighter than the centre when lit from the eye's side, darker when
+/// lit from behind.
+#[inline]
+#[must_use]
+pub fn sloped_emission(tau: f32, c: f32) -> f32 {
+    let x = 2.0 * c - tau;
+    // (eˣ − 1)/x, by its series where the quotient loses digits.
+    let ratio = if x.abs() < 0.01 { 1.0 + x * (0.5 + x * (1.0 / 6.0 + x / 24.0)) } else { ((x).exp() - 1.0) / x };
+    (-c).exp() * tau * ratio
 }
 
 /// The box filter of a splat whose cell projects narrower than [`MIN_FOOTPRINT_PX`] (its
@@ -526,6 +585,11 @@ mod tests {
     use super::*;
     use crate::scene::{Camera, Projection};
 
+    /// A camera at `position` looking at the origin, y up.
+    fn camera(position: Vec3, projection: Projection) -> Camera {
+        Camera { position, target: Vec3::ZERO, up: Vec3::Y, projection }
+    }
+
     /// Every pixel a splat contributes to lies in its bounds: rotated, sheared, stretched,
     /// sub-pixel (box-filtered) and eye-straddling cells, perspective and orthographic views. The
     /// CPU compositor draws only inside them and culling trusts them to be conservative.
@@ -599,16 +663,10 @@ mod tests {
         }
         assert_eq!(pack_slope(Vec3::ZERO), 0);
 
-        let view = Camera {
-            position: Vec3::new(0.0, 0.0, 4.0),
-            target: Vec3::ZERO,
-            up: Vec3::Y,
-            projection: Projection::Orthographic { height: 1.0 },
-        }
-        .view(64, 64);
+        let view = camera(Vec3::new(0.0, 0.0, 4.0), Projection::Orthographic { height: 1.0 }).view(64, 64);
         let basis = CellBasis::from_cell_axes(Mat3::from_diagonal(Vec3::splat(0.25)));
         let flat = Splat { centre: [0.0; 3], basis: 0, sigma: 2.0, colour: [0.5; 3], slope: 0 };
-        let sloped = Splat { slope: pack_slope(Vec3::new(1.0, 0.0, 0.5)), ..flat };
+        let sloped = Splat { slope: pack_slope(Vec3::new(1.0, 0.0, 0.0)), ..flat };
         let gx = unpack_slope(sloped.slope).x;
         // Rays at x = 0 and ±1/8 world (half a kernel unit) through the splat's middle row.
         for (px, k) in [(24.0, -0.5f32), (32.0, 0.0), (40.0, 0.5)] {
@@ -616,10 +674,45 @@ mod tests {
             let (c0, a0) = splat_fragment(&view, &basis, &flat, pixel);
             let (c1, a1) = splat_fragment(&view, &basis, &sloped, pixel);
             assert_eq!(a0, a1, "the slope changes no opacity");
-            // The ray runs along −z through the kernel, so its nearest point has k_z = 0.
+            // The slope lies across the ray, so only its nearest point's `k_x` counts.
             let want = c0.x * (gx * k).exp();
             assert!((c1.x - want).abs() <= 1e-4 * want, "k = {k}: {} vs {want}", c1.x);
         }
+    }
+
+    /// A column of cells along the view ray, a source falling exponentially away from the eye
+    /// (a light travelling with the view through a homogeneous medium): composited back to
+    /// front, the splats give the exact `∫ J(s)·σ·e^{−σs} ds`, where one `J` at each cell's
+    /// centre times its opacity is several percent too dark.
+    #[test]
+    fn a_sloped_column_composites_the_exact_source_along_the_ray() {
+        let view = camera(Vec3::new(0.0, 0.0, 4.0), Projection::Orthographic { height: 1.0 }).view(64, 64);
+        let cell = 0.25;
+        let basis = CellBasis::from_cell_axes(Mat3::from_diagonal(Vec3::splat(cell)));
+        // Per cell: optical depth 1.5, `ln J` falling by about 0.75 (the slope per kernel unit
+        // towards the eye, +z, as `pack_slope` holds it).
+        let (tau, n) = (1.5f32, 12);
+        let beta = unpack_slope(pack_slope(Vec3::new(0.0, 0.0, 0.75))).z;
+        let pixel = Vec2::new(32.0, 32.0);
+        let mut sloped = (Vec3::ZERO, 0.0f32);
+        let mut flat = 0.0f32;
+        for i in (0..n).rev() {
+            let j = (-beta * (i as f32 + 0.5)).exp();
+            let splat = Splat {
+                centre: [0.0, 0.0, -cell * i as f32],
+                basis: 0,
+                sigma: tau / cell,
+                colour: [j; 3],
+                slope: pack_slope(Vec3::new(0.0, 0.0, 0.75)),
+            };
+            let (c, a) = splat_fragment(&view, &basis, &splat, pixel);
+            sloped = (c + (1.0 - a) * sloped.0, a + (1.0 - a) * sloped.1);
+            flat = j * a + (1.0 - a) * flat;
+        }
+        let exact = tau * (1.0 - (-(beta + tau) * n as f32).exp()) / (beta + tau);
+        assert!((sloped.0.x / exact - 1.0).abs() < 1e-4, "{} vs {exact}", sloped.0.x);
+        assert!((sloped.1 - (1.0 - (-tau * n as f32).exp())).abs() < 1e-5, "the slope changes no opacity");
+        assert!(flat / exact < 0.95, "one J a cell: {flat} vs {exact}");
     }
 
     /// A cell straddling the eye plane beside the eye is bounded on the side away from it: it
@@ -627,12 +720,7 @@ mod tests {
     #[test]
     fn cells_beside_the_eye_are_bounded_on_its_far_side() {
         let (w, h) = (64, 48);
-        let camera = Camera {
-            position: Vec3::new(0.0, 0.0, 4.0),
-            target: Vec3::ZERO,
-            up: Vec3::Y,
-            projection: Projection::Perspective { fov_y_deg: 50.0 },
-        };
+        let camera = camera(Vec3::new(0.0, 0.0, 4.0), Projection::Perspective { fov_y_deg: 50.0 });
         let view = camera.view(w, h);
         let basis = CellBasis::from_cell_axes(Mat3::from_diagonal(Vec3::splat(0.05)));
         let bounds = |right: f32, forward: f32| {
@@ -664,13 +752,7 @@ mod tests {
     /// outwards made that four and the compositor visited 16 pixels for at most 4.
     #[test]
     fn sub_pixel_splats_are_bounded_by_the_pixels_they_reach() {
-        let view = Camera {
-            position: Vec3::new(0.2, 0.3, 6.0),
-            target: Vec3::ZERO,
-            up: Vec3::Y,
-            projection: Projection::Perspective { fov_y_deg: 30.0 },
-        }
-        .view(64, 64);
+        let view = camera(Vec3::new(0.2, 0.3, 6.0), Projection::Perspective { fov_y_deg: 30.0 }).view(64, 64);
         let px_world = view.pixel_world_size((Vec3::ZERO - view.position).dot(view.forward));
         let basis = CellBasis::from_cell_axes(Mat3::from_diagonal(Vec3::splat(0.4 * px_world)));
         let mut widest = [0, 0];
@@ -685,22 +767,51 @@ mod tests {
         assert!(widest[0] == 2 && widest[1] == 2, "a splat across a pixel edge reaches both: {widest:?}");
     }
 
+    /// A thick cell under a pixel: the pixels' opacity is the mean of `1 − e^{−σF}` over their
+    /// squares (a fine film averaged down), which the cell's coverage of the pixel at its own
+    /// depth ([`CORE_CHORD`]) follows and the mean depth over the pixel overshoots.
+    #[test]
+    fn thick_sub_pixel_splats_cover_the_pixel_at_their_own_depth() {
+        let (w, k) = (16u32, 32u32);
+        let camera = camera(Vec3::new(0.0, 0.0, 5.0), Projection::Orthographic { height: 1.0 });
+        let (coarse, fine) = (camera.view(w, w), camera.view(w * k, w * k));
+        let px = 1.0 / w as f32;
+        for (euler, size) in [((0.0, 0.0, 0.0), 0.6), ((0.7, 0.3, 1.1), 0.45)] {
+            let rotation = Mat3::from_quat(Quat::from_euler(EulerRot::XYZ, euler.0, euler.1, euler.2));
+            let basis = CellBasis::from_cell_axes(rotation * Mat3::from_diagonal(Vec3::splat(size * px)));
+            let centre = Vec3::new(0.3, 0.2, 0.0) * px;
+            // 3 optical depths through the centre.
+            let sigma = 3.0 / (size * px);
+            let splat = |sigma: f32| Splat { centre: centre.into(), basis: 0, sigma, colour: [1.0; 3], slope: 0 };
+            let (mut exact, mut covered, mut mean_depth) = (0.0f64, 0.0f64, 0.0f64);
+            for y in w / 2 - 2..w / 2 + 2 {
+                for x in w / 2 - 2..w / 2 + 2 {
+                    let p = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                    covered += f64::from(splat_fragment(&coarse, &basis, &splat(sigma), p).1);
+                    // The mean depth: the pixel's mean line integral, from a vanishing σ.
+                    let thin = splat_fragment(&coarse, &basis, &splat(1e-3), p).1 / 1e-3;
+                    mean_depth += f64::from(1.0 - (-sigma * thin).exp());
+                    for j in 0..k {
+                        for i in 0..k {
+                            let q = Vec2::new((x * k + i) as f32 + 0.5, (y * k + j) as f32 + 0.5);
+                            exact += f64::from(splat_fragment(&fine, &basis, &splat(sigma), q).1) / f64::from(k * k);
+                        }
+                    }
+                }
+            }
+            let (e_cov, e_mean) = (covered / exact - 1.0, mean_depth / exact - 1.0);
+            println!("size {size}: coverage {:+.1}%, mean depth {:+.1}%", 100.0 * e_cov, 100.0 * e_mean);
+            assert!(e_cov.abs() < 0.1, "coverage at the cell's depth: {:+.1}%", 100.0 * e_cov);
+            assert!(e_mean > 2.0 * e_cov.abs(), "the mean depth overshoots: {:+.1}%", 100.0 * e_mean);
+        }
+    }
+
     #[test]
     fn sub_pixel_splats_are_the_box_filter_of_their_kernel() {
         let (w, h) = (24, 24);
         let views = [
-            Camera {
-                position: Vec3::new(0.2, 0.3, 6.0),
-                target: Vec3::ZERO,
-                up: Vec3::Y,
-                projection: Projection::Perspective { fov_y_deg: 30.0 },
-            },
-            Camera {
-                position: Vec3::new(2.0, 1.0, 5.0),
-                target: Vec3::ZERO,
-                up: Vec3::Y,
-                projection: Projection::Orthographic { height: 3.0 },
-            },
+            camera(Vec3::new(0.2, 0.3, 6.0), Projection::Perspective { fov_y_deg: 30.0 }),
+            camera(Vec3::new(2.0, 1.0, 5.0), Projection::Orthographic { height: 3.0 }),
         ]
         .map(|c| c.view(w, h));
         let n = 48;

@@ -40,10 +40,14 @@
 //! **Source slope.** A splat carries one `J`, but `Ti` falls along each light at the local
 //! extinction's rate and a point light's `Li` as `1/r²`, so across a cell of a few tenths of an
 //! optical depth the source changes by tens of percent, and a lit face seen at a grazing angle
-//! shows the bright outer half of its cells. Each splat also carries the slope of `ln J` across
-//! its kernel ([`Splat::slope`]): the lights' slopes along their directions
-//! ([`source_slope`], [`lit_half_extinction`]), weighted by their parts of `J`. The compositors
-//! scale `J` by `exp(slope·k)` at the ray's point `k` nearest the cell centre (docs/method.md
+//! shows the bright outer half of its cells. Across the light's rays `Ti` changes wherever the
+//! medium in front thins sideways: on the rim of every dense blob. Each splat also carries the
+//! slope of `ln J` across its kernel ([`Splat::slope`]): along each light's direction from the
+//! local extinction ([`source_slope`], [`lit_half_extinction`]), across its rays from the
+//! neighbouring cells' `Ti` ([`across_light_slope`], for cells of at least
+//! [`ACROSS_MIN_FOOTPRINT_PX`]), weighted by the lights' parts of `J`. The compositors scale `J`
+//! by `exp(slope·k)` at the ray's point `k` nearest the cell centre and integrate the slope's
+//! part along the ray over the splat's chord ([`crate::splat::sloped_emission`]; docs/method.md
 //! §3 has the derivation and what it buys).
 //!
 //! **Parts of the source** ([`ViewPass::set_part`]): `J` is linear in the emission, the
@@ -283,7 +287,7 @@ impl ViewPass {
             part: self.part,
         };
         self.unsorted.par_chunks_mut(BLOCK).zip(self.keys.par_chunks_mut(BLOCK)).enumerate().for_each_init(
-            || (Vec::with_capacity(lights), vec![1.0; lights]),
+            || (Vec::with_capacity(lights), vec![1.0; 7 * lights]),
             |(samples, ti), (b, (splats, keys))| {
                 let first = b * BLOCK;
                 // The volume holding global voxel `first`: the last offset ≤ first, skipping empty ranges.
@@ -558,8 +562,8 @@ fn radial_average(k: Vec3, to_kernel: glam::Mat3, n: usize) -> f32 {
 
 /// `∇ ln(Li·Ti)` of `light` at the voxel centre `x`, world units⁻¹, given the unit vector
 /// `towards` the light and the extinction `ln Ti` falls by along it ([`lit_half_extinction`]).
-/// A point light's `ln(I/r²)` falls by `2/r`. Across the light's rays the shadows of other
-/// cells are not known here and count as constant. A point light within `near` (squared)
+/// A point light's `ln(I/r²)` falls by `2/r`. Across the light's rays [`across_light_slope`]
+/// adds the change of the shadows of other cells. A point light within `near` (squared)
 /// already gives the cell its kernel's mean `Li` ([`incident_over_kernel`]), so there only `Ti`
 /// slopes.
 fn source_slope(light: &crate::scene::Light, towards: Vec3, x: Vec3, extinction: f32, near: f32) -> Vec3 {
@@ -572,6 +576,46 @@ fn source_slope(light: &crate::scene::Light, towards: Vec3, x: Vec3, extinction:
     }
     g
 }
+
+/// `∇ ln Ti` across the light's rays at a cell, world units⁻¹: the shadow other cells cast
+/// changes across a lit cell wherever the medium in front of it thins sideways (the rim of a
+/// dense blob, a hard edge seen side-on), and along the light [`source_slope`] already holds the
+/// local rate. From `Ti` at the centre `t` and at the six face neighbours `around` (`[−x, +x,
+/// −y, +y, −z, +z]`, NaN where empty): central differences of `ln Ti` per cell, one-sided
+/// where a neighbour is empty, mapped to the world through the kernel map (`∂/∂k_i` is the
+/// derivative along cell edge `a_i`), less the part along `towards`. Across the kernel `Ti`
+/// cannot rise above 1, so the rise `Σ|g·a_i|` from the centre to the support's farthest
+/// corner is capped at `−ln t`: a rim cell beside empty space otherwise extrapolates its inner
+/// neighbour's difference into the thinner medium outside.
+fn across_light_slope(t: f32, around: &[f32; 6], to_kernel: &glam::Mat3, axes: &[[f32; 4]; 3], towards: Vec3) -> Vec3 {
+    let at_least = |t: f32| t.max(MIN_TRANSMITTANCE);
+    let t = at_least(t);
+    // One logarithm an axis, of the ratio.
+    let per_cell = Vec3::from_array(std::array::from_fn(|i| match (around[2 * i], around[2 * i + 1]) {
+        (lo, hi) if !lo.is_nan() && !hi.is_nan() => 0.5 * (at_least(hi) / at_least(lo)).ln(),
+        (lo, _) if !lo.is_nan() => (t / at_least(lo)).ln(),
+        (_, hi) if !hi.is_nan() => (at_least(hi) / t).ln(),
+        _ => 0.0,
+    }));
+    let here = t.ln();
+    let g = to_kernel.transpose() * per_cell;
+    let across = g - g.dot(towards) * towards;
+    let rise: f32 = axes.iter().map(|a| across.dot(Vec3::new(a[0], a[1], a[2])).abs()).sum();
+    if rise > -here { across * (-here / rise).max(0.0) } else { across }
+}
+
+/// Smallest on-screen cell, in pixels, whose splat takes the change of `Ti` across the light's
+/// rays ([`across_light_slope`]). Narrower cells stack many to a pixel, where the box filter's
+/// pixel already errs bright (docs/method.md §5) and the kernel's brighter mean source measured
+/// worse: the 400-sphere cloud at 64×48 (cells 0.1–0.4 px) 27.8% with a constant source across
+/// the rays, 33.8% with the term.
+const ACROSS_MIN_FOOTPRINT_PX: f32 = 0.5;
+
+/// [`across_light_slope`] is skipped where every light's `Ti` is within this of 0 or 1.
+const ACROSS_MIN_TRANSMITTANCE: f32 = 1.0e-4;
+
+/// Transmittances below this count as this in `ln Ti` (unorm16 records resolve 1.5·10⁻⁵).
+const MIN_TRANSMITTANCE: f32 = 1.0e-6;
 
 /// The extinction of a cell's six face neighbours, `γ·c(ρ)` (0 outside the grid), as
 /// `[−x, +x, −y, +y, −z, +z]`: what [`lit_half_extinction`] reads the field from.
@@ -630,7 +674,7 @@ struct Shading<'a> {
 
 impl Shading<'_> {
     /// The splat of the rank-`rank` cell of volume `vi`, shaded for the view; `ti` is scratch
-    /// for one transmittance per light.
+    /// for seven transmittances per light (the cell's and its six face neighbours').
     fn shade(&self, vi: usize, rank: usize, samples: &mut Vec<LightSample>, ti: &mut [f32]) -> Splat {
         let (scene, view) = (self.scene, self.view);
         let v = &scene.volumes[vi];
@@ -646,8 +690,19 @@ impl Shading<'_> {
         let omega_v = if view.orthographic { -view.forward } else { (view.position - x).normalize_or(-view.forward) };
         samples.clear();
         let near = (NEAR_LIGHT_CELLS * v.transform.cell_size(dims).max_element()).powi(2);
+        let lights = scene.lights.len();
+        let (ti, around) = ti.split_at_mut(lights);
+        let basis = &self.bases[vi];
+        let mut resolved =
+            basis.min_edge() >= ACROSS_MIN_FOOTPRINT_PX * view.pixel_world_size((x - view.position).dot(view.forward));
         if self.lit.is_lit(vi) {
             self.transmittances(vi, rank, c, u, ti);
+            // Fully lit (the rise is capped at 0) or in deep shadow (no share of `J`), the
+            // shadow's change across the rays adds nothing.
+            resolved &= ti.iter().any(|&t| (ACROSS_MIN_TRANSMITTANCE..1.0 - ACROSS_MIN_TRANSMITTANCE).contains(&t));
+            if resolved {
+                self.neighbour_transmittances(vi, rank, c, u, around);
+            }
             samples.extend(scene.lights.iter().zip(ti.iter()).map(|(light, &t)| LightSample {
                 towards: light.towards(x).0,
                 radiance: incident_over_kernel(light, x, near, &v.transform, dims) * t,
@@ -670,7 +725,6 @@ impl Shading<'_> {
         let mut total = luminance(unlit);
         let mut slope = Vec3::ZERO;
         let extinction = m.gamma * m.attenuate(rho);
-        let basis = &self.bases[vi];
         let to_kernel = basis.to_kernel_mat();
         let faces = if samples.is_empty() { [0.0; 6] } else { neighbour_extinction(v, grid, m, c) };
         for (l, (light, sample)) in scene.lights.iter().zip(samples.iter()).enumerate() {
@@ -684,6 +738,10 @@ impl Shading<'_> {
             let reach = k.abs().max_element();
             let falls = if reach > 0.0 { lit_half_extinction(0.5 * k / reach, extinction, &faces) } else { extinction };
             slope += share * source_slope(light, sample.towards, x, falls, near);
+            if resolved {
+                let neighbours: [f32; 6] = std::array::from_fn(|n| around[n * lights + l]);
+                slope += share * across_light_slope(ti[l], &neighbours, &to_kernel, &basis.axes, sample.towards);
+            }
         }
         let (sigma, colour) = if m.absorbs() { (m.gamma * rho, j) } else { (0.0, m.gamma * rho * j) };
         // Per kernel unit along each cell edge.
@@ -694,6 +752,48 @@ impl Shading<'_> {
             0
         };
         Splat { centre: x.to_array(), basis: vi as u32, sigma, colour: colour.to_array(), slope }
+    }
+
+    /// `Ti` of every light at the six face neighbours of the voxel of rank `rank` (coordinates
+    /// `c`, unit-cube centre `u`) of volume `vi`, into `out` as `out[n·lights + l]` for neighbour
+    /// `n` in the order `[−x, +x, −y, +y, −z, +z]`; NaN where the neighbour is empty or outside
+    /// the grid. From the neighbours' records where the light pass ran on the drawn grid, else
+    /// sampled by position at their centres.
+    fn neighbour_transmittances(&self, vi: usize, rank: usize, c: UVec3, u: Vec3, out: &mut [f32]) {
+        let v = &self.scene.volumes[vi];
+        let grid = self.scene.grid_of(v);
+        let dims = grid.dims();
+        let lights = self.scene.lights.len();
+        match self.lookups[vi] {
+            Lookup::Same => {
+                let ranks = self.occupancy[v.grid].face_neighbours(rank, c, dims);
+                for (n, r) in ranks.iter().enumerate() {
+                    for (l, t) in out[n * lights..(n + 1) * lights].iter_mut().enumerate() {
+                        *t = r.map_or(f32::NAN, |r| self.lit.transmittance(vi, r, l));
+                    }
+                }
+            }
+            Lookup::Finer(_) | Lookup::ByPosition => {
+                for n in 0..6 {
+                    let step = glam::IVec3::AXES[n / 2] * if n % 2 == 0 { -1 } else { 1 };
+                    let m = c.as_ivec3() + step;
+                    let block = &mut out[n * lights..(n + 1) * lights];
+                    if m.min_element() < 0
+                        || m.cmpge(dims.as_ivec3()).any()
+                        || grid.density()[grid.index(m.as_uvec3())] <= 0.0
+                    {
+                        block.fill(f32::NAN);
+                    } else {
+                        self.lit.sample_transmittances(
+                            self.light_scene,
+                            vi,
+                            u + step.as_vec3() / dims.as_vec3(),
+                            block,
+                        );
+                    }
+                }
+            }
+        }
     }
 
     /// `Ti` of every light at the voxel of rank `rank`, coordinates `c` and unit-cube centre
@@ -719,8 +819,30 @@ impl Shading<'_> {
 mod tests {
     use glam::{Quat, UVec3, Vec3};
 
-    use super::{NEAR_LIGHT_CELLS, RADIAL_DIRECTIONS, gather_in_place, incident_over_kernel, radial_average};
+    use super::{
+        NEAR_LIGHT_CELLS, RADIAL_DIRECTIONS, across_light_slope, gather_in_place, incident_over_kernel, radial_average,
+    };
     use crate::scene::{Light, Transform};
+
+    /// The change of `ln Ti` across the light's rays: central differences of the neighbours
+    /// (one-sided beside an empty one), less the part along the light, the rise to the
+    /// support's corner capped at `−ln Ti`.
+    #[test]
+    fn the_shadow_across_the_rays_slopes_the_source() {
+        let axes = [[0.5, 0.0, 0.0, 0.5], [0.0, 0.5, 0.0, 0.5], [0.0, 0.0, 0.5, 0.5]];
+        let to_kernel = glam::Mat3::from_diagonal(Vec3::splat(2.0));
+        let up = Vec3::Y;
+        let nan = f32::NAN;
+        let g = across_light_slope(0.4, &[0.2, 0.8, 0.3, 0.5, nan, nan], &to_kernel, &axes, up);
+        // Per cell ½·ln 4 along x, per world unit twice that; y is along the light.
+        assert!((g - Vec3::new(4f32.ln(), 0.0, 0.0)).length() < 1e-5, "{g}");
+        let g = across_light_slope(0.4, &[nan, 0.8, nan, nan, nan, nan], &to_kernel, &axes, up);
+        assert!((g.x - 2.0 * 2f32.ln()).abs() < 1e-5, "one-sided: {g}");
+        // Lit almost fully, the rise ½·|g.x| to the corner stops at −ln 0.9.
+        let g = across_light_slope(0.9, &[0.2, 0.8, 0.3, 0.5, nan, nan], &to_kernel, &axes, up);
+        assert!((0.5 * g.x + 0.9f32.ln()).abs() < 1e-5, "capped: {g}");
+        assert_eq!(across_light_slope(1.0, &[0.2, 0.8, nan, nan, nan, nan], &to_kernel, &axes, up), Vec3::ZERO);
+    }
 
     /// Near a point light the kernel-averaged `Li` is the tent³-weighted mean of `I/r²` (per axis
     /// a tent as the sum of two boxes, each a 24-point midpoint rule, as the reference), not the

@@ -149,20 +149,20 @@ fn many_thin_splats_reach_the_right_transmittance() {
     let view = s.view();
     let basis = cell_basis(&s, 0);
     let centre = Vec3::ZERO;
-    let probe = Splat { centre: centre.to_array(), basis: 0, sigma: 1.0, colour: [1.0; 3], slope: 0 };
+    let mut splat = Splat { centre: centre.to_array(), basis: 0, sigma: 1.0, colour: [0.5, 0.25, 1.0], slope: 0 };
     let pixel = Vec2::new(4.5, 4.5);
-    // σ such that the centre pixel gets α = 1e-4 per splat.
-    let (_, a1) = splat_fragment(&view, &basis, &probe, pixel);
-    let f = -(1.0f32 - a1).ln();
-    let sigma = -(1.0f32 - 1e-4).ln() / f;
+    // σ such that the centre pixel gets α ≈ 1e-4 per splat (α is nearly linear in a small σ).
+    for _ in 0..4 {
+        splat.sigma *= 1e-4 / splat_fragment(&view, &basis, &splat, pixel).1;
+    }
+    let (_, a) = splat_fragment(&view, &basis, &splat, pixel);
     let n = 20_000;
-    let stream =
-        SplatStream { bases: vec![basis], splats: vec![Splat { sigma, colour: [0.5, 0.25, 1.0], ..probe }; n] };
+    let stream = SplatStream { bases: vec![basis], splats: vec![splat; n] };
     let mut img = Image::new(1, 1);
     CpuCompositor::default().composite(&view, &stream, Compositing::Physical, &mut img);
     let t = 1.0 - img.get(4, 4).w;
-    let expected = (1.0f64 - 1e-4).powi(n as i32) as f32;
-    println!("{n} splats of α = 1e-4: T = {t:.5}, expected {expected:.5}");
+    let expected = (1.0f64 - f64::from(a)).powi(n as i32) as f32;
+    println!("{n} splats of α = {a:.3e}: T = {t:.5}, expected {expected:.5}");
     assert!((t - expected).abs() < 1e-3, "T = {t}, expected {expected}");
     // Premultiplied colour is J·(1 − T).
     let c = img.get(4, 4);

@@ -12,6 +12,7 @@ use kasumi_core::pipeline::{SplatSettings, render_splat};
 use kasumi_core::procedural;
 use kasumi_core::reference::{self, ReferenceSettings};
 use kasumi_core::scene::{Camera, Projection};
+use kasumi_core::variation::Param;
 use kasumi_core::{Image, Scene, test_scenes};
 
 /// The reference at `spp × spp` rays per pixel (default steps): 2 in the regular tests to
@@ -141,8 +142,25 @@ fn a_point_light_inside_a_cloud() {
     let sum = |i: &Image| i.pixels().iter().map(|p| f64::from(p.x + p.y + p.z)).sum::<f64>();
     let (e, brightness) = (rel_l2(&a, &r).unwrap(), sum(&a) / sum(&r));
     println!("cloud lit from inside: {:.2}%, {:.3}× the reference's power ({t:.2} s)", 100.0 * e, brightness);
-    // 5.68% and 0.982× (2026-12-23); 8.1–8.6% with one source per splat.
+    // 5.86% and 0.983× (2026-12-24); 5.68% and 0.982× with the source constant across the
+    // light's rays (2026-12-23); 8.1–8.6% with one source per splat.
     assert!(e < 0.065 && (brightness - 1.0).abs() < 0.05, "{:.2}%, {brightness:.3}×", 100.0 * e);
+}
+
+/// The 400-sphere cloud of [`test_scenes::many_boxes`] made dense, its densest cell 2 optical
+/// depths across (`Param::Tau`), at a film where its spheres span 10–30 pixels and their cells
+/// 1.2–4: the error sits on every sphere's rim, where the shadow changes across the light's
+/// rays within a cell. Against this 2×2-ray reference (2026-12-24) 8.5% and 0.92× the power;
+/// 12.9% and 0.88× with the source constant across the light's rays, 14.9% unrefined.
+#[test]
+fn a_dense_cloud() {
+    let s = Param::Tau.apply(&test_scenes::many_boxes(400, 512, 384), 2.0).unwrap();
+    let (r, _) = reference(&s);
+    let (a, t) = splat(&s, &SplatSettings::default());
+    let sum = |i: &Image| i.pixels().iter().map(|p| f64::from(p.x + p.y + p.z)).sum::<f64>();
+    let (e, brightness) = (rel_l2(&a, &r).unwrap(), sum(&a) / sum(&r));
+    println!("dense cloud: {:.2}%, {brightness:.3}× the reference's power ({t:.2} s)", 100.0 * e);
+    assert!(e < 0.095 && (brightness - 1.0).abs() < 0.1, "{:.2}%, {brightness:.3}×", 100.0 * e);
 }
 
 /// `image` averaged over `k × k` blocks (a box filter down to the film `k` times smaller).
