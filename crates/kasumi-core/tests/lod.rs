@@ -435,7 +435,7 @@ fn light_texels_follow_the_light_space_footprint() {
 /// What the optical-depth cap of the level of detail (`LodSettings::max_tau`, 0.5) holds back:
 /// on sub-pixel spheres whose coarser cells grow thicker than the cap (the 1,500 spheres at
 /// 48×36 with γ ×4, the 400 spheres at 64×48), letting them coarsen to τ 2 a cell draws them
-/// up to 1.9 points further from the reference (22.2% against 20.4%, 22.4% against 20.8%,
+/// up to 1.6 points further from the reference (20.9% against 19.3%, 20.1% against 18.8%,
 /// 2026-12-24) for no time the suite can see, and where the cap does not bind (the 1,500 spheres
 /// at 96×72) it changes nothing. A coarse cell that averages its children's density is more
 /// opaque than they are (the mean of `e^(−τ)` exceeds `e^(−mean τ)`), the more so the thicker
