@@ -11,7 +11,7 @@ use kasumi_core::metrics::{rel_l2, rel_l2_blocks};
 use kasumi_core::pipeline::{SplatSettings, render_splat};
 use kasumi_core::procedural;
 use kasumi_core::reference::{self, ReferenceSettings};
-use kasumi_core::scene::{Camera, Projection};
+use kasumi_core::scene::{Camera, Light, Projection};
 use kasumi_core::variation::Param;
 use kasumi_core::{Image, Scene, test_scenes};
 
@@ -161,6 +161,34 @@ fn a_dense_cloud() {
     let (e, brightness) = (rel_l2(&a, &r).unwrap(), sum(&a) / sum(&r));
     println!("dense cloud: {:.2}%, {brightness:.3}× the reference's power ({t:.2} s)", 100.0 * e);
     assert!(e < 0.095 && (brightness - 1.0).abs() < 0.1, "{:.2}%, {brightness:.3}×", 100.0 * e);
+}
+
+/// [`a_dense_cloud`] under four light directions at 512×384 and at 1024×768, where all its
+/// cells are wide enough to refine (ignored, ~2 minutes):
+/// `cargo test --release -p kasumi-core --test splat_reference dense_cloud_lit_from_four_sides -- --ignored --nocapture`.
+#[test]
+#[ignore = "minutes: references at 1024×768"]
+fn dense_cloud_lit_from_four_sides() {
+    let sides = [
+        ("above", Vec3::new(-0.3, -1.0, -0.2)),
+        ("the eye's side", Vec3::new(0.0, -0.1, -1.0)),
+        ("behind", Vec3::new(0.0, -0.1, 1.0)),
+        ("the side", Vec3::new(1.0, -0.1, 0.0)),
+    ];
+    let sum = |i: &Image| i.pixels().iter().map(|p| f64::from(p.x + p.y + p.z)).sum::<f64>();
+    for (w, h) in [(512, 384), (1024, 768)] {
+        for (name, direction) in sides {
+            let mut s = Param::Tau.apply(&test_scenes::many_boxes(400, w, h), 2.0).unwrap();
+            s.lights = vec![Light::Directional { direction: direction.normalize(), irradiance: Vec3::splat(3.0) }];
+            let (r, _) = reference(&s);
+            let (a, t) = splat(&s, &SplatSettings::default());
+            println!(
+                "{w}×{h}, lit from {name}: {:.2}%, {:.3}× the reference's power ({t:.2} s)",
+                100.0 * rel_l2(&a, &r).unwrap(),
+                sum(&a) / sum(&r)
+            );
+        }
+    }
 }
 
 /// `image` averaged over `k × k` blocks (a box filter down to the film `k` times smaller).
