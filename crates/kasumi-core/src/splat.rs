@@ -100,6 +100,13 @@ impl CellBasis {
         Mat3::from_cols(r(0), r(1), r(2)).transpose()
     }
 
+    /// A world gradient `g` as its change along each cell edge, `g·aᵢ`: per kernel unit, as
+    /// [`Splat::slope`] holds it.
+    #[must_use]
+    pub fn along_edges(&self, g: Vec3) -> Vec3 {
+        Vec3::from_array(self.axes.map(|a| g.dot(Vec3::new(a[0], a[1], a[2]))))
+    }
+
     /// Shortest cell edge, world units.
     #[must_use]
     pub fn min_edge(&self) -> f32 {

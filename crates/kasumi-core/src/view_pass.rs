@@ -587,7 +587,7 @@ fn source_slope(light: &crate::scene::Light, towards: Vec3, x: Vec3, extinction:
 /// cannot rise above 1, so the rise `Σ|g·a_i|` from the centre to the support's farthest
 /// corner is capped at `−ln t`: a rim cell beside empty space otherwise extrapolates its inner
 /// neighbour's difference into the thinner medium outside.
-fn across_light_slope(t: f32, around: &[f32; 6], to_kernel: &glam::Mat3, axes: &[[f32; 4]; 3], towards: Vec3) -> Vec3 {
+fn across_light_slope(t: f32, around: &[f32; 6], basis: &CellBasis, to_kernel: &glam::Mat3, towards: Vec3) -> Vec3 {
     let at_least = |t: f32| t.max(MIN_TRANSMITTANCE);
     let t = at_least(t);
     // One logarithm an axis, of the ratio.
@@ -600,7 +600,7 @@ fn across_light_slope(t: f32, around: &[f32; 6], to_kernel: &glam::Mat3, axes: &
     let here = t.ln();
     let g = to_kernel.transpose() * per_cell;
     let across = g - g.dot(towards) * towards;
-    let rise: f32 = axes.iter().map(|a| across.dot(Vec3::new(a[0], a[1], a[2])).abs()).sum();
+    let rise = basis.along_edges(across).abs().element_sum();
     if rise > -here { across * (-here / rise).max(0.0) } else { across }
 }
 
@@ -693,13 +693,14 @@ impl Shading<'_> {
         let lights = scene.lights.len();
         let (ti, around) = ti.split_at_mut(lights);
         let basis = &self.bases[vi];
-        let mut resolved =
-            basis.min_edge() >= ACROSS_MIN_FOOTPRINT_PX * view.pixel_world_size((x - view.position).dot(view.forward));
+        let mut resolved = false;
         if self.lit.is_lit(vi) {
             self.transmittances(vi, rank, c, u, ti);
             // Fully lit (the rise is capped at 0) or in deep shadow (no share of `J`), the
             // shadow's change across the rays adds nothing.
-            resolved &= ti.iter().any(|&t| (ACROSS_MIN_TRANSMITTANCE..1.0 - ACROSS_MIN_TRANSMITTANCE).contains(&t));
+            resolved = basis.min_edge()
+                >= ACROSS_MIN_FOOTPRINT_PX * view.pixel_world_size((x - view.position).dot(view.forward))
+                && ti.iter().any(|&t| (ACROSS_MIN_TRANSMITTANCE..1.0 - ACROSS_MIN_TRANSMITTANCE).contains(&t));
             if resolved {
                 self.neighbour_transmittances(vi, rank, c, u, around);
             }
@@ -740,14 +741,14 @@ impl Shading<'_> {
             slope += share * source_slope(light, sample.towards, x, falls, near);
             if resolved {
                 let neighbours: [f32; 6] = std::array::from_fn(|n| around[n * lights + l]);
-                slope += share * across_light_slope(ti[l], &neighbours, &to_kernel, &basis.axes, sample.towards);
+                slope += share * across_light_slope(ti[l], &neighbours, basis, &to_kernel, sample.towards);
             }
         }
         let (sigma, colour) = if m.absorbs() { (m.gamma * rho, j) } else { (0.0, m.gamma * rho * j) };
         // Per kernel unit along each cell edge.
         let slope = if total > 0.0 {
             let g = slope / total;
-            pack_slope(Vec3::from_array(basis.axes.map(|a| g.dot(Vec3::new(a[0], a[1], a[2])))))
+            pack_slope(basis.along_edges(g))
         } else {
             0
         };
@@ -823,25 +824,26 @@ mod tests {
         NEAR_LIGHT_CELLS, RADIAL_DIRECTIONS, across_light_slope, gather_in_place, incident_over_kernel, radial_average,
     };
     use crate::scene::{Light, Transform};
+    use crate::splat::CellBasis;
 
     /// The change of `ln Ti` across the light's rays: central differences of the neighbours
     /// (one-sided beside an empty one), less the part along the light, the rise to the
     /// support's corner capped at `−ln Ti`.
     #[test]
     fn the_shadow_across_the_rays_slopes_the_source() {
-        let axes = [[0.5, 0.0, 0.0, 0.5], [0.0, 0.5, 0.0, 0.5], [0.0, 0.0, 0.5, 0.5]];
-        let to_kernel = glam::Mat3::from_diagonal(Vec3::splat(2.0));
+        let basis = CellBasis::from_cell_axes(glam::Mat3::from_diagonal(Vec3::splat(0.5)));
+        let to_kernel = basis.to_kernel_mat();
         let up = Vec3::Y;
         let nan = f32::NAN;
-        let g = across_light_slope(0.4, &[0.2, 0.8, 0.3, 0.5, nan, nan], &to_kernel, &axes, up);
+        let g = across_light_slope(0.4, &[0.2, 0.8, 0.3, 0.5, nan, nan], &basis, &to_kernel, up);
         // Per cell ½·ln 4 along x, per world unit twice that; y is along the light.
         assert!((g - Vec3::new(4f32.ln(), 0.0, 0.0)).length() < 1e-5, "{g}");
-        let g = across_light_slope(0.4, &[nan, 0.8, nan, nan, nan, nan], &to_kernel, &axes, up);
+        let g = across_light_slope(0.4, &[nan, 0.8, nan, nan, nan, nan], &basis, &to_kernel, up);
         assert!((g.x - 2.0 * 2f32.ln()).abs() < 1e-5, "one-sided: {g}");
         // Lit almost fully, the rise ½·|g.x| to the corner stops at −ln 0.9.
-        let g = across_light_slope(0.9, &[0.2, 0.8, 0.3, 0.5, nan, nan], &to_kernel, &axes, up);
+        let g = across_light_slope(0.9, &[0.2, 0.8, 0.3, 0.5, nan, nan], &basis, &to_kernel, up);
         assert!((0.5 * g.x + 0.9f32.ln()).abs() < 1e-5, "capped: {g}");
-        assert_eq!(across_light_slope(1.0, &[0.2, 0.8, nan, nan, nan, nan], &to_kernel, &axes, up), Vec3::ZERO);
+        assert_eq!(across_light_slope(1.0, &[0.2, 0.8, nan, nan, nan, nan], &basis, &to_kernel, up), Vec3::ZERO);
     }
 
     /// Near a point light the kernel-averaged `Li` is the tent³-weighted mean of `I/r²` (per axis

@@ -111,7 +111,7 @@ impl Compositor {
     #[must_use]
     pub fn auto_tiled(tile: u32) -> (Self, Option<GpuError>) {
         match GpuContext::new(&AdapterRequest::from_env()) {
-            Ok(context) if context.adapter_info().device_type == wgpu::DeviceType::Cpu => {
+            Ok(context) if crate::is_software_rasteriser(context.adapter_info()) => {
                 let gpu = Box::new(HeadlessRenderer::new(context));
                 (Self::Fastest { cpu: CpuCompositor::new(tile), gpu, last: CompositorKind::Cpu }, None)
             }

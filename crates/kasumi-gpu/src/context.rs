@@ -179,3 +179,11 @@ impl GpuContext {
         &self.info
     }
 }
+
+/// True when the adapter is a software rasteriser (lavapipe, llvmpipe): it runs on the CPU's
+/// cores, beside the CPU compositor, so each stream goes to whichever is faster for it
+/// ([`crate::faster_for`]).
+#[must_use]
+pub fn is_software_rasteriser(info: &wgpu::AdapterInfo) -> bool {
+    info.device_type == wgpu::DeviceType::Cpu
+}

@@ -58,7 +58,7 @@ pub mod renderer;
 pub use compositor::{Compositor, CompositorKind, faster_for};
 // The versions kasumi-gpu is built against, so an engine names the same types: a `wgpu::Device`
 // of another wgpu major version is a different type.
-pub use context::{ADAPTER_ENV, AdapterRequest, GpuContext};
+pub use context::{ADAPTER_ENV, AdapterRequest, GpuContext, is_software_rasteriser};
 pub use error::GpuError;
 pub use headless::{DEFAULT_MAX_TILE, HeadlessRenderer};
 pub use passes::{ShaderPipeline, colour_pass, render_target};

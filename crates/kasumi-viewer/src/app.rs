@@ -19,7 +19,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use eframe::{egui_wgpu, wgpu};
+use eframe::egui_wgpu;
 use egui::{Color32, ColorImage, Pos2, Rect, Sense, TextureHandle, TextureOptions, Vec2};
 use kasumi_core::Image;
 use kasumi_core::io::image_io::{self, ToneMap};
@@ -703,7 +703,7 @@ impl DrawPath {
             return Self::Texture { why: format!("on {adapter} lacks FLOAT32_BLENDABLE") };
         }
         rs.renderer.write().callback_resources.insert(GpuView::new(&rs.device, rs.target_format));
-        Self::EguiDevice { adapter, software: info.device_type == wgpu::DeviceType::Cpu }
+        Self::EguiDevice { adapter, software: kasumi_gpu::is_software_rasteriser(&info) }
     }
 
     /// A short description for the panel.

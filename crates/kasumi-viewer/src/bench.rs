@@ -22,7 +22,7 @@ use std::time::Instant;
 use eframe::wgpu;
 use glam::Quat;
 use kasumi_core::compositor::CpuCompositor;
-use kasumi_gpu::{AdapterRequest, GpuContext};
+use kasumi_gpu::{AdapterRequest, GpuContext, is_software_rasteriser};
 
 use crate::ViewerError;
 use crate::gpu_view::{GpuView, Tone};
@@ -154,11 +154,6 @@ impl<'a> GpuFrame<'a> {
     }
 }
 
-/// True when `context`'s adapter is a software rasteriser (lavapipe).
-fn is_software(context: &GpuContext) -> bool {
-    context.adapter_info().device_type == wgpu::DeviceType::Cpu
-}
-
 /// One window frame: the stages, then the GPU view, or the CPU compositor and tone map (without
 /// a GPU view, and where the window would choose it: a software rasteriser's GPU view and a
 /// stream the CPU compositor is expected to draw faster).
@@ -174,7 +169,7 @@ fn frame(
     let (settings, internal) = state.frame_settings(mode, size);
     let ran = stages.update(&state.scene, internal, &settings, hold_levels)?;
     let s = &state.scene;
-    let gpu = gpu.filter(|g| !(is_software(g.context) && stages.cpu_is_faster()));
+    let gpu = gpu.filter(|g| !(is_software_rasteriser(g.context.adapter_info()) && stages.cpu_is_faster()));
     let on_cpu = gpu.is_none();
     match gpu {
         Some(g) => {
@@ -260,7 +255,11 @@ pub fn run(
             format!(
                 "GPU view (the paint callback's passes, headless) on {}{}",
                 context.adapter_name(),
-                if is_software(context) { ", or the CPU compositor where faster" } else { "" }
+                if is_software_rasteriser(context.adapter_info()) {
+                    ", or the CPU compositor where faster"
+                } else {
+                    ""
+                }
             ),
         ),
         BenchCompositor::Cpu => (None, "CPU compositor (the window's fallback)".to_owned()),
