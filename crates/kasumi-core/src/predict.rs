@@ -362,7 +362,15 @@ fn near_light_share(scene: &Scene) -> f64 {
 /// (0 without `refine`).
 fn refined_share(scene: &Scene, masses: &[f64], refine: Option<&RefineSettings>) -> f64 {
     let Some(settings) = refine else { return 0.0 };
-    let (levels, _) = refine::choose(scene, &scene.view(), settings, &mut RefineCache::default(), |_| true);
+    // The refined curves hold for refined cells at least `min_footprint_px` wide; an instance
+    // refined only to sub-pixel cells counts as unrefined, whose curves over-estimate it.
+    let floor = settings.min_footprint_px;
+    let settings = RefineSettings {
+        first_footprint_px: settings.first_footprint_px.max(floor),
+        light_footprint_px: settings.light_footprint_px.max(floor),
+        ..*settings
+    };
+    let (levels, _) = refine::choose(scene, &scene.view(), &settings, &mut RefineCache::default(), |_| true);
     let (mut refined, mut total) = (0.0, 0.0);
     for (i, cell_volume) in absorbing(scene) {
         let v = &scene.volumes[i];

@@ -15,9 +15,15 @@
 //!   self-shadow and its constant source over a strongly attenuated cell break down
 //!   (`point_light`'s slab: 11%).
 //!
-//! Both errors shrink with the cell, and where the cells are larger than a pixel the image can
-//! show the difference. So [`choose`] refines such an instance, level by level, while its cells
-//! stay at least [`RefineSettings::min_footprint_px`] pixels wide at its nearest depth.
+//! Both errors shrink with the cell. Part of each is detail the image shows only where cells are
+//! wider than a pixel, and part is in the cell's power (its self-shadow, the shadow's change
+//! across it, the mean of a point light's `1/r²` over it), which a pixel's box filter does not
+//! average away. So [`choose`] refines such an instance a first level while its half cells stay
+//! [`RefineSettings::first_footprint_px`] (½) pixels wide at its nearest depth, or
+//! [`RefineSettings::light_footprint_px`] (¼) next to a point light, and further levels while
+//! they stay [`RefineSettings::min_footprint_px`] (1) wide: box-filtered splats stacked finer
+//! than that occlude less than the medium (a cube two optical depths a cell, 128² pixels: 15.7%
+//! relL2 with one level, 17.4% with a second of half-pixel cells).
 //!
 //! ## The refinement is exact
 //!
@@ -48,7 +54,7 @@ use crate::scene::{Grid, Scene, View};
 
 /// When and how far instances are refined.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct RefineSettings {
     /// Most refinement levels of one instance (each halves the cell).
     pub max_levels: u32,
@@ -57,9 +63,14 @@ pub struct RefineSettings {
     /// hard edge stays a step, and a point light's distance in cells doubles). Below
     /// `max_levels` it changes nothing.
     pub max_thick_levels: u32,
-    /// Refined cells (their longest edge) must stay at least this many pixels wide at the
-    /// instance's nearest depth: finer than a pixel the image cannot show the difference.
+    /// Cells of an instance's second and later levels (their longest edge) must stay at least
+    /// this many pixels wide at its nearest depth: box-filtered splats stacked finer than a
+    /// pixel occlude less than the medium they stand for.
     pub min_footprint_px: f32,
+    /// The same floor for an instance's first level, lower: the error of a thick or edge cell
+    /// is in its power (its self-shadow and its shadow's change across it), which a pixel's box
+    /// filter does not average away.
+    pub first_footprint_px: f32,
     /// Refine where the density on the grid's faces (the field steps from it to zero within one
     /// cell), times `γ` and the instance's longest extent, reaches this optical depth: the
     /// jump of `ln Ti` across an edge cell under a light grazing the face.
@@ -69,6 +80,10 @@ pub struct RefineSettings {
     /// Refine where a point light lies within this many cells of the instance's support:
     /// `Li = I/r²` changes by about `4·cell/r` across a kernel.
     pub light_cells: f32,
+    /// The floor of the first level where a point light within `light_cells` asks for it: the
+    /// mean of `1/r²` over a cell exceeds its centre's value by a share that grows as the
+    /// light nears, in the cell's power whatever its footprint.
+    pub light_footprint_px: f32,
     /// Largest number of voxels (over all instances) the refined scene may hold.
     pub max_voxels: u64,
 }
@@ -79,9 +94,11 @@ impl Default for RefineSettings {
             max_levels: 1,
             max_thick_levels: 2,
             min_footprint_px: 1.0,
+            first_footprint_px: 0.5,
             min_edge_tau: 2.0,
             min_cell_tau: 0.5,
             light_cells: 8.0,
+            light_footprint_px: 0.25,
             max_voxels: 16 << 20,
         }
     }
@@ -98,9 +115,11 @@ impl RefineSettings {
             }
         };
         positive("min_footprint_px", self.min_footprint_px)?;
+        positive("first_footprint_px", self.first_footprint_px)?;
         positive("min_edge_tau", self.min_edge_tau)?;
         positive("min_cell_tau", self.min_cell_tau)?;
         positive("light_cells", self.light_cells)?;
+        positive("light_footprint_px", self.light_footprint_px)?;
         for (name, levels) in [("max_levels", self.max_levels), ("max_thick_levels", self.max_thick_levels)] {
             if levels > 4 {
                 return Err(ModelError::new(format!("refine.{name}"), format!("{levels} must be at most 4")));
@@ -256,8 +275,9 @@ impl RefineCache {
 /// - it is `eligible` (the stages leave out the grids instance merging made: the merge chose
 ///   their cell for the view, and refining them would not bring back the detail it averaged
 ///   away), its material absorbs and its grid has no temperature channel;
-/// - its cells refined once more are still at least `min_footprint_px` pixels at its nearest
-///   depth;
+/// - its cells refined once more are still at least `first_footprint_px` pixels at its
+///   nearest depth for the first level (`light_footprint_px` where a point light asks for it),
+///   `min_footprint_px` for later ones;
 /// - its grid has an edge of optical depth `min_edge_tau`, a cell thicker than `min_cell_tau`
 ///   at the current level, or a point light within `light_cells` cells of the current level
 ///   (a level halves the cell's optical depth, not the edge's: a hard edge stays one, but its
@@ -313,7 +333,12 @@ pub fn choose(
             let thick = k * edges.max_density * current > settings.min_cell_tau;
             let near = light < settings.light_cells * current;
             let wanted = thick || (n < settings.max_levels && (near || edge >= settings.min_edge_tau));
-            if refined < settings.min_footprint_px * pixel || !wanted {
+            let floor = match n {
+                0 if near && settings.max_levels > 0 => settings.light_footprint_px,
+                0 => settings.first_footprint_px,
+                _ => settings.min_footprint_px,
+            };
+            if refined < floor * pixel || !wanted {
                 break;
             }
             n += 1;
@@ -481,9 +506,23 @@ mod tests {
             let s = crate::test_scenes::homogeneous_cube(size, size);
             choose(&s, &s.view(), settings, &mut RefineCache::default(), |_| true)
         };
-        // 32 cells over 1/1.25 of the film: 2.6 px at 128², 1.2 px at 48².
+        // 32 cells over 1/1.25 of the film: 2.6 px at 128², 1.2 px at 48², 0.6 px at 24². The
+        // first level's half cells may be half a pixel wide, a point light's a quarter.
         assert_eq!(choose_at(128, &settings), (vec![1], 0));
-        assert_eq!(choose_at(48, &settings), (vec![0], 0));
+        assert_eq!(choose_at(48, &settings), (vec![1], 0));
+        assert_eq!(choose_at(24, &settings), (vec![0], 0));
+        let lit_near = |size: u32| {
+            let mut s = crate::test_scenes::homogeneous_cube(size, size);
+            let b = s.volume_bounds(0);
+            let cell = (b.max.x - b.min.x) / 32.0;
+            s.lights.push(crate::scene::Light::Point {
+                position: Vec3::new(b.max.x + 2.0 * cell, b.centre().y, b.centre().z),
+                intensity: Vec3::ONE,
+            });
+            choose(&s, &s.view(), &settings, &mut RefineCache::default(), |_| true)
+        };
+        assert_eq!(lit_near(24), (vec![1], 0));
+        assert_eq!(lit_near(12), (vec![0], 0));
         // 12.8 px at 512²: three levels would stay above a pixel, but 263³ cells are over the
         // 16 M budget, so two.
         assert_eq!(choose_at(512, &RefineSettings { max_levels: 3, ..settings }), (vec![2], 0));

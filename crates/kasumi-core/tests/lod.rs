@@ -233,7 +233,8 @@ fn same_level_in_both_passes_is_the_single_level_pipeline() {
         [("many_boxes", test_scenes::many_boxes(300, 96, 72)), ("point_light", test_scenes::point_light(48, 48))]
     {
         let lod = LodSettings { light_levels: LightLevels::SameAsView, bias: 1.0, ..LodSettings::default() };
-        let settings = SplatSettings { lod: Some(lod), ..SplatSettings::default() };
+        // The stages below do not refine.
+        let settings = SplatSettings { lod: Some(lod), refine: None, ..SplatSettings::default() };
         let kasumi_core::pipeline::StreamReport { view, stream, .. } = splat_stream(&s, &settings).unwrap();
         let (coarse, stats) = Lod::new(&s, &lod).unwrap().apply(&s, &view, &lod);
         let mut lit = LitScene::new(&coarse);
@@ -358,7 +359,9 @@ fn light_levels_on_the_core_scenes() {
             };
             let run = |light_levels| {
                 let lod = LodSettings { light_levels, ..LodSettings::default() };
-                render_splat(&s, &SplatSettings { light, lod: Some(lod), ..SplatSettings::default() }).unwrap()
+                // Unrefined, so that both passes start from the stored cells.
+                let settings = SplatSettings { light, lod: Some(lod), refine: None, ..SplatSettings::default() };
+                render_splat(&s, &settings).unwrap()
             };
             let (same, t_same) = run(LightLevels::SameAsView);
             let (separate, t_sep) = run(LightLevels::Separate);

@@ -216,7 +216,12 @@ fn one_box_equals_eight_boxes() {
 #[test]
 fn refinement_keeps_the_invariants() {
     let forced = SplatSettings {
-        refine: Some(RefineSettings { min_edge_tau: 1e-6, min_footprint_px: 1e-3, ..RefineSettings::default() }),
+        refine: Some(RefineSettings {
+            min_edge_tau: 1e-6,
+            min_footprint_px: 1e-3,
+            first_footprint_px: 1e-3,
+            ..RefineSettings::default()
+        }),
         ..SplatSettings::default()
     };
     let refined = |s: &Scene| render_splat(s, &forced).unwrap().0;

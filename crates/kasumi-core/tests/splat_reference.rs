@@ -142,16 +142,18 @@ fn a_point_light_inside_a_cloud() {
     let sum = |i: &Image| i.pixels().iter().map(|p| f64::from(p.x + p.y + p.z)).sum::<f64>();
     let (e, brightness) = (rel_l2(&a, &r).unwrap(), sum(&a) / sum(&r));
     println!("cloud lit from inside: {:.2}%, {:.3}× the reference's power ({t:.2} s)", 100.0 * e, brightness);
-    // 5.86% and 0.983× (2026-12-24); 5.68% and 0.982× with the source constant across the
-    // light's rays (2026-12-23); 8.1–8.6% with one source per splat.
-    assert!(e < 0.065 && (brightness - 1.0).abs() < 0.05, "{:.2}%, {brightness:.3}×", 100.0 * e);
+    // 3.28% and 0.994× (2026-12-24), the spheres beside the light refined to quarter-pixel
+    // cells; 5.86% and 0.983× unrefined; 8.1–8.6% with one source per splat.
+    assert!(e < 0.04 && (brightness - 1.0).abs() < 0.03, "{:.2}%, {brightness:.3}×", 100.0 * e);
 }
 
 /// The 400-sphere cloud of [`test_scenes::many_boxes`] made dense, its densest cell 2 optical
 /// depths across (`Param::Tau`), at a film where its spheres span 10–30 pixels and their cells
 /// 1.2–4: the error sits on every sphere's rim, where the shadow changes across the light's
-/// rays within a cell. Against this 2×2-ray reference (2026-12-24) 8.5% and 0.92× the power;
-/// 12.9% and 0.88× with the source constant across the light's rays, 14.9% unrefined.
+/// rays within a cell. Against this 2×2-ray reference (2026-12-24) 3.17% and 0.98× the power,
+/// every sphere refined once, to cells down to half a pixel; 8.5% and 0.92× with only the
+/// spheres whose refined cells stay a pixel wide refined; 12.9% and 0.88× with the source
+/// constant across the light's rays as well.
 #[test]
 fn a_dense_cloud() {
     let s = Param::Tau.apply(&test_scenes::many_boxes(400, 512, 384), 2.0).unwrap();
@@ -160,7 +162,7 @@ fn a_dense_cloud() {
     let sum = |i: &Image| i.pixels().iter().map(|p| f64::from(p.x + p.y + p.z)).sum::<f64>();
     let (e, brightness) = (rel_l2(&a, &r).unwrap(), sum(&a) / sum(&r));
     println!("dense cloud: {:.2}%, {brightness:.3}× the reference's power ({t:.2} s)", 100.0 * e);
-    assert!(e < 0.095 && (brightness - 1.0).abs() < 0.1, "{:.2}%, {brightness:.3}×", 100.0 * e);
+    assert!(e < 0.04 && (brightness - 1.0).abs() < 0.04, "{:.2}%, {brightness:.3}×", 100.0 * e);
 }
 
 /// [`a_dense_cloud`] under four light directions at 512×384 and at 1024×768, where all its

@@ -64,10 +64,12 @@ fn table(name: &str, s: &Scene, settings: &[OcclusionSettings]) -> Vec<(f64, usi
 /// most `ε·Jmax` (and alpha by at most `ε`), and the voxels behind are dropped.
 #[test]
 fn culling_keeps_its_bound_on_opaque_media() {
-    // (scene, extinction factor, least fraction culled at one-pixel texels)
+    // (scene, extinction factor, least fraction culled at one-pixel texels). The cubes at a
+    // film where their refined half cells are wider than a pixel: box-filtered cells do not
+    // occlude.
     for (name, mut s, gamma_factor, min_culled) in [
-        ("homogeneous_cube", kasumi_core::test_scenes::homogeneous_cube(64, 64), 10.0, 0.25),
-        ("hg_medium", kasumi_core::test_scenes::hg_medium(64, 64), 10.0, 0.25),
+        ("homogeneous_cube", kasumi_core::test_scenes::homogeneous_cube(128, 128), 10.0, 0.25),
+        ("hg_medium", kasumi_core::test_scenes::hg_medium(128, 128), 10.0, 0.25),
         ("overlapping_spheres", kasumi_core::test_scenes::overlapping_spheres(64, 64), 20.0, 0.0),
     ] {
         for m in &mut s.materials {
