@@ -513,7 +513,7 @@ pub fn drawn_voxel_estimate(scene: &Scene, settings: &SplatSettings) -> u64 {
                 let v = &scene.volumes[i];
                 let dims = scene.grid_of(v).dims();
                 if let Some(l) = refined.as_ref().map(|r| r[i]).filter(|&l| l > 0) {
-                    // A refined instance is drawn at its refined cells, which are wider than a pixel.
+                    // A refined instance is drawn at every one of its refined cells.
                     return ((dims.as_u64vec3() + 1) * (1 << l) - 1).element_product();
                 }
                 let level = lod.map_or(0, |ls| {
