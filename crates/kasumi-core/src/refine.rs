@@ -331,10 +331,10 @@ pub fn choose(
             let refined = cell / (1u32 << (n + 1)) as f32;
             let current = cell / (1u32 << n) as f32;
             let thick = k * edges.max_density * current > settings.min_cell_tau;
-            let near = light < settings.light_cells * current;
-            let wanted = thick || (n < settings.max_levels && (near || edge >= settings.min_edge_tau));
+            let near = n < settings.max_levels && light < settings.light_cells * current;
+            let wanted = thick || near || (n < settings.max_levels && edge >= settings.min_edge_tau);
             let floor = match n {
-                0 if near && settings.max_levels > 0 => settings.light_footprint_px,
+                0 if near => settings.light_footprint_px,
                 0 => settings.first_footprint_px,
                 _ => settings.min_footprint_px,
             };

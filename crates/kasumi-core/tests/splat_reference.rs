@@ -27,6 +27,11 @@ fn reference(s: &Scene) -> (Image, f64) {
     reference_spp(s, 2)
 }
 
+/// The image's power: its RGB summed over the pixels.
+fn power(image: &Image) -> f64 {
+    image.pixels().iter().map(|p| f64::from(p.x + p.y + p.z)).sum()
+}
+
 fn splat(s: &Scene, settings: &SplatSettings) -> (Image, f64) {
     let (img, t) = render_splat(s, settings).unwrap();
     (img, t.total())
@@ -139,8 +144,7 @@ fn a_point_light_inside_a_cloud() {
     let s = test_scenes::cloud_lit_from_inside(false, 256, 192);
     let (r, _) = reference(&s);
     let (a, t) = splat(&s, &SplatSettings::default());
-    let sum = |i: &Image| i.pixels().iter().map(|p| f64::from(p.x + p.y + p.z)).sum::<f64>();
-    let (e, brightness) = (rel_l2(&a, &r).unwrap(), sum(&a) / sum(&r));
+    let (e, brightness) = (rel_l2(&a, &r).unwrap(), power(&a) / power(&r));
     println!("cloud lit from inside: {:.2}%, {:.3}× the reference's power ({t:.2} s)", 100.0 * e, brightness);
     // 3.28% and 0.994× (2026-12-24), the spheres beside the light refined to quarter-pixel
     // cells; 5.86% and 0.983× unrefined; 8.1–8.6% with one source per splat.
@@ -159,8 +163,7 @@ fn a_dense_cloud() {
     let s = Param::Tau.apply(&test_scenes::many_boxes(400, 512, 384), 2.0).unwrap();
     let (r, _) = reference(&s);
     let (a, t) = splat(&s, &SplatSettings::default());
-    let sum = |i: &Image| i.pixels().iter().map(|p| f64::from(p.x + p.y + p.z)).sum::<f64>();
-    let (e, brightness) = (rel_l2(&a, &r).unwrap(), sum(&a) / sum(&r));
+    let (e, brightness) = (rel_l2(&a, &r).unwrap(), power(&a) / power(&r));
     println!("dense cloud: {:.2}%, {brightness:.3}× the reference's power ({t:.2} s)", 100.0 * e);
     assert!(e < 0.04 && (brightness - 1.0).abs() < 0.04, "{:.2}%, {brightness:.3}×", 100.0 * e);
 }
@@ -177,7 +180,6 @@ fn dense_cloud_lit_from_four_sides() {
         ("behind", Vec3::new(0.0, -0.1, 1.0)),
         ("the side", Vec3::new(1.0, -0.1, 0.0)),
     ];
-    let sum = |i: &Image| i.pixels().iter().map(|p| f64::from(p.x + p.y + p.z)).sum::<f64>();
     for (w, h) in [(512, 384), (1024, 768)] {
         for (name, direction) in sides {
             let mut s = Param::Tau.apply(&test_scenes::many_boxes(400, w, h), 2.0).unwrap();
@@ -187,7 +189,7 @@ fn dense_cloud_lit_from_four_sides() {
             println!(
                 "{w}×{h}, lit from {name}: {:.2}%, {:.3}× the reference's power ({t:.2} s)",
                 100.0 * rel_l2(&a, &r).unwrap(),
-                sum(&a) / sum(&r)
+                power(&a) / power(&r)
             );
         }
     }
